@@ -1,0 +1,31 @@
+# Dependency lookups, in the order that avoids the known pitfalls (see ../shared TOOLCHAIN.md):
+# Threads before glslang (P2), TBB (CONFIG) before OpenVDB (P1), OpenVDB's Find module scoped.
+find_package(Threads REQUIRED)
+find_package(glm CONFIG REQUIRED)
+find_package(TBB CONFIG REQUIRED)
+find_package(hwy REQUIRED)
+
+# GeographicLib ships a Find module that gives only variables; wrap them in a target (P9).
+list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
+find_package(GeographicLib REQUIRED)
+if(NOT TARGET GeographicLib::GeographicLib)
+  add_library(GeographicLib::GeographicLib INTERFACE IMPORTED)
+  target_include_directories(GeographicLib::GeographicLib INTERFACE ${GeographicLib_INCLUDE_DIRS})
+  target_link_libraries(GeographicLib::GeographicLib INTERFACE ${GeographicLib_LIBRARIES})
+endif()
+
+if(REGOLITH_WITH_OPENVDB)
+  set(_saved_module_path "${CMAKE_MODULE_PATH}")
+  list(APPEND CMAKE_MODULE_PATH "/usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB")
+  find_package(OpenVDB REQUIRED)
+  set(CMAKE_MODULE_PATH "${_saved_module_path}")
+endif()
+
+if(REGOLITH_BUILD_TOOLS)
+  find_package(CLI11 CONFIG REQUIRED)
+endif()
+if(REGOLITH_BUILD_TESTS)
+  find_package(GTest CONFIG REQUIRED)
+  find_package(benchmark CONFIG REQUIRED)
+  include(GoogleTest)
+endif()

@@ -1,0 +1,16 @@
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+install(TARGETS regolith_terrain EXPORT regolithTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY terrain/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT regolithTargets NAMESPACE regolith:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/regolith)
+configure_package_config_file(cmake/regolithConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/regolithConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/regolith)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/regolithConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/regolithConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/regolithConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/regolith)

@@ -1,0 +1,73 @@
+#pragma once
+// Hermite heightfield tiles (DESIGN.md "The numbers behind the tile", MATH.md sections 2, 3, 6).
+//
+// Layout: N x N vertex-centred nodes per tile at s_i = i d, d = 1/(N-1), shared with the
+// neighbour tiles (and, at face edges, the neighbour face), plus a padding ring of `pad` nodes on
+// every side evaluated directly from the height function (never copied). Storage is row-major
+// with rows along t: index (j + pad) * stride + (i + pad), stride = N + 2 pad, i along s.
+// Each node holds (H, S, T, X) = (h - heightRef, d h_s, d h_t, d^2 h_st): metres relative to
+// the tile's reference height, derivatives with respect to the tile's own (s, t) in [0, 1],
+// scaled by the texel spacing so the Hermite blend needs no per-query scale.
+// h_s, h_t come from the height graph's analytic gradient by the chain rule through the
+// projection: h_s = 2^(1-L) dH/dx . w_U.
+#include <cstdint>
+#include <vector>
+
+#include <glm/vec4.hpp>
+
+#include "regolith/terrain/cube_sphere.hpp"
+#include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/tile_key.hpp"
+
+namespace regolith::terrain {
+
+// How the twist h_st is stored. FiniteDifference: the symmetrised difference of the neighbouring
+// analytic gradients (MATH.md 3(b), O(d^2) error, keeps value O(d^4) / gradient O(d^3)).
+// Zero: X = 0 (free; value O(d^2), gradient O(d)).
+enum class TwistMode : std::uint8_t { Zero = 0, FiniteDifference = 1 };
+const char* toString(TwistMode m);
+
+inline constexpr int kMinTileN = 2;
+inline constexpr int kMaxTileN = 1025;
+inline constexpr int kMinTilePad = 1;
+inline constexpr int kMaxTilePad = 4;
+
+struct TileBakeSettings {
+  int N = 65;    // nodes per edge, kMinTileN..kMaxTileN
+  int pad = 2;   // padding ring; bicubic + finite differences needs 2, Hermite 2x2 needs 1
+  Projection projection = Projection::EquiAngular;
+  TwistMode twist = TwistMode::FiniteDifference;
+  int threads = 0;  // 0: use the TBB default arena; 1: bake on the calling thread
+  void validate() const;  // throws regolith::Error naming the parameter and range
+};
+
+template <class Real>
+struct BasicHermiteTile {
+  using Texel = glm::vec<4, Real, glm::defaultp>;
+  TileKey key;
+  int N = 0;
+  int pad = 0;
+  Projection projection = Projection::EquiAngular;
+  TwistMode twist = TwistMode::FiniteDifference;
+  double heightRef = 0;   // metres; stored H are relative to this
+  double minHeight = 0;   // metres (absolute), over the stored nodes incl. padding
+  double maxHeight = 0;
+  double maxSlopeRad = 0; // max |grad_S h| / R over the nodes (tangent of the steepest slope)
+  std::vector<Texel> texels;
+
+  int stride() const { return N + 2 * pad; }
+  double texelSpacing() const { return 1.0 / (N - 1); }
+  // i, j in [-pad, N - 1 + pad].
+  const Texel& at(int i, int j) const { return texels[(j + pad) * stride() + (i + pad)]; }
+  std::size_t bytes() const { return texels.size() * sizeof(Texel); }
+};
+using HermiteTile = BasicHermiteTile<float>;
+using HermiteTileD = BasicHermiteTile<double>;  // for accuracy studies (no storage rounding)
+
+// Bakes a tile from the height function. radiusMeters is the reference radius used only for the
+// slope figure maxSlopeRad. Deterministic: identical bits for any thread count.
+template <class Real>
+BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
+                                const TileBakeSettings& settings, double radiusMeters);
+
+}  // namespace regolith::terrain

@@ -1,0 +1,118 @@
+#pragma once
+// Height layers with exact analytic gradients, composed into a height graph.
+//
+// Every node is a function H(x) of a 3-D point x in units of the body radius (surface points lie
+// on the unit sphere, x = w), returning the height in metres and its 3-D gradient dH/dx in
+// metres per unit of x. On the sphere, grad_S h = P_T dH/dx (metres per radian), and the tile
+// derivative is h_U = dH/dx . w_U. Wavelengths are metres along the reference sphere of radius
+// `radiusMeters` (the LayerContext), so a layer's lattice scale is k = radius / wavelength.
+//
+// eval() is the double-precision reference. evalBatch() is the production path: layers with a
+// SIMD kernel (fBm) use it there (float offsets; see noise_simd.hpp), the rest loop over eval().
+// Construction validates every parameter and throws regolith::Error naming the parameter, the
+// value and the allowed range.
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "regolith/terrain/noise.hpp"
+
+namespace regolith::terrain {
+
+struct HeightSample {
+  double value = 0;      // metres
+  glm::dvec3 grad{0.0};  // dH/dx, metres per unit x (per radian on the unit sphere)
+};
+
+class HeightNode {
+ public:
+  virtual ~HeightNode() = default;
+  virtual HeightSample eval(const glm::dvec3& x) const = 0;
+  // Production path; default loops over eval(). Results may differ from eval() by float
+  // rounding for SIMD layers. Must be deterministic and independent of how a batch is split.
+  virtual void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const;
+  // An upper bound of |H| in metres over the unit sphere (used for bounding shells).
+  virtual double maxAbsHeight() const = 0;
+  // One line describing the node and its parameters (for `worldgen info`).
+  virtual std::string describe() const = 0;
+  // Children, for printing the graph.
+  virtual std::vector<const HeightNode*> children() const { return {}; }
+};
+using NodePtr = std::shared_ptr<const HeightNode>;
+
+struct LayerContext {
+  double radiusMeters = 1.0;  // reference radius the wavelengths are measured on
+};
+
+// Fractal noise common to fBm, ridged, billow and the warp's displacement fields.
+struct NoiseParams {
+  NoiseBasis basis = NoiseBasis::Perlin;
+  int octaves = 8;                   // 1..32
+  double wavelengthMeters = 1000.0;  // of the first octave, > 0
+  double lacunarity = 2.0;           // (1, 8]
+  double gain = 0.5;                 // (0, 1]
+  double amplitudeMeters = 100.0;    // >= 0, weight of the first octave
+  std::uint32_t seed = 0;
+};
+
+// fBm: H = A sum_i gain^i N_i.
+NodePtr makeFbm(const LayerContext& ctx, const NoiseParams& p);
+// |.| below is the smooth absolute value sqrt(n^2 + 0.01^2) - 0.01, so every layer is
+// differentiable everywhere (Hermite tiles store derivatives; a kinked crest has none).
+// Billow: H = A sum_i gain^i (2|N_i| - 1).
+NodePtr makeBillow(const LayerContext& ctx, const NoiseParams& p);
+// Ridged multifractal (Musgrave): s_i = (offset - |N_i|)^2 * w_i, w_0 = 1,
+// w_{i+1} = sat(s_i * ridgeGain) with sat(u) = u (2 - u) for u < 1, else 1 (a C1 clamp);
+// H = A sum_i gain^i s_i (>= 0).
+struct RidgedParams {
+  NoiseParams noise;
+  double offset = 1.0;     // (0, 2]
+  double ridgeGain = 2.0;  // [0, 8]
+};
+NodePtr makeRidged(const LayerContext& ctx, const RidgedParams& p);
+// Slope-damped ("eroded") fBm, Quilez form written in 3-D (MATH.md section 10), exact gradient
+// through each octave's Hessian: D_i = D_{i-1} + g_i,  H = A sum_i gain^i n_i / (1 + e |D_i|^2).
+struct ErodedParams {
+  NoiseParams noise;
+  double erosion = 1.0;  // e, [0, 100]
+};
+NodePtr makeEroded(const LayerContext& ctx, const ErodedParams& p);
+// Domain warp: H(x) = F(x + (A / R) G(x)), G = three fBm fields (seeds seed, seed+1, seed+2) of
+// unit amplitude; the gradient goes through the warp's Jacobian (MATH.md section 11).
+struct WarpParams {
+  NoiseParams field;  // the displacement fields; amplitudeMeters is the warp distance A
+};
+NodePtr makeWarp(const LayerContext& ctx, const WarpParams& p, NodePtr child);
+
+// Crater field (MATH.md section 8): craters in size classes j = 0..classes-1 with rim radius up
+// to maxRadius / 2^j, one candidate per cell of a 3-D lattice scaled to each class, kept with
+// probability `density`; radii within a class follow the power law N(>r) ~ r^-slope. Bowl, rim and
+// ejecta profile, C1, analytic gradient.
+struct CraterParams {
+  double maxRadiusMeters = 10000.0;  // rim radius of the largest class, > 0
+  int classes = 5;                   // 1..16
+  double density = 0.5;              // (0, 1], probability a cell holds a crater
+  double powerLawSlope = 2.0;        // [0.5, 4]
+  double depthRatio = 0.2;           // depth / diameter, [0, 1]
+  double rimRatio = 0.04;            // rim height / diameter, [0, 1]
+  double ejectaReach = 2.2;          // ejecta outer radius / rim radius, (1, 4]
+  std::uint32_t seed = 0;
+};
+NodePtr makeCraters(const LayerContext& ctx, const CraterParams& p);
+
+// Composition.
+NodePtr makeConstant(double heightMeters);
+NodePtr makeSum(std::vector<NodePtr> children);
+NodePtr makeScale(NodePtr child, double factor);
+NodePtr makeOffset(NodePtr child, double offsetMeters);
+// H = child * S((mask - lo) / (hi - lo)), S the smoothstep 3u^2 - 2u^3 clamped to [0, 1]; lo < hi.
+NodePtr makeMask(NodePtr child, NodePtr mask, double lo, double hi);
+
+// Prints the graph as an indented tree.
+std::string describeGraph(const HeightNode& root);
+
+}  // namespace regolith::terrain

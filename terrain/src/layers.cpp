@@ -1,0 +1,551 @@
+// Height layers with exact gradients. See layers.hpp for the contracts and MATH.md sections 8,
+// 10, 11 for the formulas.
+#include "regolith/terrain/layers.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/fbm.hpp"
+#include "regolith/terrain/noise_simd.hpp"
+
+namespace regolith::terrain {
+
+void HeightNode::evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const {
+  for (std::size_t i = 0; i < n; ++i) out[i] = eval(x[i]);
+}
+
+namespace {
+
+// Noise range bound used for maxAbsHeight (|N| <= 1.1 for both bases; measured max of Perlin
+// with this gradient set is below 1.0, simplex with kSimplexScale below 1.0; see test_noise).
+constexpr double kNoiseBound = 1.1;
+
+// Smooth absolute value sqrt(n^2 + eps^2) - eps and its derivative. Ridged and billow layers use
+// it instead of |n| so the height is differentiable everywhere: a Hermite tile stores derivatives,
+// and a kinked function has none on its crest lines. eps = 0.01 of the noise range rounds a
+// crest over about 1 % of a cell, below a texel at any N <= 100 per cell.
+constexpr double kCrestEps = 0.01;
+inline double smoothAbs(double n) { return std::sqrt(n * n + kCrestEps * kCrestEps) - kCrestEps; }
+inline double smoothAbsSlope(double n) { return n / std::sqrt(n * n + kCrestEps * kCrestEps); }
+
+std::string fmt(double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%.6g", v);
+  return b;
+}
+
+FbmSpec validateNoise(const LayerContext& ctx, const NoiseParams& p, const char* layer) {
+  const std::string pre = std::string(layer) + ".";
+  requireAbove("radius", ctx.radiusMeters, 0.0);
+  requireRange((pre + "octaves").c_str(), p.octaves, 1, kMaxOctaves);
+  requireAbove((pre + "wavelength").c_str(), p.wavelengthMeters, 0.0);
+  if (!(p.lacunarity > 1.0 && p.lacunarity <= 8.0))
+    throw Error(pre + "lacunarity must be in (1, 8], got " + detail::show(p.lacunarity));
+  if (!(p.gain > 0.0 && p.gain <= 1.0))
+    throw Error(pre + "gain must be in (0, 1], got " + detail::show(p.gain));
+  requireFinite((pre + "amplitude").c_str(), p.amplitudeMeters);
+  if (p.amplitudeMeters < 0.0)
+    throw Error(pre + "amplitude must be >= 0 metres, got " + detail::show(p.amplitudeMeters));
+  FbmSpec s;
+  s.basis = p.basis;
+  s.octaves = p.octaves;
+  s.k0 = ctx.radiusMeters / p.wavelengthMeters;
+  s.lacunarity = p.lacunarity;
+  s.gain = p.gain;
+  s.seed = p.seed;
+  // Points up to |x| = 2 (warped or off-surface) at the finest octave must stay within the
+  // lattice range that double resolves to 1e-6 cells.
+  const double finest = s.k0 * std::pow(p.lacunarity, p.octaves - 1);
+  if (!(2.0 * finest + 64.0 <= kMaxLatticeCoordinate))
+    throw Error(pre + "octaves: the finest octave (wavelength " +
+                fmt(p.wavelengthMeters / std::pow(p.lacunarity, p.octaves - 1)) +
+                " m on radius " + fmt(ctx.radiusMeters) + " m) needs lattice coordinates up to " +
+                fmt(2.0 * finest) + ", beyond the supported " + fmt(kMaxLatticeCoordinate) +
+                "; use fewer octaves or a longer wavelength");
+  return s;
+}
+
+double gainSum(const FbmSpec& s) {
+  double sum = 0, w = 1;
+  for (int i = 0; i < s.octaves; ++i, w *= s.gain) sum += w;
+  return sum;
+}
+
+std::string noiseDesc(const NoiseParams& p) {
+  return std::string(toString(p.basis)) + " octaves=" + std::to_string(p.octaves) +
+         " wavelength=" + fmt(p.wavelengthMeters) + "m lacunarity=" + fmt(p.lacunarity) +
+         " gain=" + fmt(p.gain) + " amplitude=" + fmt(p.amplitudeMeters) +
+         "m seed=" + std::to_string(p.seed);
+}
+
+// Batch of points in SoA form for the SIMD kernels.
+struct Soa {
+  std::vector<double> x, y, z;
+  std::vector<float> v, gx, gy, gz;
+  explicit Soa(std::size_t n) : x(n), y(n), z(n), v(n), gx(n), gy(n), gz(n) {}
+  void load(const glm::dvec3* p, std::size_t n) {
+    for (std::size_t i = 0; i < n; ++i) {
+      x[i] = p[i].x;
+      y[i] = p[i].y;
+      z[i] = p[i].z;
+    }
+  }
+  void run(const FbmSpec& s, std::size_t n) {
+    simd::fbmBatch(s, x.data(), y.data(), z.data(), n, v.data(), gx.data(), gy.data(), gz.data());
+  }
+  glm::dvec3 grad(std::size_t i) const { return {gx[i], gy[i], gz[i]}; }
+};
+
+class FbmNode final : public HeightNode {
+ public:
+  FbmNode(const LayerContext& ctx, const NoiseParams& p) : p_(p), s_(validateNoise(ctx, p, "fbm")) {}
+  HeightSample eval(const glm::dvec3& x) const override {
+    const NoiseSample n = fbmScalar(s_, x);
+    return {p_.amplitudeMeters * n.value, p_.amplitudeMeters * n.grad};
+  }
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
+    Soa b(n);
+    b.load(x, n);
+    b.run(s_, n);
+    const double a = p_.amplitudeMeters;
+    for (std::size_t i = 0; i < n; ++i) out[i] = {a * b.v[i], a * b.grad(i)};
+  }
+  double maxAbsHeight() const override { return p_.amplitudeMeters * kNoiseBound * gainSum(s_); }
+  std::string describe() const override { return "fbm " + noiseDesc(p_); }
+
+ private:
+  NoiseParams p_;
+  FbmSpec s_;
+};
+
+// Iterates the octaves of a spec in double: calls f(i, weight, k, NoiseSample wrt x).
+template <class F>
+void forOctaves(const FbmSpec& s, const glm::dvec3& x, F&& f) {
+  double k = s.k0, w = 1.0;
+  for (int i = 0; i < s.octaves; ++i) {
+    NoiseSample n = noiseGrad(s.basis, octaveSeed(s.seed, i), k * x + octaveOffset(s.seed, i));
+    n.grad *= k;
+    f(i, w, n);
+    k *= s.lacunarity;
+    w *= s.gain;
+  }
+}
+
+class BillowNode final : public HeightNode {
+ public:
+  BillowNode(const LayerContext& ctx, const NoiseParams& p)
+      : p_(p), s_(validateNoise(ctx, p, "billow")) {}
+  HeightSample eval(const glm::dvec3& x) const override {
+    HeightSample h;
+    forOctaves(s_, x, [&](int, double w, const NoiseSample& n) {
+      h.value += w * (2.0 * smoothAbs(n.value) - 1.0);
+      h.grad += (w * 2.0 * smoothAbsSlope(n.value)) * n.grad;
+    });
+    h.value *= p_.amplitudeMeters;
+    h.grad *= p_.amplitudeMeters;
+    return h;
+  }
+  double maxAbsHeight() const override { return p_.amplitudeMeters * 1.2 * gainSum(s_); }
+  std::string describe() const override { return "billow " + noiseDesc(p_); }
+
+ private:
+  NoiseParams p_;
+  FbmSpec s_;
+};
+
+class RidgedNode final : public HeightNode {
+ public:
+  RidgedNode(const LayerContext& ctx, const RidgedParams& p)
+      : p_(p), s_(validateNoise(ctx, p.noise, "ridged")) {
+    if (!(p.offset > 0.0 && p.offset <= 2.0))
+      throw Error("ridged.offset must be in (0, 2], got " + detail::show(p.offset));
+    requireRange("ridged.ridge_gain", p.ridgeGain, 0.0, 8.0);
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    double weight = 1.0;
+    glm::dvec3 gweight{0.0};
+    HeightSample h;
+    forOctaves(s_, x, [&](int, double w, const NoiseSample& n) {
+      const double a = p_.offset - smoothAbs(n.value);
+      const glm::dvec3 ga = -smoothAbsSlope(n.value) * n.grad;
+      const double s = a * a * weight;
+      const glm::dvec3 gs = (2.0 * a * weight) * ga + (a * a) * gweight;
+      h.value += w * s;
+      h.grad += w * gs;
+      // Next octave's weight: a C1 saturation wn (2 - wn) up to 1 instead of a hard clamp
+      // (wn >= 0 always, since s >= 0 and ridgeGain >= 0).
+      const double wn = s * p_.ridgeGain;
+      if (wn >= 1.0) {
+        weight = 1.0;
+        gweight = glm::dvec3(0.0);
+      } else {
+        weight = wn * (2.0 - wn);
+        gweight = (2.0 - 2.0 * wn) * p_.ridgeGain * gs;
+      }
+    });
+    h.value *= p_.noise.amplitudeMeters;
+    h.grad *= p_.noise.amplitudeMeters;
+    return h;
+  }
+  double maxAbsHeight() const override {
+    const double m = p_.offset + kNoiseBound;
+    return p_.noise.amplitudeMeters * m * m * gainSum(s_);
+  }
+  std::string describe() const override {
+    return "ridged " + noiseDesc(p_.noise) + " offset=" + fmt(p_.offset) +
+           " ridge_gain=" + fmt(p_.ridgeGain);
+  }
+
+ private:
+  RidgedParams p_;
+  FbmSpec s_;
+};
+
+class ErodedNode final : public HeightNode {
+ public:
+  ErodedNode(const LayerContext& ctx, const ErodedParams& p)
+      : p_(p), s_(validateNoise(ctx, p.noise, "eroded")) {
+    requireRange("eroded.erosion", p.erosion, 0.0, 100.0);
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    // D accumulates the raw octave gradients (w.r.t. each octave's q); K = dD/dx.
+    glm::dvec3 D{0.0};
+    glm::dmat3 K{0.0};
+    HeightSample h;
+    double k = s_.k0, w = 1.0;
+    for (int i = 0; i < s_.octaves; ++i) {
+      const NoiseHessianSample n =
+          noiseHess(s_.basis, octaveSeed(s_.seed, i), k * x + octaveOffset(s_.seed, i));
+      D += n.grad;
+      K += k * n.hess;  // symmetric, so K^T = K in the formula below
+      const double den = 1.0 + p_.erosion * glm::dot(D, D);
+      h.value += w * n.value / den;
+      h.grad += w * ((k / den) * n.grad - (2.0 * p_.erosion * n.value / (den * den)) * (K * D));
+      k *= s_.lacunarity;
+      w *= s_.gain;
+    }
+    h.value *= p_.noise.amplitudeMeters;
+    h.grad *= p_.noise.amplitudeMeters;
+    return h;
+  }
+  double maxAbsHeight() const override {
+    return p_.noise.amplitudeMeters * kNoiseBound * gainSum(s_);
+  }
+  std::string describe() const override {
+    return "eroded " + noiseDesc(p_.noise) + " erosion=" + fmt(p_.erosion);
+  }
+
+ private:
+  ErodedParams p_;
+  FbmSpec s_;
+};
+
+class WarpNode final : public HeightNode {
+ public:
+  WarpNode(const LayerContext& ctx, const WarpParams& p, NodePtr child)
+      : p_(p), child_(std::move(child)) {
+    if (!child_) throw Error("warp: the warped layer is missing");
+    for (int c = 0; c < 3; ++c) {
+      NoiseParams f = p.field;
+      f.seed = p.field.seed + static_cast<std::uint32_t>(c);
+      s_[c] = validateNoise(ctx, f, "warp");
+    }
+    scale_ = p.field.amplitudeMeters / ctx.radiusMeters;
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    NoiseSample g[3];
+    for (int c = 0; c < 3; ++c) g[c] = fbmScalar(s_[c], x);
+    const glm::dvec3 q = x + scale_ * glm::dvec3{g[0].value, g[1].value, g[2].value};
+    const HeightSample f = child_->eval(q);
+    HeightSample h{f.value, f.grad};
+    for (int c = 0; c < 3; ++c) h.grad += (scale_ * f.grad[c]) * g[c].grad;
+    return h;
+  }
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
+    Soa b[3] = {Soa(n), Soa(n), Soa(n)};
+    for (int c = 0; c < 3; ++c) {
+      b[c].load(x, n);
+      b[c].run(s_[c], n);
+    }
+    std::vector<glm::dvec3> q(n);
+    for (std::size_t i = 0; i < n; ++i)
+      q[i] = x[i] + scale_ * glm::dvec3{b[0].v[i], b[1].v[i], b[2].v[i]};
+    child_->evalBatch(q.data(), n, out);
+    for (std::size_t i = 0; i < n; ++i) {
+      const glm::dvec3 fg = out[i].grad;
+      for (int c = 0; c < 3; ++c) out[i].grad += (scale_ * fg[c]) * b[c].grad(i);
+    }
+  }
+  double maxAbsHeight() const override { return child_->maxAbsHeight(); }
+  std::string describe() const override { return "warp " + noiseDesc(p_.field); }
+  std::vector<const HeightNode*> children() const override { return {child_.get()}; }
+
+ private:
+  WarpParams p_;
+  NodePtr child_;
+  FbmSpec s_[3];
+  double scale_ = 0;
+};
+
+class CraterNode final : public HeightNode {
+ public:
+  CraterNode(const LayerContext& ctx, const CraterParams& p) : p_(p), R_(ctx.radiusMeters) {
+    requireAbove("radius", ctx.radiusMeters, 0.0);
+    requireAbove("craters.max_radius", p.maxRadiusMeters, 0.0);
+    if (p.maxRadiusMeters > 0.5 * ctx.radiusMeters)
+      throw Error("craters.max_radius must be at most half the body radius (" +
+                  fmt(0.5 * ctx.radiusMeters) + " m), got " + fmt(p.maxRadiusMeters));
+    requireRange("craters.classes", p.classes, 1, 16);
+    if (!(p.density > 0.0 && p.density <= 1.0))
+      throw Error("craters.density must be in (0, 1], got " + detail::show(p.density));
+    requireRange("craters.power_law_slope", p.powerLawSlope, 0.5, 4.0);
+    requireRange("craters.depth_ratio", p.depthRatio, 0.0, 1.0);
+    requireRange("craters.rim_ratio", p.rimRatio, 0.0, 1.0);
+    if (!(p.ejectaReach > 1.0 && p.ejectaReach <= 4.0))
+      throw Error("craters.ejecta_reach must be in (1, 4], got " + detail::show(p.ejectaReach));
+    const double finest =
+        R_ / (2.0 * p.ejectaReach * p.maxRadiusMeters / std::pow(2.0, p.classes - 1));
+    if (!(2.0 * finest + 64.0 <= kMaxLatticeCoordinate))
+      throw Error("craters.classes: the smallest craters are too small for this radius");
+  }
+
+  HeightSample eval(const glm::dvec3& x) const override {
+    HeightSample h;
+    for (int j = 0; j < p_.classes; ++j) addClass(j, x, h);
+    return h;
+  }
+  double maxAbsHeight() const override {
+    // At most 8 craters of a class reach any point (see addClass); each contributes a value in
+    // [-depth, rim], so |H| <= 8 max(depth, rim) per class.
+    double sum = 0;
+    for (int j = 0; j < p_.classes; ++j)
+      sum += 8.0 * std::max(p_.depthRatio, p_.rimRatio) * 2.0 * p_.maxRadiusMeters /
+             std::pow(2.0, j);
+    return sum;
+  }
+  std::string describe() const override {
+    return "craters max_radius=" + fmt(p_.maxRadiusMeters) + "m classes=" +
+           std::to_string(p_.classes) + " density=" + fmt(p_.density) + " slope=" +
+           fmt(p_.powerLawSlope) + " depth_ratio=" + fmt(p_.depthRatio) + " rim_ratio=" +
+           fmt(p_.rimRatio) + " ejecta_reach=" + fmt(p_.ejectaReach) +
+           " seed=" + std::to_string(p_.seed);
+  }
+
+ private:
+  static double unit(std::uint32_t h) { return (h >> 8) * (1.0 / 16777216.0); }
+
+  // Class j: rim radii in [rmax/2, rmax], rmax = maxRadius / 2^j; lattice cell = 2 reach rmax,
+  // so every crater's ejecta (chord q_e rho <= 1/2 cell) reaches only points within half a cell
+  // of its centre: the 2x2x2 block of cells nearest x holds every crater that can reach x, and
+  // at most 8 craters of a class overlap anywhere.
+  void addClass(int j, const glm::dvec3& x, HeightSample& h) const {
+    const double rmax = p_.maxRadiusMeters / std::ldexp(1.0, j);
+    const double rmin = 0.5 * rmax;
+    const double k = R_ / (2.0 * p_.ejectaReach * rmax);  // lattice units per unit x
+    const std::uint32_t seed = octaveSeed(p_.seed ^ 0xC3A7E125u, j);
+    const glm::dvec3 p = k * x;
+    // First cell of the 2x2x2 block covering [p - 1/2, p + 1/2] on each axis.
+    const std::int64_t c0[3] = {static_cast<std::int64_t>(std::floor(p.x - 0.5)),
+                                static_cast<std::int64_t>(std::floor(p.y - 0.5)),
+                                static_cast<std::int64_t>(std::floor(p.z - 0.5))};
+    const double qe = p_.ejectaReach;
+    const double lo = std::pow(rmin / rmax, p_.powerLawSlope);
+    for (int dz = 0; dz <= 1; ++dz)
+      for (int dy = 0; dy <= 1; ++dy)
+        for (int dx = 0; dx <= 1; ++dx) {
+          const std::int64_t cx = c0[0] + dx, cy = c0[1] + dy, cz = c0[2] + dz;
+          const std::uint32_t h0 = latticeHash(seed, cx, cy, cz);
+          if (unit(h0) >= p_.density) continue;
+          const std::uint32_t h1 = latticeHash(h0, cx, cy, cz), h2 = latticeHash(h1, cx, cy, cz),
+                              h3 = latticeHash(h2, cx, cy, cz), h4 = latticeHash(h3, cx, cy, cz);
+          const glm::dvec3 pc{double(cx) + unit(h1), double(cy) + unit(h2),
+                              double(cz) + unit(h3)};
+          // Power law N(>r) ~ r^-b truncated to [rmin, rmax], by inverse CDF.
+          const double u = unit(h4);
+          const double r = rmin * std::pow(1.0 - u * (1.0 - lo), -1.0 / p_.powerLawSlope);
+          const double rho = k * 2.0 * std::sin(r / (2.0 * R_));  // rim radius as a chord
+          const glm::dvec3 d = p - pc;
+          const double q2 = glm::dot(d, d) / (rho * rho);
+          if (q2 >= qe * qe) continue;
+          const double D = p_.depthRatio * 2.0 * r, Hr = p_.rimRatio * 2.0 * r;
+          if (q2 <= 1.0) {
+            const double a = 1.0 - q2;
+            h.value += Hr - (Hr + D) * a * a;
+            h.grad += (k * 4.0 * (Hr + D) * a / (rho * rho)) * d;
+          } else {
+            const double q = std::sqrt(q2);
+            const double t = (q - 1.0) / (qe - 1.0);
+            const double om = 1.0 - t;
+            h.value += Hr * om * om * om * (1.0 + 3.0 * t);
+            const double dE = -12.0 * t * om * om;
+            h.grad += (k * Hr * dE / ((qe - 1.0) * rho * rho * q)) * d;
+          }
+        }
+  }
+
+  CraterParams p_;
+  double R_;
+};
+
+class ConstantNode final : public HeightNode {
+ public:
+  explicit ConstantNode(double v) : v_(v) { requireFinite("constant.height", v); }
+  HeightSample eval(const glm::dvec3&) const override { return {v_, glm::dvec3(0.0)}; }
+  double maxAbsHeight() const override { return std::abs(v_); }
+  std::string describe() const override { return "constant " + fmt(v_) + "m"; }
+
+ private:
+  double v_;
+};
+
+class SumNode final : public HeightNode {
+ public:
+  explicit SumNode(std::vector<NodePtr> c) : c_(std::move(c)) {
+    for (const auto& n : c_)
+      if (!n) throw Error("sum: a child layer is missing");
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    HeightSample h;
+    for (const auto& n : c_) {
+      const HeightSample s = n->eval(x);
+      h.value += s.value;
+      h.grad += s.grad;
+    }
+    return h;
+  }
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
+    std::fill(out, out + n, HeightSample{});
+    std::vector<HeightSample> tmp(n);
+    for (const auto& c : c_) {
+      c->evalBatch(x, n, tmp.data());
+      for (std::size_t i = 0; i < n; ++i) {
+        out[i].value += tmp[i].value;
+        out[i].grad += tmp[i].grad;
+      }
+    }
+  }
+  double maxAbsHeight() const override {
+    double s = 0;
+    for (const auto& n : c_) s += n->maxAbsHeight();
+    return s;
+  }
+  std::string describe() const override { return "sum of " + std::to_string(c_.size()); }
+  std::vector<const HeightNode*> children() const override {
+    std::vector<const HeightNode*> v;
+    for (const auto& n : c_) v.push_back(n.get());
+    return v;
+  }
+
+ private:
+  std::vector<NodePtr> c_;
+};
+
+class AffineNode final : public HeightNode {
+ public:
+  AffineNode(NodePtr c, double scale, double offset) : c_(std::move(c)), a_(scale), b_(offset) {
+    if (!c_) throw Error("scale/offset: the child layer is missing");
+    requireFinite("scale", a_);
+    requireFinite("offset", b_);
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    const HeightSample s = c_->eval(x);
+    return {a_ * s.value + b_, a_ * s.grad};
+  }
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
+    c_->evalBatch(x, n, out);
+    for (std::size_t i = 0; i < n; ++i) out[i] = {a_ * out[i].value + b_, a_ * out[i].grad};
+  }
+  double maxAbsHeight() const override { return std::abs(a_) * c_->maxAbsHeight() + std::abs(b_); }
+  std::string describe() const override { return "scale " + fmt(a_) + " offset " + fmt(b_) + "m"; }
+  std::vector<const HeightNode*> children() const override { return {c_.get()}; }
+
+ private:
+  NodePtr c_;
+  double a_, b_;
+};
+
+class MaskNode final : public HeightNode {
+ public:
+  MaskNode(NodePtr c, NodePtr m, double lo, double hi)
+      : c_(std::move(c)), m_(std::move(m)), lo_(lo), hi_(hi) {
+    if (!c_ || !m_) throw Error("mask: the masked layer or the mask is missing");
+    requireFinite("mask.low", lo);
+    requireFinite("mask.high", hi);
+    if (!(hi > lo)) throw Error("mask.high must be > mask.low, got " + fmt(lo) + " and " + fmt(hi));
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    return combine(c_->eval(x), m_->eval(x));
+  }
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
+    std::vector<HeightSample> m(n);
+    c_->evalBatch(x, n, out);
+    m_->evalBatch(x, n, m.data());
+    for (std::size_t i = 0; i < n; ++i) out[i] = combine(out[i], m[i]);
+  }
+  double maxAbsHeight() const override { return c_->maxAbsHeight(); }
+  std::string describe() const override {
+    return "mask low=" + fmt(lo_) + "m high=" + fmt(hi_) + "m (first child masked by second)";
+  }
+  std::vector<const HeightNode*> children() const override { return {c_.get(), m_.get()}; }
+
+ private:
+  HeightSample combine(const HeightSample& c, const HeightSample& m) const {
+    const double u = (m.value - lo_) / (hi_ - lo_);
+    double S = 0, dS = 0;
+    if (u >= 1.0) {
+      S = 1.0;
+    } else if (u > 0.0) {
+      S = u * u * (3.0 - 2.0 * u);
+      dS = 6.0 * u * (1.0 - u) / (hi_ - lo_);
+    }
+    return {c.value * S, S * c.grad + (c.value * dS) * m.grad};
+  }
+  NodePtr c_, m_;
+  double lo_, hi_;
+};
+
+void describeRec(const HeightNode& n, int depth, std::ostringstream& os) {
+  os << std::string(static_cast<std::size_t>(2 * depth), ' ') << n.describe() << "\n";
+  for (const HeightNode* c : n.children()) describeRec(*c, depth + 1, os);
+}
+
+}  // namespace
+
+NodePtr makeFbm(const LayerContext& ctx, const NoiseParams& p) {
+  return std::make_shared<FbmNode>(ctx, p);
+}
+NodePtr makeBillow(const LayerContext& ctx, const NoiseParams& p) {
+  return std::make_shared<BillowNode>(ctx, p);
+}
+NodePtr makeRidged(const LayerContext& ctx, const RidgedParams& p) {
+  return std::make_shared<RidgedNode>(ctx, p);
+}
+NodePtr makeEroded(const LayerContext& ctx, const ErodedParams& p) {
+  return std::make_shared<ErodedNode>(ctx, p);
+}
+NodePtr makeWarp(const LayerContext& ctx, const WarpParams& p, NodePtr child) {
+  return std::make_shared<WarpNode>(ctx, p, std::move(child));
+}
+NodePtr makeCraters(const LayerContext& ctx, const CraterParams& p) {
+  return std::make_shared<CraterNode>(ctx, p);
+}
+NodePtr makeConstant(double h) { return std::make_shared<ConstantNode>(h); }
+NodePtr makeSum(std::vector<NodePtr> c) { return std::make_shared<SumNode>(std::move(c)); }
+NodePtr makeScale(NodePtr c, double f) { return std::make_shared<AffineNode>(std::move(c), f, 0.0); }
+NodePtr makeOffset(NodePtr c, double o) {
+  return std::make_shared<AffineNode>(std::move(c), 1.0, o);
+}
+NodePtr makeMask(NodePtr c, NodePtr m, double lo, double hi) {
+  return std::make_shared<MaskNode>(std::move(c), std::move(m), lo, hi);
+}
+
+std::string describeGraph(const HeightNode& root) {
+  std::ostringstream os;
+  describeRec(root, 0, os);
+  return os.str();
+}
+
+}  // namespace regolith::terrain

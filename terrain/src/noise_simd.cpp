@@ -1,0 +1,683 @@
+// SIMD batch noise (noise_simd.hpp): Google Highway 1.0.3, static + dynamic dispatch.
+//
+// This file includes itself once per compiled target through hwy/foreach_target.h, so its own
+// name must resolve on the include path ("noise_simd.cpp", terrain/src is a PRIVATE include
+// directory of regolith_terrain). Everything between HWY_BEFORE_NAMESPACE and
+// HWY_AFTER_NAMESPACE is compiled once per target; the HWY_ONCE part (public API) once.
+//
+// Per lane the function is exactly the scalar reference's (noise.cpp):
+//  * lattice split in double lanes: C = floor(p) (an exact integer held in a double), the offset
+//    F = p - C (exact, Sterbenz) demoted to float; for simplex the skewed split of simplexSplit()
+//    with the same double operations;
+//  * the int64 cell enters the hash as its low and high 32-bit words exactly as latticeHash();
+//    the +1 corner is lo + 1 (wrapping) with the carry into the high word;
+//  * gradient = table[hash >> 28] (TableLookupLanes over the 16-entry tables);
+//  * everything after the split in float (quintic fade, trilinear blend / simplex kernels).
+// Lanes never interact, and the tail goes through the same single copy of the loop body (on a
+// padded stack buffer), so a point's result does not depend on n, on how a batch is split, or on
+// the thread count (for a given target; different targets may differ by FMA rounding).
+#include "regolith/terrain/noise_simd.hpp"
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "regolith/terrain/fbm.hpp"
+#include "regolith/terrain/noise.hpp"
+
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "noise_simd.cpp"
+#include <hwy/foreach_target.h>  // IWYU pragma: keep
+#include <hwy/highway.h>
+
+#ifndef REGOLITH_NOISE_SIMD_SHARED_ONCE
+#define REGOLITH_NOISE_SIMD_SHARED_ONCE
+namespace regolith::terrain::simd::detail {
+// One fBm octave, precomputed in double exactly as fbmScalar() steps k and w.
+struct OctaveParams {
+  double k;            // lattice units per unit x
+  double o[3];         // octaveOffset
+  std::uint32_t seed;  // octaveSeed
+  float w;             // gain^i
+  float wk;            // gain^i * k (chain rule: d/dx = k d/dp)
+};
+}  // namespace regolith::terrain::simd::detail
+#endif
+
+HWY_BEFORE_NAMESPACE();
+namespace regolith::terrain::simd {
+namespace HWY_NAMESPACE {
+namespace hn = hwy::HWY_NAMESPACE;
+
+using DF = hn::ScalableTag<float>;             // one chunk of points
+using DU = hn::RebindToUnsigned<DF>;           // hash lanes
+using DI = hn::RebindToSigned<DF>;             // table indices
+using DD = hn::Repartition<double, DF>;        // a part of a chunk, in double
+using DFH = hn::Rebind<float, DD>;             // a part of a chunk, in float
+using DIH = hn::Rebind<std::int32_t, DD>;      // a part of a chunk, int32
+using VF = hn::Vec<DF>;
+using VU = hn::Vec<DU>;
+using VD = hn::Vec<DD>;
+using MF = hn::Mask<DF>;
+
+constexpr std::size_t kN = hn::MaxLanes(DF());       // points per chunk (x86: compile-time)
+constexpr std::size_t kDLanes = hn::MaxLanes(DD());  // doubles per vector
+constexpr std::size_t kParts = kN / kDLanes;         // double vectors per chunk: 2 (1 on SCALAR)
+static_assert(kParts * kDLanes == kN && (kParts == 1 || kParts == 2), "unexpected lane counts");
+// Sub-tables of kN entries covering the 16 gradients (1 where a vector holds all 16).
+constexpr std::size_t kSub = kN >= 16 ? 1 : 16 / kN;
+constexpr int Log2(std::size_t v) { return v <= 1 ? 0 : 1 + Log2(v / 2); }
+constexpr int kSubShift = Log2(kN);
+
+// One axis of a chunk in double: lanes [0, kDLanes) in a, the rest in b (on SCALAR, kParts == 1,
+// b is a copy of a and its results are ignored). Named members rather than arrays keep
+// everything in registers.
+struct DP {
+  VD a, b;
+};
+
+// Demotes one axis of a chunk (double) to one vector of T (float or int32), lane order kept.
+template <class DTo>
+HWY_INLINE hn::Vec<DTo> DemoteJoin(const DP& v) {
+  const DTo dto;
+#if HWY_TARGET == HWY_SCALAR
+  return hn::DemoteTo(dto, v.a);  // kParts == 1 (there is no Combine on SCALAR)
+#else
+  const hn::Rebind<hn::TFromD<DTo>, DD> dh;
+  return hn::Combine(dto, hn::DemoteTo(dh, v.b), hn::DemoteTo(dh, v.a));
+#endif
+}
+
+HWY_INLINE DP LoadDP(const double* p) {
+  const DD dd;
+  return {hn::LoadU(dd, p), hn::LoadU(dd, p + (kParts - 1) * kDLanes)};
+}
+
+// ------------------------------------------------------------------ gradient table
+struct GradLut {
+  VF x[kSub], y[kSub], z[kSub];
+};
+
+HWY_INLINE GradLut LoadGradLut() {
+  const DF df;
+  constexpr std::size_t kLen = kSub * kN;  // >= 16
+  HWY_ALIGN float bx[kLen], by[kLen], bz[kLen];
+  for (std::size_t i = 0; i < kLen; ++i) {
+    bx[i] = kGradX[i % 16];
+    by[i] = kGradY[i % 16];
+    bz[i] = kGradZ[i % 16];
+  }
+  GradLut lut;
+  for (std::size_t t = 0; t < kSub; ++t) {
+    lut.x[t] = hn::Load(df, bx + t * kN);
+    lut.y[t] = hn::Load(df, by + t * kN);
+    lut.z[t] = hn::Load(df, bz + t * kN);
+  }
+  return lut;
+}
+
+struct G3 {
+  VF x, y, z;
+};
+
+// Gradient for hash h: table[h >> 28].
+HWY_INLINE G3 LookupGrad(const GradLut& lut, VU h) {
+  const DF df;
+  const DU du;
+  const DI di;
+  const VU idx = hn::ShiftRight<28>(h);
+  if constexpr (kN == 1) {
+    (void)lut;
+    const std::uint32_t i = hn::GetLane(idx);
+    return {hn::Set(df, kGradX[i]), hn::Set(df, kGradY[i]), hn::Set(df, kGradZ[i])};
+  } else if constexpr (kSub == 1) {
+    const auto ind = hn::IndicesFromVec(df, hn::BitCast(di, idx));
+    return {hn::TableLookupLanes(lut.x[0], ind), hn::TableLookupLanes(lut.y[0], ind),
+            hn::TableLookupLanes(lut.z[0], ind)};
+  } else {
+    const auto ind =
+        hn::IndicesFromVec(df, hn::BitCast(di, hn::And(idx, hn::Set(du, std::uint32_t{kN - 1}))));
+    const VU sel = hn::ShiftRight<kSubShift>(idx);
+    G3 g{hn::TableLookupLanes(lut.x[0], ind), hn::TableLookupLanes(lut.y[0], ind),
+         hn::TableLookupLanes(lut.z[0], ind)};
+    for (std::size_t t = 1; t < kSub; ++t) {
+      const MF m = hn::RebindMask(df, hn::Eq(sel, hn::Set(du, static_cast<std::uint32_t>(t))));
+      g.x = hn::IfThenElse(m, hn::TableLookupLanes(lut.x[t], ind), g.x);
+      g.y = hn::IfThenElse(m, hn::TableLookupLanes(lut.y[t], ind), g.y);
+      g.z = hn::IfThenElse(m, hn::TableLookupLanes(lut.z[t], ind), g.z);
+    }
+    return g;
+  }
+}
+
+// ------------------------------------------------------------------ lattice split
+// Low / high 32-bit words of the integer-valued doubles c (one axis of a chunk).
+struct Words {
+  VU lo, hi;
+};
+HWY_INLINE Words CellWords(const DP& c) {
+  const DU du;
+#if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
+  // c is integral and |c| < 2^53: the int64 conversion is exact whatever the rounding mode.
+  const hn::Vec512<std::int64_t> i0{_mm512_cvtpd_epi64(c.a.raw)};
+  const hn::Vec512<std::int64_t> i1{_mm512_cvtpd_epi64(c.b.raw)};
+  return {hn::ConcatEven(du, hn::BitCast(du, i1), hn::BitCast(du, i0)),
+          hn::ConcatOdd(du, hn::BitCast(du, i1), hn::BitCast(du, i0))};
+#else
+  // hi = floor(c 2^-32) and lo = c - hi 2^32 in [0, 2^32) are exact in double; lo - 2^31 fits
+  // int32, and adding 2^31 back is an XOR of the top bit.
+  const DD dd;
+  const VD k2m32 = hn::Set(dd, 0x1p-32), k2p32 = hn::Set(dd, 0x1p32), k2p31 = hn::Set(dd, 0x1p31);
+  const DP h{hn::Floor(hn::Mul(c.a, k2m32)), hn::Floor(hn::Mul(c.b, k2m32))};
+  const DP l{hn::Sub(hn::NegMulAdd(h.a, k2p32, c.a), k2p31),
+             hn::Sub(hn::NegMulAdd(h.b, k2p32, c.b), k2p31)};
+  return {hn::Xor(hn::BitCast(du, DemoteJoin<DI>(l)), hn::Set(du, 0x80000000u)),
+          hn::BitCast(du, DemoteJoin<DI>(h))};
+#endif
+}
+
+// Cubic-lattice split of one axis: offset F = p - floor(p) (float) and the cell's words.
+struct Axis {
+  VF f;
+  Words w;
+};
+HWY_INLINE Axis SplitAxis(const DP& p) {
+#if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
+  // F = p - floor(p) in one VREDUCEPD (round-down mode: exact for p >= 0; for -1/2 < p < 0 the
+  // double result is rounded down instead of to nearest, which the float demotion hides except
+  // within 1e-16 of a float rounding boundary); the cell as int64 by a round-down conversion.
+  const DU du;
+  const __m256 fa = _mm512_cvtpd_ps(_mm512_reduce_pd(p.a.raw, _MM_FROUND_TO_NEG_INF));
+  const __m256 fb = _mm512_cvtpd_ps(_mm512_reduce_pd(p.b.raw, _MM_FROUND_TO_NEG_INF));
+  const hn::Vec512<std::int64_t> i0{
+      _mm512_cvt_roundpd_epi64(p.a.raw, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)};
+  const hn::Vec512<std::int64_t> i1{
+      _mm512_cvt_roundpd_epi64(p.b.raw, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)};
+  return {VF{_mm512_insertf32x8(_mm512_castps256_ps512(fa), fb, 1)},
+          Words{hn::ConcatEven(du, hn::BitCast(du, i1), hn::BitCast(du, i0)),
+                hn::ConcatOdd(du, hn::BitCast(du, i1), hn::BitCast(du, i0))}};
+#else
+  const DP c{hn::Floor(p.a), hn::Floor(p.b)};
+  return {DemoteJoin<DF>(DP{hn::Sub(p.a, c.a), hn::Sub(p.b, c.b)}), CellWords(c)};
+#endif
+}
+
+// Hash terms of one axis for the cell (t0) and the cell + 1 (t1):
+// t = lo * prime ^ hi * hiMul; (lo + 1) * prime = lo * prime + prime, and the carry into the high
+// word (lo == 2^32 - 1) adds hiMul to hi * hiMul.
+struct AxisTerms {
+  VU t0, t1;
+};
+HWY_INLINE AxisTerms AxisHash(const Words& w, std::uint32_t prime, std::uint32_t hiMul) {
+  const DU du;
+  const VU vp = hn::Set(du, prime), vh = hn::Set(du, hiMul);
+  const VU pl = hn::Mul(w.lo, vp), ph = hn::Mul(w.hi, vh);
+  const auto carry = hn::Eq(w.lo, hn::Set(du, 0xFFFFFFFFu));
+  return {hn::Xor(pl, ph), hn::Xor(hn::Add(pl, vp), hn::IfThenElse(carry, hn::Add(ph, vh), ph))};
+}
+
+HWY_INLINE VF Dot(const G3& g, VF x, VF y, VF z) {
+  return hn::MulAdd(g.z, z, hn::MulAdd(g.y, y, hn::Mul(g.x, x)));
+}
+
+// Quintic fade u = f^3 (f (6 f - 15) + 10).
+HWY_INLINE VF Fade(VF f) {
+  const DF df;
+  const VF t = hn::MulAdd(f, hn::MulAdd(f, hn::Set(df, 6.0f), hn::Set(df, -15.0f)),
+                          hn::Set(df, 10.0f));
+  return hn::Mul(hn::Mul(hn::Mul(f, f), f), t);
+}
+// Its derivative 30 f^2 (f - 1)^2, given fm1 = f - 1.
+HWY_INLINE VF Fade1(VF f, VF fm1) {
+  const DF df;
+  return hn::Mul(hn::Mul(hn::Mul(f, f), hn::Set(df, 30.0f)), hn::Mul(fm1, fm1));
+}
+
+struct Out {
+  VF v, gx, gy, gz;
+};
+
+// ------------------------------------------------------------------ Perlin
+// Input: the chunk's lattice coordinates as two double halves per axis.
+template <bool kGrad>
+HWY_INLINE Out PerlinChunk(const GradLut& lut, VU seed, const DP& px, const DP& py, const DP& pz) {
+  const DF df;
+  const DU du;
+  const Axis ax = SplitAxis(px), ay = SplitAxis(py), az = SplitAxis(pz);
+  const AxisTerms hx = AxisHash(ax.w, hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(ay.w, hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(az.w, hashc::kPrimeZ, hashc::kHiZ);
+  const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
+  const VU s0 = hn::Xor(seed, tx0), s1 = hn::Xor(seed, tx1);
+  const VU a00 = hn::Xor(s0, ty0), a10 = hn::Xor(s1, ty0), a01 = hn::Xor(s0, ty1),
+           a11 = hn::Xor(s1, ty1);
+  const VU mix = hn::Set(du, hashc::kMix);
+  // Corner hashes h_{xyz}.
+  const G3 g000 = LookupGrad(lut, hn::Mul(hn::Xor(a00, tz0), mix));
+  const G3 g100 = LookupGrad(lut, hn::Mul(hn::Xor(a10, tz0), mix));
+  const G3 g010 = LookupGrad(lut, hn::Mul(hn::Xor(a01, tz0), mix));
+  const G3 g110 = LookupGrad(lut, hn::Mul(hn::Xor(a11, tz0), mix));
+  const G3 g001 = LookupGrad(lut, hn::Mul(hn::Xor(a00, tz1), mix));
+  const G3 g101 = LookupGrad(lut, hn::Mul(hn::Xor(a10, tz1), mix));
+  const G3 g011 = LookupGrad(lut, hn::Mul(hn::Xor(a01, tz1), mix));
+  const G3 g111 = LookupGrad(lut, hn::Mul(hn::Xor(a11, tz1), mix));
+
+  const VF one = hn::Set(df, 1.0f);
+  const VF x0 = ax.f, y0 = ay.f, z0 = az.f;
+  const VF x1 = hn::Sub(x0, one), y1 = hn::Sub(y0, one), z1 = hn::Sub(z0, one);
+  const VF v000 = Dot(g000, x0, y0, z0), v100 = Dot(g100, x1, y0, z0);
+  const VF v010 = Dot(g010, x0, y1, z0), v110 = Dot(g110, x1, y1, z0);
+  const VF v001 = Dot(g001, x0, y0, z1), v101 = Dot(g101, x1, y0, z1);
+  const VF v011 = Dot(g011, x0, y1, z1), v111 = Dot(g111, x1, y1, z1);
+  const VF ux = Fade(x0), uy = Fade(y0), uz = Fade(z0);
+
+  // Trilinear blend x, then y, then z: a = v0 + u (v1 - v0).
+  const VF d00 = hn::Sub(v100, v000), d10 = hn::Sub(v110, v010), d01 = hn::Sub(v101, v001),
+           d11 = hn::Sub(v111, v011);
+  const VF a00v = hn::MulAdd(ux, d00, v000), a10v = hn::MulAdd(ux, d10, v010),
+           a01v = hn::MulAdd(ux, d01, v001), a11v = hn::MulAdd(ux, d11, v011);
+  const VF e0 = hn::Sub(a10v, a00v), e1 = hn::Sub(a11v, a01v);
+  const VF b0 = hn::MulAdd(uy, e0, a00v), b1 = hn::MulAdd(uy, e1, a01v);
+  const VF dz = hn::Sub(b1, b0);
+  Out out;
+  out.v = hn::MulAdd(uz, dz, b0);
+  if constexpr (kGrad) {
+    // grad of each blend: lerp of the gradients plus du (v1 - v0) along the blended axis;
+    // the corner values' own gradients are the corner gradient vectors.
+    const VF dux = Fade1(x0, x1), duy = Fade1(y0, y1), duz = Fade1(z0, z1);
+    auto lerpG = [](VF u, VF g0, VF g1) { return hn::MulAdd(u, hn::Sub(g1, g0), g0); };
+    // x stage (4 edges)
+    const VF ax00 = hn::MulAdd(dux, d00, lerpG(ux, g000.x, g100.x));
+    const VF ay00 = lerpG(ux, g000.y, g100.y), az00 = lerpG(ux, g000.z, g100.z);
+    const VF ax10 = hn::MulAdd(dux, d10, lerpG(ux, g010.x, g110.x));
+    const VF ay10 = lerpG(ux, g010.y, g110.y), az10 = lerpG(ux, g010.z, g110.z);
+    const VF ax01 = hn::MulAdd(dux, d01, lerpG(ux, g001.x, g101.x));
+    const VF ay01 = lerpG(ux, g001.y, g101.y), az01 = lerpG(ux, g001.z, g101.z);
+    const VF ax11 = hn::MulAdd(dux, d11, lerpG(ux, g011.x, g111.x));
+    const VF ay11 = lerpG(ux, g011.y, g111.y), az11 = lerpG(ux, g011.z, g111.z);
+    // y stage (2 faces)
+    const VF bx0 = lerpG(uy, ax00, ax10), bz0 = lerpG(uy, az00, az10);
+    const VF by0 = hn::MulAdd(duy, e0, lerpG(uy, ay00, ay10));
+    const VF bx1 = lerpG(uy, ax01, ax11), bz1 = lerpG(uy, az01, az11);
+    const VF by1 = hn::MulAdd(duy, e1, lerpG(uy, ay01, ay11));
+    // z stage
+    out.gx = lerpG(uz, bx0, bx1);
+    out.gy = lerpG(uz, by0, by1);
+    out.gz = hn::MulAdd(duz, dz, lerpG(uz, bz0, bz1));
+  }
+  return out;
+}
+
+// ------------------------------------------------------------------ simplex
+struct SimplexPart {
+  VD c[3];   // skewed cell, integral
+  VD d0[3];  // offset of the point from the cell's unskewed origin
+};
+
+// noise.cpp simplexSplit() with the same double operations: s = (x + y + z) / 3,
+// I = floor(p + s), sum(I) = 6 q + r (0 <= r < 6), d0 = (p - (I - q)) + r / 6.
+HWY_INLINE SimplexPart SimplexSplitPart(VD px, VD py, VD pz) {
+  const DD dd;
+  SimplexPart h;
+  const VD s = hn::Mul(hn::Add(hn::Add(px, py), pz), hn::Set(dd, 1.0 / 3.0));
+  h.c[0] = hn::Floor(hn::Add(px, s));
+  h.c[1] = hn::Floor(hn::Add(py, s));
+  h.c[2] = hn::Floor(hn::Add(pz, s));
+  const VD sum = hn::Add(hn::Add(h.c[0], h.c[1]), h.c[2]);  // exact: |sum| < 2^53
+  const VD six = hn::Set(dd, 6.0), one = hn::Set(dd, 1.0);
+  // q = floor(sum / 6): the product with the rounded 1/6 (slightly below 1/6) can only come out
+  // low, by one, when sum is a multiple of 6 (|sum| < 2^50); r = sum - 6 q is exact.
+  VD q = hn::Floor(hn::Mul(sum, hn::Set(dd, 1.0 / 6.0)));
+  VD r = hn::NegMulAdd(q, six, sum);
+  const auto big = hn::Ge(r, six);
+  q = hn::IfThenElse(big, hn::Add(q, one), q);
+  r = hn::IfThenElse(big, hn::Sub(r, six), r);
+  // r / 6 exactly as the reference's double(r) / 6.0: r (1/6) is identical for r = 0..4 and one
+  // ulp low for r = 5.
+  const VD r6 = hn::IfThenElse(hn::Eq(r, hn::Set(dd, 5.0)), hn::Set(dd, 5.0 / 6.0),
+                               hn::Mul(r, hn::Set(dd, 1.0 / 6.0)));
+  h.d0[0] = hn::Add(hn::Sub(px, hn::Sub(h.c[0], q)), r6);
+  h.d0[1] = hn::Add(hn::Sub(py, hn::Sub(h.c[1], q)), r6);
+  h.d0[2] = hn::Add(hn::Sub(pz, hn::Sub(h.c[2], q)), r6);
+  return h;
+}
+
+// One simplex corner: t = max(R^2 - |d|^2, 0); n += t^4 (g . d); grad += t^4 g - 8 t^3 (g . d) d.
+template <bool kGrad>
+HWY_INLINE void SimplexCorner(const GradLut& lut, VU h, VF dx, VF dy, VF dz, Out& o) {
+  const DF df;
+  const VF d2 = hn::MulAdd(dz, dz, hn::MulAdd(dy, dy, hn::Mul(dx, dx)));
+  const VF t = hn::Max(hn::Sub(hn::Set(df, static_cast<float>(kSimplexR2)), d2), hn::Zero(df));
+  const G3 g = LookupGrad(lut, h);
+  const VF gd = Dot(g, dx, dy, dz);
+  const VF t2 = hn::Mul(t, t);
+  const VF t4 = hn::Mul(t2, t2);
+  o.v = hn::MulAdd(t4, gd, o.v);
+  if constexpr (kGrad) {
+    const VF c = hn::Mul(hn::Mul(t2, t), hn::Mul(gd, hn::Set(df, -8.0f)));
+    o.gx = hn::MulAdd(t4, g.x, hn::MulAdd(c, dx, o.gx));
+    o.gy = hn::MulAdd(t4, g.y, hn::MulAdd(c, dy, o.gy));
+    o.gz = hn::MulAdd(t4, g.z, hn::MulAdd(c, dz, o.gz));
+  }
+}
+
+template <bool kGrad>
+HWY_INLINE Out SimplexChunk(const GradLut& lut, VU seed, const DP& px, const DP& py,
+                            const DP& pz) {
+  const DF df;
+  const DU du;
+  const SimplexPart sa = SimplexSplitPart(px.a, py.a, pz.a);
+  const SimplexPart sb = SimplexSplitPart(px.b, py.b, pz.b);
+  const VF d0[3] = {DemoteJoin<DF>(DP{sa.d0[0], sb.d0[0]}), DemoteJoin<DF>(DP{sa.d0[1], sb.d0[1]}),
+                    DemoteJoin<DF>(DP{sa.d0[2], sb.d0[2]})};
+  const AxisTerms hx = AxisHash(CellWords(DP{sa.c[0], sb.c[0]}), hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(CellWords(DP{sa.c[1], sb.c[1]}), hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(CellWords(DP{sa.c[2], sb.c[2]}), hashc::kPrimeZ, hashc::kHiZ);
+  const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
+
+  // Corner order (noise.cpp simplexImpl, same tie-breaking): i1 / i2 per axis.
+  const MF xy = hn::Ge(d0[0], d0[1]), yz = hn::Ge(d0[1], d0[2]), xz = hn::Ge(d0[0], d0[2]);
+  const MF i1x = hn::And(xy, xz), i1y = hn::AndNot(xy, yz), i1z = hn::Not(hn::Or(xz, yz));
+  const MF i2x = hn::Or(xy, xz), i2y = hn::Or(hn::Not(xy), yz), i2z = hn::Not(hn::And(xz, yz));
+
+  const VU mix = hn::Set(du, hashc::kMix);
+  auto sel = [](MF m, VU t1, VU t0) { return hn::IfThenElse(hn::RebindMask(DU(), m), t1, t0); };
+  const VU h0c = hn::Mul(hn::Xor(hn::Xor(seed, tx0), hn::Xor(ty0, tz0)), mix);
+  const VU h1c = hn::Mul(
+      hn::Xor(hn::Xor(seed, sel(i1x, tx1, tx0)), hn::Xor(sel(i1y, ty1, ty0), sel(i1z, tz1, tz0))),
+      mix);
+  const VU h2c = hn::Mul(
+      hn::Xor(hn::Xor(seed, sel(i2x, tx1, tx0)), hn::Xor(sel(i2y, ty1, ty0), sel(i2z, tz1, tz0))),
+      mix);
+  const VU h3c = hn::Mul(hn::Xor(hn::Xor(seed, tx1), hn::Xor(ty1, tz1)), mix);
+
+  const VF one = hn::Set(df, 1.0f);
+  const VF g3 = hn::Set(df, static_cast<float>(1.0 / 6.0));
+  const VF g3x2 = hn::Set(df, static_cast<float>(2.0 / 6.0));
+  const VF g3x3 = hn::Set(df, 0.5f);
+  Out o;
+  o.v = hn::Zero(df);
+  if constexpr (kGrad) o.gx = o.gy = o.gz = hn::Zero(df);
+  SimplexCorner<kGrad>(lut, h0c, d0[0], d0[1], d0[2], o);
+  SimplexCorner<kGrad>(lut, h1c, hn::Add(hn::Sub(d0[0], hn::IfThenElseZero(i1x, one)), g3),
+                       hn::Add(hn::Sub(d0[1], hn::IfThenElseZero(i1y, one)), g3),
+                       hn::Add(hn::Sub(d0[2], hn::IfThenElseZero(i1z, one)), g3), o);
+  SimplexCorner<kGrad>(lut, h2c, hn::Add(hn::Sub(d0[0], hn::IfThenElseZero(i2x, one)), g3x2),
+                       hn::Add(hn::Sub(d0[1], hn::IfThenElseZero(i2y, one)), g3x2),
+                       hn::Add(hn::Sub(d0[2], hn::IfThenElseZero(i2z, one)), g3x2), o);
+  SimplexCorner<kGrad>(lut, h3c, hn::Add(hn::Sub(d0[0], one), g3x3),
+                       hn::Add(hn::Sub(d0[1], one), g3x3), hn::Add(hn::Sub(d0[2], one), g3x3), o);
+  const VF scale = hn::Set(df, static_cast<float>(kSimplexScale));
+  o.v = hn::Mul(o.v, scale);
+  if constexpr (kGrad) {
+    o.gx = hn::Mul(o.gx, scale);
+    o.gy = hn::Mul(o.gy, scale);
+    o.gz = hn::Mul(o.gz, scale);
+  }
+  return o;
+}
+
+template <NoiseBasis kBasis, bool kGrad>
+HWY_INLINE Out NoiseChunk(const GradLut& lut, VU seed, const DP& px, const DP& py, const DP& pz) {
+  if constexpr (kBasis == NoiseBasis::Perlin) {
+    return PerlinChunk<kGrad>(lut, seed, px, py, pz);
+  } else {
+    return SimplexChunk<kGrad>(lut, seed, px, py, pz);
+  }
+}
+
+// ------------------------------------------------------------------ batch loops
+// Runs kernel.Run(x, y, z, value, gx, gy, gz) on every chunk of kN points; a partial last chunk
+// goes through the same (single, inlined) body on a zero-padded stack copy, so a point's result
+// does not depend on n or on where the batch was split.
+template <bool kGrad, class Kernel>
+HWY_INLINE void ForEachChunk(const Kernel& kernel, const double* px, const double* py,
+                             const double* pz, std::size_t n, float* value, float* gx, float* gy,
+                             float* gz) {
+  HWY_ALIGN double bin[3][kN];
+  HWY_ALIGN float bout[4][kN];
+  for (std::size_t i = 0; i < n; i += kN) {
+    const std::size_t m = std::min(kN, n - i);
+    const double *x = px + i, *y = py + i, *z = pz + i;
+    float *v = value + i, *ox = nullptr, *oy = nullptr, *oz = nullptr;
+    if constexpr (kGrad) {
+      ox = gx + i;
+      oy = gy + i;
+      oz = gz + i;
+    }
+    if (HWY_UNLIKELY(m < kN)) {
+      for (std::size_t j = 0; j < kN; ++j) {
+        bin[0][j] = j < m ? x[j] : 0.0;
+        bin[1][j] = j < m ? y[j] : 0.0;
+        bin[2][j] = j < m ? z[j] : 0.0;
+      }
+      x = bin[0];
+      y = bin[1];
+      z = bin[2];
+      v = bout[0];
+      ox = bout[1];
+      oy = bout[2];
+      oz = bout[3];
+    }
+    __builtin_prefetch(x + 256);
+    __builtin_prefetch(y + 256);
+    __builtin_prefetch(z + 256);
+    __builtin_prefetch(x + 256 + 8);
+    __builtin_prefetch(y + 256 + 8);
+    __builtin_prefetch(z + 256 + 8);
+    __builtin_prefetch(v + 256, 1);
+    if constexpr (kGrad) {
+      __builtin_prefetch(ox + 256, 1);
+      __builtin_prefetch(oy + 256, 1);
+      __builtin_prefetch(oz + 256, 1);
+    }
+    kernel.Run(x, y, z, v, ox, oy, oz);
+    if (HWY_UNLIKELY(m < kN)) {
+      std::memcpy(value + i, bout[0], m * sizeof(float));
+      if constexpr (kGrad) {
+        std::memcpy(gx + i, bout[1], m * sizeof(float));
+        std::memcpy(gy + i, bout[2], m * sizeof(float));
+        std::memcpy(gz + i, bout[3], m * sizeof(float));
+      }
+    }
+  }
+}
+
+template <bool kGrad>
+HWY_INLINE void StoreOut(const Out& o, float* v, float* gx, float* gy, float* gz) {
+  const DF df;
+  hn::StoreU(o.v, df, v);
+  if constexpr (kGrad) {
+    hn::StoreU(o.gx, df, gx);
+    hn::StoreU(o.gy, df, gy);
+    hn::StoreU(o.gz, df, gz);
+  }
+}
+
+template <NoiseBasis kBasis, bool kGrad>
+struct NoiseKernel {
+  GradLut lut;
+  VU seed;
+  HWY_INLINE void Run(const double* x, const double* y, const double* z, float* v, float* gx,
+                      float* gy, float* gz) const {
+    const Out o = NoiseChunk<kBasis, kGrad>(lut, seed, LoadDP(x), LoadDP(y), LoadDP(z));
+    StoreOut<kGrad>(o, v, gx, gy, gz);
+  }
+};
+
+template <NoiseBasis kBasis, bool kGrad>
+struct FbmKernel {
+  GradLut lut;
+  const detail::OctaveParams* oct;
+  int octaves;
+  HWY_INLINE void Run(const double* x, const double* y, const double* z, float* v, float* gx,
+                      float* gy, float* gz) const {
+    const DF df;
+    const DD dd;
+    const DU du;
+    const DP xs = LoadDP(x), ys = LoadDP(y), zs = LoadDP(z);
+    Out acc;
+    acc.v = hn::Zero(df);
+    if constexpr (kGrad) acc.gx = acc.gy = acc.gz = hn::Zero(df);
+    for (int i = 0; i < octaves; ++i) {
+      const detail::OctaveParams& op = oct[i];
+      const VD k = hn::Set(dd, op.k);
+      const VD ox = hn::Set(dd, op.o[0]), oy = hn::Set(dd, op.o[1]), oz = hn::Set(dd, op.o[2]);
+      // (k x) + o, two roundings, as fbmScalar.
+      const DP px{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
+      const DP py{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
+      const DP pz{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
+      const Out nv = NoiseChunk<kBasis, kGrad>(lut, hn::Set(du, op.seed), px, py, pz);
+      acc.v = hn::MulAdd(hn::Set(df, op.w), nv.v, acc.v);
+      if constexpr (kGrad) {
+        const VF wk = hn::Set(df, op.wk);
+        acc.gx = hn::MulAdd(wk, nv.gx, acc.gx);
+        acc.gy = hn::MulAdd(wk, nv.gy, acc.gy);
+        acc.gz = hn::MulAdd(wk, nv.gz, acc.gz);
+      }
+    }
+    StoreOut<kGrad>(acc, v, gx, gy, gz);
+  }
+};
+
+template <NoiseBasis kBasis, bool kGrad>
+HWY_NOINLINE void NoiseLoop(std::uint32_t seed, const double* px, const double* py,
+                            const double* pz, std::size_t n, float* value, float* gx, float* gy,
+                            float* gz) {
+  const NoiseKernel<kBasis, kGrad> kernel{LoadGradLut(), hn::Set(DU(), seed)};
+  ForEachChunk<kGrad>(kernel, px, py, pz, n, value, gx, gy, gz);
+}
+
+template <NoiseBasis kBasis, bool kGrad>
+HWY_NOINLINE void FbmLoop(const detail::OctaveParams* oct, int octaves, const double* px,
+                          const double* py, const double* pz, std::size_t n, float* value,
+                          float* gx, float* gy, float* gz) {
+  const FbmKernel<kBasis, kGrad> kernel{LoadGradLut(), oct, octaves};
+  ForEachChunk<kGrad>(kernel, px, py, pz, n, value, gx, gy, gz);
+}
+
+// ------------------------------------------------------------------ exported entry points
+void NoiseBatchImpl(NoiseBasis basis, std::uint32_t seed, const double* px, const double* py,
+                    const double* pz, std::size_t n, float* value, float* gx, float* gy,
+                    float* gz) {
+  const bool grad = gx != nullptr && gy != nullptr && gz != nullptr;
+  if (basis == NoiseBasis::Perlin) {
+    if (grad) {
+      NoiseLoop<NoiseBasis::Perlin, true>(seed, px, py, pz, n, value, gx, gy, gz);
+    } else {
+      NoiseLoop<NoiseBasis::Perlin, false>(seed, px, py, pz, n, value, gx, gy, gz);
+    }
+  } else {
+    if (grad) {
+      NoiseLoop<NoiseBasis::Simplex, true>(seed, px, py, pz, n, value, gx, gy, gz);
+    } else {
+      NoiseLoop<NoiseBasis::Simplex, false>(seed, px, py, pz, n, value, gx, gy, gz);
+    }
+  }
+}
+
+void FbmBatchImpl(NoiseBasis basis, const detail::OctaveParams* oct, int octaves,
+                  const double* px, const double* py, const double* pz, std::size_t n,
+                  float* value, float* gx, float* gy, float* gz) {
+  const bool grad = gx != nullptr && gy != nullptr && gz != nullptr;
+  if (basis == NoiseBasis::Perlin) {
+    if (grad) {
+      FbmLoop<NoiseBasis::Perlin, true>(oct, octaves, px, py, pz, n, value, gx, gy, gz);
+    } else {
+      FbmLoop<NoiseBasis::Perlin, false>(oct, octaves, px, py, pz, n, value, gx, gy, gz);
+    }
+  } else {
+    if (grad) {
+      FbmLoop<NoiseBasis::Simplex, true>(oct, octaves, px, py, pz, n, value, gx, gy, gz);
+    } else {
+      FbmLoop<NoiseBasis::Simplex, false>(oct, octaves, px, py, pz, n, value, gx, gy, gz);
+    }
+  }
+}
+
+std::int64_t CurrentTargetImpl() { return HWY_TARGET; }
+
+// NOLINTNEXTLINE(google-readability-namespace-comments)
+}  // namespace HWY_NAMESPACE
+}  // namespace regolith::terrain::simd
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+namespace regolith::terrain::simd {
+
+HWY_EXPORT(NoiseBatchImpl);
+HWY_EXPORT(FbmBatchImpl);
+HWY_EXPORT(CurrentTargetImpl);
+
+namespace {
+// The target forced by forceTarget (0: none). hwy::SupportedTargets() reports the forced set while
+// a force is active, so supportedTargets() lifts it to see the CPU's own.
+std::int64_t g_forced = 0;
+
+std::int64_t realSupportedMask() {
+  const std::int64_t forced = g_forced;
+  if (forced != 0) hwy::SetSupportedTargetsForTest(0);
+  const std::int64_t mask = hwy::SupportedTargets() & HWY_TARGETS;
+  if (forced != 0) hwy::SetSupportedTargetsForTest(forced);
+  return mask;
+}
+}  // namespace
+
+std::vector<Target> supportedTargets() {
+  std::vector<Target> out;
+  // Highway orders targets so that a lower bit is a better target.
+  for (std::int64_t m = realSupportedMask(); m != 0; m &= m - 1) {
+    const std::int64_t bit = m & -m;
+    out.push_back({bit, hwy::TargetName(bit)});
+  }
+  return out;
+}
+
+void forceTarget(std::int64_t id) {
+  if (id != 0 && ((id & (id - 1)) != 0 || (id & realSupportedMask()) == 0)) {
+    throw std::invalid_argument("forceTarget: not a single compiled and supported target: " +
+                                std::to_string(id));
+  }
+  g_forced = id;
+  hwy::SetSupportedTargetsForTest(id);
+}
+
+std::string activeTargetName() {
+  return hwy::TargetName(HWY_DYNAMIC_DISPATCH(CurrentTargetImpl)());
+}
+
+void noiseBatch(NoiseBasis basis, std::uint32_t seed, const double* px, const double* py,
+                const double* pz, std::size_t n, float* value, float* gx, float* gy, float* gz) {
+  if (n == 0) return;
+  HWY_DYNAMIC_DISPATCH(NoiseBatchImpl)(basis, seed, px, py, pz, n, value, gx, gy, gz);
+}
+
+void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const double* z,
+              std::size_t n, float* value, float* gx, float* gy, float* gz) {
+  if (n == 0) return;
+  const int octaves = std::max(spec.octaves, 0);
+  detail::OctaveParams stackOct[kMaxOctaves];
+  std::vector<detail::OctaveParams> heapOct;
+  detail::OctaveParams* oct = stackOct;
+  if (octaves > kMaxOctaves) {
+    heapOct.resize(static_cast<std::size_t>(octaves));
+    oct = heapOct.data();
+  }
+  // The same k and w sequences as fbmScalar (repeated multiplication in double).
+  double k = spec.k0, w = 1.0;
+  for (int i = 0; i < octaves; ++i) {
+    const glm::dvec3 o = octaveOffset(spec.seed, i);
+    oct[i] = {k, {o.x, o.y, o.z}, octaveSeed(spec.seed, i), static_cast<float>(w),
+              static_cast<float>(w * k)};
+    k *= spec.lacunarity;
+    w *= spec.gain;
+  }
+  HWY_DYNAMIC_DISPATCH(FbmBatchImpl)(spec.basis, oct, octaves, x, y, z, n, value, gx, gy, gz);
+}
+
+}  // namespace regolith::terrain::simd
+#endif  // HWY_ONCE

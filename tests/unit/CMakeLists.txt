@@ -1,0 +1,11 @@
+add_executable(unit_tests
+  test_noise.cpp
+  test_cube_sphere.cpp
+  test_tile_key.cpp
+  test_layers.cpp
+  test_hermite.cpp
+  test_noise_simd.cpp
+)
+target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
+target_link_libraries(unit_tests PRIVATE regolith::terrain GTest::gtest_main regolith_warnings)
+gtest_discover_tests(unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)

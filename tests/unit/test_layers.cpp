@@ -1,0 +1,195 @@
+// Every layer's analytic gradient against a double-precision central difference at 1e4 random
+// points; batch path against the reference; bad parameters refused with clear messages.
+#include <cmath>
+#include <functional>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/layers.hpp"
+#include "tolerances.hpp"
+
+using namespace regolith;
+using namespace regolith::terrain;
+
+namespace {
+
+constexpr double kR = 1.0e6;  // 1000 km body
+
+glm::dvec3 randomUnit(std::mt19937_64& rng) {
+  std::normal_distribution<double> n;
+  glm::dvec3 v{n(rng), n(rng), n(rng)};
+  return v / std::sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+}
+
+NoiseParams noise(NoiseBasis b, int oct, double wavelength, std::uint32_t seed) {
+  NoiseParams p;
+  p.basis = b;
+  p.octaves = oct;
+  p.wavelengthMeters = wavelength;
+  p.amplitudeMeters = 500.0;
+  p.seed = seed;
+  return p;
+}
+
+struct Case {
+  std::string name;
+  NodePtr node;
+  double finestWavelength;  // metres: sets the finite-difference step
+};
+
+std::vector<Case> allLayers() {
+  const LayerContext ctx{kR};
+  std::vector<Case> c;
+  c.push_back({"fbm-perlin", makeFbm(ctx, noise(NoiseBasis::Perlin, 8, 2e5, 1)), 2e5 / 128});
+  c.push_back({"fbm-simplex", makeFbm(ctx, noise(NoiseBasis::Simplex, 8, 2e5, 2)), 2e5 / 128});
+  c.push_back({"billow", makeBillow(ctx, noise(NoiseBasis::Perlin, 6, 1e5, 3)), 1e5 / 32});
+  RidgedParams rp;
+  rp.noise = noise(NoiseBasis::Perlin, 6, 1e5, 4);
+  c.push_back({"ridged", makeRidged(ctx, rp), 1e5 / 32});
+  ErodedParams ep;
+  ep.noise = noise(NoiseBasis::Perlin, 8, 2e5, 5);
+  ep.erosion = 2.0;
+  c.push_back({"eroded-perlin", makeEroded(ctx, ep), 2e5 / 128});
+  ep.noise.basis = NoiseBasis::Simplex;
+  c.push_back({"eroded-simplex", makeEroded(ctx, ep), 2e5 / 128});
+  WarpParams wp;
+  wp.field = noise(NoiseBasis::Perlin, 3, 3e5, 6);
+  wp.field.amplitudeMeters = 0.7 * 3e5;  // strong warp: folds in places (MATH.md 11)
+  c.push_back({"warp", makeWarp(ctx, wp, makeFbm(ctx, noise(NoiseBasis::Perlin, 5, 1e5, 7))),
+               1e5 / 16});
+  CraterParams cp;
+  cp.maxRadiusMeters = 5e4;
+  cp.classes = 4;
+  cp.density = 0.8;
+  cp.seed = 8;
+  c.push_back({"craters", makeCraters(ctx, cp), 2.0 * 5e4 / 8});
+  auto base = makeFbm(ctx, noise(NoiseBasis::Perlin, 4, 2e5, 9));
+  c.push_back({"mask", makeMask(makeFbm(ctx, noise(NoiseBasis::Simplex, 4, 1e5, 10)), base, -100, 200),
+               1e5 / 8});
+  c.push_back({"sum-scale-offset",
+               makeSum({makeScale(base, -0.5), makeOffset(makeCraters(ctx, cp), 30.0),
+                        makeConstant(12.0)}),
+               2.0 * 5e4 / 8});
+  c.push_back({"constant", makeConstant(7.0), 1e5});
+  return c;
+}
+
+}  // namespace
+
+TEST(Layers, AnalyticGradientMatchesCentralDifference) {
+  // Step: 1e-6 of the finest lattice cell (in x units, finest wavelength / R * 1e-6).
+  // Truncation ~ (1e-6)^2 of the gradient; rounding ~ eps |H| / step ~ 2e-10 of the gradient
+  // scale. Every layer is differentiable everywhere (ridged/billow use a smooth |.|, layers.hpp),
+  // so no sample is exempt.
+  for (const Case& c : allLayers()) {
+    std::mt19937_64 rng(42);
+    const double h = 1e-6 * c.finestWavelength / kR;
+    std::vector<glm::dvec3> xs(10000);
+    double rms = 0;
+    for (auto& x : xs) {
+      x = randomUnit(rng);
+      rms += glm::dot(c.node->eval(x).grad, c.node->eval(x).grad);
+    }
+    rms = std::sqrt(rms / static_cast<double>(xs.size()));
+    int bad = 0;
+    double worst = 0;
+    for (const auto& x : xs) {
+      const HeightSample s = c.node->eval(x);
+      ASSERT_TRUE(std::isfinite(s.value)) << c.name;
+      glm::dvec3 fd;
+      for (int a = 0; a < 3; ++a) {
+        glm::dvec3 e(0.0);
+        e[a] = h;
+        fd[a] = (c.node->eval(x + e).value - c.node->eval(x - e).value) / (2 * h);
+      }
+      const double err = glm::length(fd - s.grad) / std::max(glm::length(s.grad), rms + 1e-300);
+      worst = std::max(worst, err);
+      if (err > tol::kGradientFdRel) ++bad;
+    }
+    if (c.name == "constant") {
+      EXPECT_EQ(rms, 0.0);
+    } else {
+      EXPECT_GT(rms, 0.0) << c.name;
+    }
+    EXPECT_EQ(bad, 0) << c.name << " worst relative error " << worst;
+  }
+}
+
+TEST(Layers, BatchPathMatchesReference) {
+  // Batch = SIMD float offsets for fBm-based layers; scalar loop for the rest.
+  std::mt19937_64 rng(43);
+  std::vector<glm::dvec3> xs(1000);
+  for (auto& x : xs) x = randomUnit(rng);
+  for (const Case& c : allLayers()) {
+    std::vector<HeightSample> out(xs.size());
+    c.node->evalBatch(xs.data(), xs.size(), out.data());
+    const double scale = std::max(c.node->maxAbsHeight(), 1.0);
+    for (std::size_t i = 0; i < xs.size(); ++i) {
+      const HeightSample r = c.node->eval(xs[i]);
+      ASSERT_NEAR(out[i].value, r.value, tol::kSimdVsScalar * scale) << c.name;
+    }
+  }
+}
+
+TEST(Layers, MaxAbsHeightBoundsTheSamples) {
+  std::mt19937_64 rng(44);
+  for (const Case& c : allLayers()) {
+    double m = 0;
+    for (int i = 0; i < 5000; ++i) m = std::max(m, std::abs(c.node->eval(randomUnit(rng)).value));
+    EXPECT_LE(m, c.node->maxAbsHeight()) << c.name;
+  }
+}
+
+namespace {
+std::string errorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const regolith::Error& e) {
+    return e.what();
+  }
+  return "<no error>";
+}
+}  // namespace
+
+TEST(Layers, BadParametersAreRefusedClearly) {
+  const LayerContext ctx{kR};
+  auto withOctaves = [&](int o) {
+    auto p = noise(NoiseBasis::Perlin, o, 1e5, 1);
+    return [=] { makeFbm(ctx, p); };
+  };
+  EXPECT_EQ(errorOf(withOctaves(0)), "fbm.octaves must be in [1, 32], got 0");
+  EXPECT_EQ(errorOf(withOctaves(64)), "fbm.octaves must be in [1, 32], got 64");
+  auto p = noise(NoiseBasis::Perlin, 4, -3.0, 1);
+  EXPECT_EQ(errorOf([&] { makeFbm(ctx, p); }), "fbm.wavelength must be finite and > 0, got -3");
+  p.wavelengthMeters = std::nan("");
+  EXPECT_EQ(errorOf([&] { makeFbm(ctx, p); }), "fbm.wavelength must be finite and > 0, got nan");
+  p = noise(NoiseBasis::Perlin, 4, 1e5, 1);
+  p.amplitudeMeters = std::nan("");
+  EXPECT_EQ(errorOf([&] { makeRidged(ctx, {p}); }), "ridged.amplitude must be finite, got nan");
+  p.amplitudeMeters = -1;
+  EXPECT_EQ(errorOf([&] { makeBillow(ctx, p); }), "billow.amplitude must be >= 0 metres, got -1");
+  p = noise(NoiseBasis::Perlin, 4, 1e5, 1);
+  p.gain = 0;
+  EXPECT_EQ(errorOf([&] { makeFbm(ctx, p); }), "fbm.gain must be in (0, 1], got 0");
+  p = noise(NoiseBasis::Perlin, 32, 1e-3, 1);  // finest octave far below a lattice double resolves
+  EXPECT_NE(errorOf([&] { makeFbm(ctx, p); }).find("beyond the supported"), std::string::npos);
+  CraterParams cp;
+  cp.density = 0;
+  EXPECT_EQ(errorOf([&] { makeCraters(ctx, cp); }), "craters.density must be in (0, 1], got 0");
+  EXPECT_EQ(errorOf([&] { makeConstant(INFINITY); }), "constant.height must be finite, got inf");
+  EXPECT_EQ(errorOf([&] { makeMask(makeConstant(1), makeConstant(1), 2, 1); }),
+            "mask.high must be > mask.low, got 2 and 1");
+  EXPECT_EQ(errorOf([&] { makeFbm(LayerContext{-5}, noise(NoiseBasis::Perlin, 4, 1e5, 1)); }),
+            "radius must be finite and > 0, got -5");
+}
+
+TEST(Layers, DescribeGraphListsEveryNode) {
+  const LayerContext ctx{kR};
+  auto g = makeSum({makeFbm(ctx, noise(NoiseBasis::Perlin, 4, 1e5, 1)), makeConstant(3)});
+  const std::string d = describeGraph(*g);
+  EXPECT_NE(d.find("sum of 2"), std::string::npos);
+  EXPECT_NE(d.find("  fbm perlin octaves=4"), std::string::npos);
+  EXPECT_NE(d.find("  constant 3m"), std::string::npos);
+}
