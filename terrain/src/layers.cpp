@@ -22,6 +22,12 @@ namespace {
 // Noise range bound used for maxAbsHeight (|N| <= 1.1 for both bases; measured max of Perlin
 // with this gradient set is below 1.0, simplex with kSimplexScale below 1.0; see test_noise).
 constexpr double kNoiseBound = 1.1;
+// |grad N| and Frobenius |Hessian N| bounds per lattice unit: measured maxima over 3e6 random
+// points (Perlin 3.15 and 15.1, simplex 6.34 and 50.0) plus 10 %.
+constexpr double kGradBound[2] = {3.5, 7.0};
+constexpr double kHessBound[2] = {17.0, 55.0};
+double gradBound(NoiseBasis b) { return kGradBound[static_cast<int>(b)]; }
+double hessBound(NoiseBasis b) { return kHessBound[static_cast<int>(b)]; }
 
 // Smooth absolute value sqrt(n^2 + eps^2) - eps and its derivative. Ridged and billow layers use
 // it instead of |n| so the height is differentiable everywhere: a Hermite tile stores derivatives,
@@ -66,6 +72,13 @@ FbmSpec validateNoise(const LayerContext& ctx, const NoiseParams& p, const char*
                 fmt(2.0 * finest) + ", beyond the supported " + fmt(kMaxLatticeCoordinate) +
                 "; use fewer octaves or a longer wavelength");
   return s;
+}
+
+// sum_i gain^i k_i: scales |grad N| into the fBm gradient bound.
+double slopeSum(const FbmSpec& s) {
+  double sum = 0, w = 1, k = s.k0;
+  for (int i = 0; i < s.octaves; ++i, w *= s.gain, k *= s.lacunarity) sum += w * k;
+  return sum;
 }
 
 double gainSum(const FbmSpec& s) {
@@ -114,6 +127,9 @@ class FbmNode final : public HeightNode {
     for (std::size_t i = 0; i < n; ++i) out[i] = {a * b.v[i], a * b.grad(i)};
   }
   double maxAbsHeight() const override { return p_.amplitudeMeters * kNoiseBound * gainSum(s_); }
+  double maxGradient() const override {
+    return p_.amplitudeMeters * gradBound(s_.basis) * slopeSum(s_);
+  }
   std::string describe() const override { return "fbm " + noiseDesc(p_); }
 
  private:
@@ -149,6 +165,9 @@ class BillowNode final : public HeightNode {
     return h;
   }
   double maxAbsHeight() const override { return p_.amplitudeMeters * 1.2 * gainSum(s_); }
+  double maxGradient() const override {
+    return 2.0 * p_.amplitudeMeters * gradBound(s_.basis) * slopeSum(s_);
+  }
   std::string describe() const override { return "billow " + noiseDesc(p_); }
 
  private:
@@ -194,6 +213,18 @@ class RidgedNode final : public HeightNode {
     const double m = p_.offset + kNoiseBound;
     return p_.noise.amplitudeMeters * m * m * gainSum(s_);
   }
+  double maxGradient() const override {
+    // |grad s_i| <= 2 a |grad N_i| + a^2 |grad w_i|, |grad w_{i+1}| <= 2 ridgeGain |grad s_i|,
+    // a <= offset + |N|.
+    const double a = p_.offset + kNoiseBound;
+    double gw = 0, sum = 0, k = s_.k0, w = 1;
+    for (int i = 0; i < s_.octaves; ++i, k *= s_.lacunarity, w *= s_.gain) {
+      const double gs = 2.0 * a * gradBound(s_.basis) * k + a * a * gw;
+      sum += w * gs;
+      gw = 2.0 * p_.ridgeGain * gs;
+    }
+    return p_.noise.amplitudeMeters * sum;
+  }
   std::string describe() const override {
     return "ridged " + noiseDesc(p_.noise) + " offset=" + fmt(p_.offset) +
            " ridge_gain=" + fmt(p_.ridgeGain);
@@ -233,6 +264,16 @@ class ErodedNode final : public HeightNode {
   }
   double maxAbsHeight() const override {
     return p_.noise.amplitudeMeters * kNoiseBound * gainSum(s_);
+  }
+  double maxGradient() const override {
+    // Term 1 <= b_i k_i |g|; term 2 <= b_i |n| 2 e |K| |D| / den^2 <= b_i |n| sqrt(e) |K|
+    // (since e |D| / (1 + e |D|^2)^2 <= sqrt(e) / 2), |K_i| <= sum_{j<=i} k_j |Hess|.
+    double sum = 0, K = 0, k = s_.k0, w = 1;
+    for (int i = 0; i < s_.octaves; ++i, k *= s_.lacunarity, w *= s_.gain) {
+      K += k * hessBound(s_.basis);
+      sum += w * (k * gradBound(s_.basis) + kNoiseBound * std::sqrt(p_.erosion) * K);
+    }
+    return p_.noise.amplitudeMeters * sum;
   }
   std::string describe() const override {
     return "eroded " + noiseDesc(p_.noise) + " erosion=" + fmt(p_.erosion);
@@ -280,6 +321,10 @@ class WarpNode final : public HeightNode {
     }
   }
   double maxAbsHeight() const override { return child_->maxAbsHeight(); }
+  double maxGradient() const override {
+    // |grad h| <= |grad F| (1 + scale sum_c |grad G_c|).
+    return child_->maxGradient() * (1.0 + scale_ * 3.0 * gradBound(s_[0].basis) * slopeSum(s_[0]));
+  }
   std::string describe() const override { return "warp " + noiseDesc(p_.field); }
   std::vector<const HeightNode*> children() const override { return {child_.get()}; }
 
@@ -324,6 +369,21 @@ class CraterNode final : public HeightNode {
     for (int j = 0; j < p_.classes; ++j)
       sum += 8.0 * std::max(p_.depthRatio, p_.rimRatio) * 2.0 * p_.maxRadiusMeters /
              std::pow(2.0, j);
+    return sum;
+  }
+  double maxGradient() const override {
+    // Per crater, in p-space: bowl 4 (Hr + D) (1 - q^2) q / rho <= 1.54 (Hr + D) / rho; ejecta
+    // Hr max|E'| / ((q_e - 1) rho) with max|E'| = 16/9 at x = 1/3. rho >= k rmin / (pi/2)
+    // (chord of an arc <= pi R). Times k for d/dx, times 8 overlapping craters per class.
+    double sum = 0;
+    for (int j = 0; j < p_.classes; ++j) {
+      const double rmax = p_.maxRadiusMeters / std::ldexp(1.0, j), rmin = 0.5 * rmax;
+      const double k = R_ / (2.0 * p_.ejectaReach * rmax);
+      const double rho = k * (rmin / R_) * (2.0 / 3.14159265358979);
+      const double D = p_.depthRatio * 2.0 * rmax, Hr = p_.rimRatio * 2.0 * rmax;
+      const double per = std::max(1.54 * (Hr + D), Hr * (16.0 / 9.0) / (p_.ejectaReach - 1.0));
+      sum += 8.0 * k * per / rho;
+    }
     return sum;
   }
   std::string describe() const override {
@@ -395,6 +455,7 @@ class ConstantNode final : public HeightNode {
   explicit ConstantNode(double v) : v_(v) { requireFinite("constant.height", v); }
   HeightSample eval(const glm::dvec3&) const override { return {v_, glm::dvec3(0.0)}; }
   double maxAbsHeight() const override { return std::abs(v_); }
+  double maxGradient() const override { return 0.0; }
   std::string describe() const override { return "constant " + fmt(v_) + "m"; }
 
  private:
@@ -432,6 +493,11 @@ class SumNode final : public HeightNode {
     for (const auto& n : c_) s += n->maxAbsHeight();
     return s;
   }
+  double maxGradient() const override {
+    double s = 0;
+    for (const auto& n : c_) s += n->maxGradient();
+    return s;
+  }
   std::string describe() const override { return "sum of " + std::to_string(c_.size()); }
   std::vector<const HeightNode*> children() const override {
     std::vector<const HeightNode*> v;
@@ -459,6 +525,7 @@ class AffineNode final : public HeightNode {
     for (std::size_t i = 0; i < n; ++i) out[i] = {a_ * out[i].value + b_, a_ * out[i].grad};
   }
   double maxAbsHeight() const override { return std::abs(a_) * c_->maxAbsHeight() + std::abs(b_); }
+  double maxGradient() const override { return std::abs(a_) * c_->maxGradient(); }
   std::string describe() const override { return "scale " + fmt(a_) + " offset " + fmt(b_) + "m"; }
   std::vector<const HeightNode*> children() const override { return {c_.get()}; }
 
@@ -486,6 +553,10 @@ class MaskNode final : public HeightNode {
     for (std::size_t i = 0; i < n; ++i) out[i] = combine(out[i], m[i]);
   }
   double maxAbsHeight() const override { return c_->maxAbsHeight(); }
+  double maxGradient() const override {
+    // |S grad c + c S' grad m| <= |grad c| + |c| 1.5 / (hi - lo) |grad m|   (max S' = 1.5 / width)
+    return c_->maxGradient() + c_->maxAbsHeight() * 1.5 / (hi_ - lo_) * m_->maxGradient();
+  }
   std::string describe() const override {
     return "mask low=" + fmt(lo_) + "m high=" + fmt(hi_) + "m (first child masked by second)";
   }

@@ -24,6 +24,7 @@ class SineField final : public terrain::HeightNode {
     return h;
   }
   double maxAbsHeight() const override { return 4 * A_; }
+  double maxGradient() const override { return 4 * A_ * f_ * 1.7; }  // |a_k| <= 1.7
   std::string describe() const override { return "sines"; }
 
  private:

@@ -133,12 +133,18 @@ TEST(Layers, BatchPathMatchesReference) {
   }
 }
 
-TEST(Layers, MaxAbsHeightBoundsTheSamples) {
+TEST(Layers, BoundsHoldOnSamples) {
+  // maxAbsHeight bounds |H| (bounding shells); maxGradient bounds |dH/dx| (safe ray steps).
   std::mt19937_64 rng(44);
   for (const Case& c : allLayers()) {
-    double m = 0;
-    for (int i = 0; i < 5000; ++i) m = std::max(m, std::abs(c.node->eval(randomUnit(rng)).value));
+    double m = 0, g = 0;
+    for (int i = 0; i < 5000; ++i) {
+      const HeightSample s = c.node->eval(randomUnit(rng));
+      m = std::max(m, std::abs(s.value));
+      g = std::max(g, glm::length(s.grad));
+    }
     EXPECT_LE(m, c.node->maxAbsHeight()) << c.name;
+    EXPECT_LE(g, c.node->maxGradient()) << c.name;
   }
 }
 

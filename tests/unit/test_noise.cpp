@@ -110,6 +110,23 @@ TEST(Noise, RangeIsBoundedAndUsed) {
   EXPECT_GT(ms, 0.5);
 }
 
+TEST(Noise, GradientAndHessianBoundsHold) {
+  // The per-basis bounds behind HeightNode::maxGradient (layers.cpp kGradBound, kHessBound).
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> u(-100, 100);
+  const double gb[2] = {3.5, 7.0}, hb[2] = {17.0, 55.0};
+  for (NoiseBasis b : {NoiseBasis::Perlin, NoiseBasis::Simplex}) {
+    for (int i = 0; i < 300000; ++i) {
+      const NoiseHessianSample s = noiseHess(b, 17, {u(rng), u(rng), u(rng)});
+      double f = 0;
+      for (int a = 0; a < 3; ++a)
+        for (int c = 0; c < 3; ++c) f += s.hess[a][c] * s.hess[a][c];
+      ASSERT_LE(glm::length(s.grad), gb[int(b)]);
+      ASSERT_LE(std::sqrt(f), hb[int(b)]);
+    }
+  }
+}
+
 TEST(Noise, GradientAndHessianMatchCentralDifferences) {
   // Step 1e-5 lattice units: truncation ~h^2 |N'''| ~ 1e-9, rounding ~eps/h ~ 2e-11.
   const double h = 1e-5;

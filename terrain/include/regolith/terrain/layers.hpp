@@ -37,6 +37,11 @@ class HeightNode {
   virtual void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const;
   // An upper bound of |H| in metres over the unit sphere (used for bounding shells).
   virtual double maxAbsHeight() const = 0;
+  // An upper bound of |dH/dx| in metres per unit x (= per radian on the unit sphere), for safe
+  // raymarch steps (MATH.md 7). Built from per-basis bounds of |grad N| and |Hessian N| that are
+  // measured maxima plus 10 % (test_noise checks them), propagated through each layer's chain
+  // rule with the triangle inequality.
+  virtual double maxGradient() const = 0;
   // One line describing the node and its parameters (for `worldgen info`).
   virtual std::string describe() const = 0;
   // Children, for printing the graph.
