@@ -4,6 +4,7 @@ find_package(Threads REQUIRED)
 find_package(glm CONFIG REQUIRED)
 find_package(TBB CONFIG REQUIRED)
 find_package(hwy REQUIRED)
+find_package(tomlplusplus CONFIG REQUIRED)
 
 # GeographicLib ships a Find module that gives only variables; wrap them in a target (P9).
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)

@@ -1,5 +1,11 @@
 # regolith::terrain - the embeddable core. No Vulkan, no window, no CLI.
-add_library(regolith_terrain
+# Shared by default so an installed regolith::terrain carries its private dependencies (toml++,
+# GeographicLib, OpenVDB, Highway, TBB) itself and consumers need only GLM.
+add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
+  src/body.cpp
+  src/mesh.cpp
+  src/shape_model.cpp
+  src/world.cpp
   src/cube_sphere.cpp
   src/tile_key.cpp
   src/noise.cpp
@@ -17,4 +23,9 @@ target_include_directories(regolith_terrain
 target_compile_features(regolith_terrain PUBLIC cxx_std_20)
 target_link_libraries(regolith_terrain
   PUBLIC glm::glm
-  PRIVATE hwy::hwy TBB::tbb Threads::Threads $<BUILD_INTERFACE:regolith_warnings>)
+  PRIVATE hwy::hwy TBB::tbb Threads::Threads tomlplusplus::tomlplusplus
+          GeographicLib::GeographicLib $<BUILD_INTERFACE:regolith_warnings>)
+if(REGOLITH_WITH_OPENVDB)
+  target_link_libraries(regolith_terrain PRIVATE OpenVDB::openvdb)
+  target_compile_definitions(regolith_terrain PRIVATE REGOLITH_HAS_OPENVDB=1)
+endif()

@@ -141,9 +141,17 @@ HWY_INLINE G3 LookupGrad(const GradLut& lut, VU h) {
   } else {
     const auto ind =
         hn::IndicesFromVec(df, hn::BitCast(di, hn::And(idx, hn::Set(du, std::uint32_t{kN - 1}))));
-    const VU sel = hn::ShiftRight<kSubShift>(idx);
     G3 g{hn::TableLookupLanes(lut.x[0], ind), hn::TableLookupLanes(lut.y[0], ind),
          hn::TableLookupLanes(lut.z[0], ind)};
+    if constexpr (kSub == 2) {
+      // Upper half of the table: index bit 3, which is the sign bit of h.
+      const MF m = hn::RebindMask(df, hn::Lt(hn::BitCast(di, h), hn::Zero(di)));
+      g.x = hn::IfThenElse(m, hn::TableLookupLanes(lut.x[1], ind), g.x);
+      g.y = hn::IfThenElse(m, hn::TableLookupLanes(lut.y[1], ind), g.y);
+      g.z = hn::IfThenElse(m, hn::TableLookupLanes(lut.z[1], ind), g.z);
+      return g;
+    }
+    const VU sel = hn::ShiftRight<kSubShift>(idx);
     for (std::size_t t = 1; t < kSub; ++t) {
       const MF m = hn::RebindMask(df, hn::Eq(sel, hn::Set(du, static_cast<std::uint32_t>(t))));
       g.x = hn::IfThenElse(m, hn::TableLookupLanes(lut.x[t], ind), g.x);
@@ -167,7 +175,7 @@ HWY_INLINE Words CellWords(const DP& c) {
   const hn::Vec512<std::int64_t> i1{_mm512_cvtpd_epi64(c.b.raw)};
   return {hn::ConcatEven(du, hn::BitCast(du, i1), hn::BitCast(du, i0)),
           hn::ConcatOdd(du, hn::BitCast(du, i1), hn::BitCast(du, i0))};
-#else
+#elif HWY_TARGET == HWY_SCALAR
   // hi = floor(c 2^-32) and lo = c - hi 2^32 in [0, 2^32) are exact in double; lo - 2^31 fits
   // int32, and adding 2^31 back is an XOR of the top bit.
   const DD dd;
@@ -177,6 +185,14 @@ HWY_INLINE Words CellWords(const DP& c) {
              hn::Sub(hn::NegMulAdd(h.b, k2p32, c.b), k2p31)};
   return {hn::Xor(hn::BitCast(du, DemoteJoin<DI>(l)), hn::Set(du, 0x80000000u)),
           hn::BitCast(du, DemoteJoin<DI>(h))};
+#else
+  // Magic-number conversion: for an integral |c| < 2^51, c + (2^52 + 2^51) is exact and its bit
+  // pattern holds 2^51 + c in the mantissa field: the low word is lo(c), the high word is
+  // 0x43300000 (sign, exponent 0x433) + 2^19 (the 2^51 bit) + hi(c), wrapping as int32.
+  const DD dd;
+  const VD magic = hn::Set(dd, 0x1.8p52);
+  const VU wa = hn::BitCast(du, hn::Add(c.a, magic)), wb = hn::BitCast(du, hn::Add(c.b, magic));
+  return {hn::ConcatEven(du, wb, wa), hn::Sub(hn::ConcatOdd(du, wb, wa), hn::Set(du, 0x43380000u))};
 #endif
 }
 
@@ -320,6 +336,10 @@ struct SimplexPart {
 
 // noise.cpp simplexSplit() with the same double operations: s = (x + y + z) / 3,
 // I = floor(p + s), sum(I) = 6 q + r (0 <= r < 6), d0 = (p - (I - q)) + r / 6.
+// q only enters d0 (the hash uses I), so the usual off-by-one fix of q is not needed:
+// q0 = floor(sum (1/6)) is q or q - 1 (the rounded 1/6 is slightly low; |sum| < 2^50), and with
+// r0 = sum - 6 q0 in {r, 6}, (p - (I - q0)) + r0 / 6 is bit for bit the reference's d0 (for r0 = 6
+// both are the exact p - (I - q0) + 1).
 HWY_INLINE SimplexPart SimplexSplitPart(VD px, VD py, VD pz) {
   const DD dd;
   SimplexPart h;
@@ -328,16 +348,10 @@ HWY_INLINE SimplexPart SimplexSplitPart(VD px, VD py, VD pz) {
   h.c[1] = hn::Floor(hn::Add(py, s));
   h.c[2] = hn::Floor(hn::Add(pz, s));
   const VD sum = hn::Add(hn::Add(h.c[0], h.c[1]), h.c[2]);  // exact: |sum| < 2^53
-  const VD six = hn::Set(dd, 6.0), one = hn::Set(dd, 1.0);
-  // q = floor(sum / 6): the product with the rounded 1/6 (slightly below 1/6) can only come out
-  // low, by one, when sum is a multiple of 6 (|sum| < 2^50); r = sum - 6 q is exact.
-  VD q = hn::Floor(hn::Mul(sum, hn::Set(dd, 1.0 / 6.0)));
-  VD r = hn::NegMulAdd(q, six, sum);
-  const auto big = hn::Ge(r, six);
-  q = hn::IfThenElse(big, hn::Add(q, one), q);
-  r = hn::IfThenElse(big, hn::Sub(r, six), r);
-  // r / 6 exactly as the reference's double(r) / 6.0: r (1/6) is identical for r = 0..4 and one
-  // ulp low for r = 5.
+  const VD q = hn::Floor(hn::Mul(sum, hn::Set(dd, 1.0 / 6.0)));
+  const VD r = hn::NegMulAdd(q, hn::Set(dd, 6.0), sum);  // exact, in {0, ..., 6}
+  // r / 6 exactly as the reference's double(r) / 6.0: r (1/6) is identical for r = 0..4 and 6,
+  // one ulp low for r = 5.
   const VD r6 = hn::IfThenElse(hn::Eq(r, hn::Set(dd, 5.0)), hn::Set(dd, 5.0 / 6.0),
                                hn::Mul(r, hn::Set(dd, 1.0 / 6.0)));
   h.d0[0] = hn::Add(hn::Sub(px, hn::Sub(h.c[0], q)), r6);

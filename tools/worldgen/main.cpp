@@ -1,116 +1,240 @@
-// worldgen: the world-generation CLI. This slice: `info` and `sample` on the embedded default
-// world (the world-file format arrives with the worlds issue).
+// worldgen: the world-generation CLI (validate, query, sample; render/bake/export/report come
+// with later issues). Every command takes an optional WORLD: a path to a .toml file, the name of
+// a shipped world (earth, mars, moon, rubble, bilobe, default), or nothing for the embedded
+// default world.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <numbers>
+#include <random>
 
 #include <CLI/CLI.hpp>
+#include <glm/geometric.hpp>
 
+#include "default_world.hpp"
+#include "regolith/terrain/body.hpp"
 #include "regolith/terrain/error.hpp"
-#include "regolith/terrain/hermite_tile.hpp"
-#include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/mesh.hpp"
+#include "regolith/terrain/noise.hpp"
 #include "regolith/terrain/noise_simd.hpp"
-#include "regolith/terrain/samplers.hpp"
+#include "regolith/terrain/world.hpp"
 
 using namespace regolith;
 using namespace regolith::terrain;
 
 namespace {
 
-// The default world: a 1000 km rocky moon with continents, ridges and craters.
-struct DefaultWorld {
-  double radius = 1.0e6;
-  NodePtr graph;
-  TileBakeSettings tiles;
-  int level = 3;
-};
-
-DefaultWorld makeDefaultWorld() {
-  DefaultWorld w;
-  const LayerContext ctx{w.radius};
-  NoiseParams cont;
-  cont.octaves = 6;
-  cont.wavelengthMeters = 8e5;
-  cont.amplitudeMeters = 2500;
-  cont.seed = 1;
-  RidgedParams ridge;
-  ridge.noise.octaves = 6;
-  ridge.noise.wavelengthMeters = 2e5;
-  ridge.noise.amplitudeMeters = 600;
-  ridge.noise.seed = 2;
-  CraterParams cr;
-  cr.maxRadiusMeters = 2e4;
-  cr.depthRatio = 0.1;
-  cr.classes = 5;
-  cr.density = 0.35;
-  cr.seed = 3;
-  auto continents = makeFbm(ctx, cont);
-  w.graph = makeSum({continents, makeMask(makeRidged(ctx, ridge), continents, 0.0, 1500.0),
-                     makeCraters(ctx, cr)});
-  w.tiles.N = 65;
-  w.tiles.projection = Projection::EquiAngular;
-  return w;
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-glm::dvec3 directionFromLatLon(double latDeg, double lonDeg) {
-  const double la = latDeg * std::numbers::pi / 180.0, lo = lonDeg * std::numbers::pi / 180.0;
-  return {std::cos(la) * std::cos(lo), std::cos(la) * std::sin(lo), std::sin(la)};
+WorldDesc openWorld(const std::string& arg) {
+  if (arg.empty()) return parseWorld(kDefaultWorldText, "<embedded>/default.toml", REGOLITH_WORLDS_DIR);
+  if (std::filesystem::exists(arg)) return loadWorld(arg);
+  const std::string shipped = std::string(REGOLITH_WORLDS_DIR) + "/" + arg + ".toml";
+  if (std::filesystem::exists(shipped)) return loadWorld(shipped);
+  throw Error(arg + ": no such world file, and no shipped world of that name in " +
+              REGOLITH_WORLDS_DIR);
 }
 
-int runInfo(const DefaultWorld& w) {
-  std::printf("world: default (embedded)\n");
-  std::printf("body: sphere, radius %.0f m\n", w.radius);
-  std::printf("relief bound: +-%.0f m\n", w.graph->maxAbsHeight());
-  std::printf("tiles: N=%d pad=%d projection=%s twist=%s\n", w.tiles.N, w.tiles.pad,
-              toString(w.tiles.projection), toString(w.tiles.twist));
-  std::printf("SIMD target: %s\n", simd::activeTargetName().c_str());
-  std::printf("height graph:\n%s", describeGraph(*w.graph).c_str());
-  return 0;
-}
-
-int runSample(const DefaultWorld& w, int level) {
-  runInfo(w);
-  std::printf("\nsamples at level %d (Hermite 2x2 from baked tiles vs direct evaluation):\n",
-              level);
-  std::printf("%8s %8s %12s %12s %10s  %s\n", "lat", "lon", "tile h [m]", "direct h [m]",
-              "dh [m]", "normal (body frame)");
-  const double pts[][2] = {{0, 0}, {35.2, 139.7}, {-45, -120}, {89.9, 10}, {35.26, 45}, {-10, 179.99}};
-  double bakeMs = 0;
-  int tiles = 0;
-  for (const auto& p : pts) {
-    const glm::dvec3 dir = directionFromLatLon(p[0], p[1]);
-    const TileKey key = tileContaining(w.tiles.projection, dir, level);
-    const auto t0 = std::chrono::steady_clock::now();
-    const HermiteTile tile = bakeTile<float>(*w.graph, key, w.tiles, w.radius);
-    bakeMs += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-    ++tiles;
-    const glm::dvec2 st = key.tileCoord(projectOntoFace(w.tiles.projection, key.face, dir));
-    const SurfaceSample s = sampleSurface(tile, SampleMethod::Hermite, st, w.radius);
-    const double ref = w.graph->eval(dir).value;
-    std::printf("%8.3f %8.3f %12.3f %12.3f %10.2e  (%.6f, %.6f, %.6f)  %s\n", p[0], p[1],
-                s.height, ref, s.height - ref, s.normal.x, s.normal.y, s.normal.z,
-                key.toString().c_str());
+void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
+  std::printf("world: %s (%s)\n", w.name.c_str(), w.file.c_str());
+  std::printf("body: %s, shape %s", toString(w.body), toString(w.shape.kind));
+  switch (w.shape.kind) {
+    case ShapeKind::Sphere: std::printf(", radius %.3f m\n", w.shape.radiusMeters); break;
+    case ShapeKind::Ellipsoid:
+      std::printf(", a = %.3f m, f = 1/%.9g\n", w.shape.equatorialMeters, 1.0 / w.shape.flattening);
+      break;
+    case ShapeKind::Mesh:
+      std::printf(", mesh %s (scale %g), mean radius %.3f m\n", w.shape.meshPath.c_str(),
+                  w.shape.meshScale, w.shape.radiusMeters);
+      break;
   }
-  std::printf("\nbaked %d tiles of %d^2 (+%d padding) in %.2f ms (%.2f ms per tile)\n", tiles,
-              w.tiles.N, w.tiles.pad, bakeMs, bakeMs / tiles);
+  if (const auto& r = b.shapeReport())
+    std::printf("shape model: %zu triangles, level set voxel %.3f m in %.2f s; %zu rays baked into "
+                "level-%d N=%d Hermite tiles in %.2f s; radius %.3f .. %.3f m; not star-shaped: "
+                "%.3f %% of directions\n",
+                r->triangles, r->voxelMeters, r->levelSetSeconds, r->raysCast, r->bakeLevel,
+                r->bakeN, r->bakeSeconds, r->minRadius, r->maxRadius, 100.0 * r->nonStarFraction);
+  std::printf("bounding shell: %.3f .. %.3f m (reference radius %.3f m)\n", b.minRadius(),
+              b.maxRadius(), b.referenceRadius());
+  std::printf("layers (%zu):\n", w.layers.size());
+  for (const auto& l : w.layers)
+    std::printf("  %-12s %-8s %s%s\n", l.name.empty() ? "-" : l.name.c_str(), l.type.c_str(),
+                l.description.c_str(), l.visible ? "" : "  [hidden: mask only]");
+  if (w.seaLevelMeters) std::printf("sea level: %.3f m\n", *w.seaLevelMeters);
+  std::printf("tiles: N=%d padding=%d projection=%s twist=%s max_level=%d (query level %d)\n",
+              w.tiles.N, w.tiles.pad, toString(w.tiles.projection), toString(w.tiles.twist),
+              w.maxLevel, b.defaultLevel());
+  std::printf("render: sun (%.3f, %.3f, %.3f), camera lat %.4f lon %.4f alt %.1f m heading %.1f pitch %.1f\n",
+              w.sunDirection.x, w.sunDirection.y, w.sunDirection.z, w.camera.latDeg,
+              w.camera.lonDeg, w.camera.altitudeMeters, w.camera.headingDeg, w.camera.pitchDeg);
+  std::string used, out;
+  for (const auto& f : w.usedFeatures) used += (used.empty() ? "" : ", ") + f;
+  for (const auto& f : w.leftOut) out += (out.empty() ? "" : ", ") + f;
+  std::printf("uses: %s\n", used.c_str());
+  std::printf("left out (not built into this run): %s\n", out.empty() ? "nothing" : out.c_str());
+  std::printf("SIMD target: %s; OpenVDB in this build: %s\n", simd::activeTargetName().c_str(),
+              buildHasOpenVDB() ? "yes" : "no");
+  std::printf("body built in %.1f ms\n", buildMs);
+}
+
+void printPointJson(const Body& b, const SurfacePoint& p) {
+  const glm::dmat3 enu = b.enuFrame(p.latDeg, p.lonDeg);
+  std::printf("{\"lat\": %.12g, \"lon\": %.12g, \"height\": %.9g, \"geodetic_height\": %.9g, "
+              "\"radius\": %.12g, \"level\": %d,\n \"point\": [%.12g, %.12g, %.12g],\n"
+              " \"normal\": [%.12g, %.12g, %.12g], \"slope_deg\": %.9g,\n"
+              " \"enu\": {\"east\": [%.12g, %.12g, %.12g], \"north\": [%.12g, %.12g, %.12g], "
+              "\"up\": [%.12g, %.12g, %.12g]}}\n",
+              p.latDeg, p.lonDeg, p.heightMeters, p.geodeticHeightMeters, p.radiusMeters, p.level,
+              p.position.x, p.position.y, p.position.z, p.normal.x, p.normal.y, p.normal.z,
+              p.slopeDeg, enu[0].x, enu[0].y, enu[0].z, enu[1].x, enu[1].y, enu[1].z, enu[2].x,
+              enu[2].y, enu[2].z);
+}
+
+void printPoint(const Body& b, const SurfacePoint& p) {
+  const glm::dmat3 enu = b.enuFrame(p.latDeg, p.lonDeg);
+  std::printf("source: %s\n", p.level < 0 ? "reference (direct evaluation)"
+                                          : ("Hermite tiles, level " + std::to_string(p.level)).c_str());
+  std::printf("height (radial, above the reference surface): %.4f m\n", p.heightMeters);
+  std::printf("geodetic height of the surface point: %.4f m at lat %.9f lon %.9f\n",
+              p.geodeticHeightMeters, p.latDeg, p.lonDeg);
+  std::printf("point (body frame): (%.4f, %.4f, %.4f) m, radius %.4f m\n", p.position.x,
+              p.position.y, p.position.z, p.radiusMeters);
+  std::printf("normal: (%.9f, %.9f, %.9f), slope %.4f deg\n", p.normal.x, p.normal.y, p.normal.z,
+              p.slopeDeg);
+  std::printf("ENU: east (%.6f, %.6f, %.6f) north (%.6f, %.6f, %.6f) up (%.6f, %.6f, %.6f)\n",
+              enu[0].x, enu[0].y, enu[0].z, enu[1].x, enu[1].y, enu[1].z, enu[2].x, enu[2].y,
+              enu[2].z);
+}
+
+int runSample(const Body& b, int level) {
+  std::printf("\nsamples at level %d (Hermite 2x2 from baked tiles vs direct evaluation):\n", level);
+  std::printf("%9s %9s %13s %13s %10s  %s\n", "lat", "lon", "tile h [m]", "direct h [m]", "dh [m]",
+              "normal (body frame)");
+  const double pts[][2] = {{0, 0},        {35.2, 139.7}, {-45, -120},
+                           {89.9, 10},    {35.26, 45},   {-10, 179.99}};
+  const auto t0 = Clock::now();
+  for (const auto& p : pts) {
+    const SurfacePoint s = b.surfaceAtLatLon(p[0], p[1], Source::tiles(level));
+    const SurfacePoint r = b.surfaceAtLatLon(p[0], p[1], Source::direct());
+    std::printf("%9.3f %9.3f %13.4f %13.4f %10.2e  (%.6f, %.6f, %.6f)\n", p[0], p[1],
+                s.heightMeters, r.heightMeters, s.heightMeters - r.heightMeters, s.normal.x,
+                s.normal.y, s.normal.z);
+  }
+  const double ms = msSince(t0);
+  const double perTile = double(b.cachedBytes()) / double(b.bakeTile(TileKey::make(0, level, 0, 0)).bytes());
+  std::printf("\n%d tiles of %d^2 (+%d padding) baked and sampled in %.1f ms\n", int(perTile + 0.5),
+              b.desc().tiles.N, b.desc().tiles.pad, ms);
   return 0;
+}
+
+// A contact-binary ("bilobed") asteroid: an icosphere displaced by a positive radial function
+// (two lobes along +-X joined by a neck, plus low-frequency bumps), so it is star-shaped by
+// construction. Radius ~ `radius` metres.
+TriangleMesh makeBilobe(double radius, int subdiv, std::uint32_t seed) {
+  TriangleMesh m;
+  const double t = (1.0 + std::sqrt(5.0)) / 2.0;
+  m.vertices = {{-1, t, 0}, {1, t, 0}, {-1, -t, 0}, {1, -t, 0}, {0, -1, t}, {0, 1, t},
+                {0, -1, -t}, {0, 1, -t}, {t, 0, -1}, {t, 0, 1}, {-t, 0, -1}, {-t, 0, 1}};
+  m.triangles = {{0, 11, 5}, {0, 5, 1},  {0, 1, 7},   {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+                 {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+                 {3, 8, 9},  {4, 9, 5},  {2, 4, 11},  {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+  for (auto& v : m.vertices) v = glm::normalize(v);
+  for (int s = 0; s < subdiv; ++s) {
+    std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint32_t> mid;
+    auto midpoint = [&](std::uint32_t a, std::uint32_t b) {
+      const auto key = std::minmax(a, b);
+      auto it = mid.find(key);
+      if (it != mid.end()) return it->second;
+      m.vertices.push_back(glm::normalize(m.vertices[a] + m.vertices[b]));
+      const auto id = static_cast<std::uint32_t>(m.vertices.size() - 1);
+      mid[key] = id;
+      return id;
+    };
+    std::vector<std::array<std::uint32_t, 3>> next;
+    for (const auto& tr : m.triangles) {
+      const auto a = midpoint(tr[0], tr[1]), b = midpoint(tr[1], tr[2]), c = midpoint(tr[2], tr[0]);
+      next.push_back({tr[0], a, c});
+      next.push_back({tr[1], b, a});
+      next.push_back({tr[2], c, b});
+      next.push_back({a, b, c});
+    }
+    m.triangles = std::move(next);
+  }
+  for (auto& v : m.vertices) {
+    const double x = v.x;
+    // Two lobes (x^2 term) with a neck (x^4 term); r in about [0.62, 1.0] of radius.
+    double r = 0.62 + 0.62 * x * x - 0.24 * x * x * x * x;
+    r *= 1.0 + 0.06 * fbmScalar(FbmSpec{NoiseBasis::Perlin, 4, 1.5, 2.0, 0.5, seed}, v).value;
+    v *= radius * r;
+  }
+  return m;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"worldgen: validate, sample and (later) render, bake and report Regolith worlds"};
+  CLI::App app{"worldgen: validate, query and sample Regolith worlds"};
   app.require_subcommand(1);
-  auto* info = app.add_subcommand("info", "describe the embedded default world");
-  int level = 6;
-  auto* sample = app.add_subcommand("sample", "bake tiles and sample heights and normals");
-  sample->add_option("--level", level, "tile level (0..28)")->check(CLI::Range(0, kMaxTileLevel));
+  std::string world;
+  auto* info = app.add_subcommand("info", "validate a world and print what it uses and leaves out");
+  info->add_option("world", world, "world file, shipped world name, or empty for the default");
+
+  auto* query = app.add_subcommand("query", "height, normal, point and ENU frame at a lat/lon");
+  query->add_option("world", world, "world file, shipped world name, or empty for the default");
+  double lat = 0, lon = 0;
+  int level = -1;
+  bool reference = false, json = false;
+  query->add_option("--lat", lat, "latitude, degrees")->required()->check(CLI::Range(-90.0, 90.0));
+  query->add_option("--lon", lon, "longitude, degrees")->required();
+  auto* lvl = query->add_option("--level", level, "tile level (0..28)")->check(CLI::Range(0, kMaxTileLevel));
+  query->add_flag("--reference", reference, "direct evaluation of the height graph")->excludes(lvl);
+  query->add_flag("--json", json, "print JSON");
+
+  auto* sample = app.add_subcommand("sample", "bake tiles and compare sampled heights with direct evaluation");
+  sample->add_option("world", world, "world file, shipped world name, or empty for the default");
+  int sampleLevel = 6;
+  sample->add_option("--level", sampleLevel, "tile level (0..28)")->check(CLI::Range(0, kMaxTileLevel));
+
+  auto* mk = app.add_subcommand("make-shape", "write the bilobed asteroid mesh that worlds/bilobe.toml uses");
+  std::string out;
+  double radius = 350.0;
+  int subdiv = 5;
+  mk->add_option("-o,--output", out, "OBJ file to write")->required();
+  mk->add_option("--radius", radius, "half length, metres");
+  mk->add_option("--subdiv", subdiv, "icosphere subdivisions")->check(CLI::Range(1, 7));
   CLI11_PARSE(app, argc, argv);
+
   try {
-    const DefaultWorld w = makeDefaultWorld();
-    if (*info) return runInfo(w);
-    if (*sample) return runSample(w, level);
+    if (*mk) {
+      const TriangleMesh m = makeBilobe(radius, subdiv, 7);
+      saveObj(m, out);
+      std::printf("wrote %s: %zu vertices, %zu triangles\n", out.c_str(), m.vertices.size(),
+                  m.triangles.size());
+      return 0;
+    }
+    const WorldDesc w = openWorld(world);
+    const auto t0 = Clock::now();
+    const Body body(w);
+    const double buildMs = msSince(t0);
+    if (*info) {
+      printInfo(w, body, buildMs);
+      return 0;
+    }
+    if (*sample) {
+      printInfo(w, body, buildMs);
+      return runSample(body, sampleLevel);
+    }
+    if (*query) {
+      const Source src = reference ? Source::direct() : Source::tiles(level);
+      const SurfacePoint p = body.surfaceAtLatLon(lat, lon, src);
+      if (json) printPointJson(body, p);
+      else printPoint(body, p);
+      return 0;
+    }
   } catch (const regolith::Error& e) {
     std::fprintf(stderr, "worldgen: error: %s\n", e.what());
     return 2;

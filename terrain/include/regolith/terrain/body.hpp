@@ -1,0 +1,149 @@
+#pragma once
+// A body: base shape r0(w) + height graph h(w), built from a WorldDesc, answering questions in
+// planet coordinates. The surface is radial: x(w) = r(w) w with r = r0 + h.
+//
+// Heights. `heightMeters` is always the *radial* height above the reference surface,
+// h_r = |X| - r0(X / |X|). For a sphere that is the geodetic height too; for an ellipsoid the
+// geodetic height (along the ellipsoid normal, GeographicLib) differs by ~ h delta^2 / 2 (5.6 mm
+// at 1 km on WGS84, MATH.md 5); queries report both. A latitude/longitude query means the radial
+// line through the reference-surface point at geodetic (lat, lon, 0).
+//
+// Angles: degrees at this API, radians inside. Longitudes are normalised to [-180, 180).
+// Positions: double, metres, body frame (+Z polar axis, +X through longitude 0).
+//
+// Tiles. The tile function is r(w) - R_ref (the full radius, base shape included, relative to
+// the reference radius) so the same tiles serve a sphere, an ellipsoid and a shape model; the
+// tile height of a node minus r0 there is the terrain height. Queries and ray hits can use the
+// tiles at a level (the same tiles the renderer samples) or direct evaluation (the reference).
+#include <cstddef>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <glm/mat3x3.hpp>
+#include <glm/vec3.hpp>
+
+#include "regolith/terrain/hermite_tile.hpp"
+#include "regolith/terrain/samplers.hpp"
+#include "regolith/terrain/world.hpp"
+
+namespace regolith::terrain {
+
+// The reference shape r0(w).
+class BaseShape {
+ public:
+  virtual ~BaseShape() = default;
+  // r0 (metres) and grad_S r0 (metres per radian, tangent) at unit direction w.
+  virtual double radius(const glm::dvec3& w, glm::dvec3* gradS) const = 0;
+  virtual double minRadius() const = 0;
+  virtual double maxRadius() const = 0;
+  virtual double maxSlope() const = 0;  // bound of |grad_S r0| / r0
+};
+
+std::unique_ptr<BaseShape> makeSphereShape(double radius);
+std::unique_ptr<BaseShape> makeEllipsoidShape(double a, double f);
+
+// What building a shape-model base shape did (shape_model.hpp).
+struct ShapeModelReport {
+  std::size_t triangles = 0;
+  double voxelMeters = 0;
+  double meanRadius = 0, minRadius = 0, maxRadius = 0;
+  std::size_t raysCast = 0;
+  double nonStarFraction = 0;   // fraction of ray directions that cross the surface > once
+  double levelSetSeconds = 0, bakeSeconds = 0;
+  int bakeLevel = 0, bakeN = 0;
+};
+
+// Where a query's surface comes from.
+struct Source {
+  bool reference = false;  // direct evaluation of the height graph
+  int level = -1;          // tile level (-1: the world's default query level)
+  SampleMethod method = SampleMethod::Hermite;
+  static Source direct() { return {true, -1, SampleMethod::Hermite}; }
+  static Source tiles(int level, SampleMethod m = SampleMethod::Hermite) { return {false, level, m}; }
+};
+
+struct SurfacePoint {
+  glm::dvec3 direction{0};  // unit w
+  glm::dvec3 position{0};   // body frame, metres
+  glm::dvec3 normal{0};     // unit outward
+  double heightMeters = 0;  // radial, above r0
+  double radiusMeters = 0;  // r = r0 + h
+  double geodeticHeightMeters = 0;  // of `position`, along the ellipsoid normal
+  double latDeg = 0, lonDeg = 0;    // geodetic latitude/longitude of `position`
+  double slopeDeg = 0;      // angle between the normal and the reference surface's normal
+  int level = -1;           // tile level used (-1: reference)
+};
+
+struct RayHit {
+  double distance = 0;      // metres along the unit direction
+  SurfacePoint surface;
+  int steps = 0;            // height evaluations
+  bool startedInside = false;  // the origin was below the surface: distance 0
+};
+
+struct BodyOptions {
+  std::size_t tileCacheBytes = std::size_t(256) << 20;  // CPU tile cache budget
+  int threads = 0;   // bake threads (0: TBB default)
+  int queryLevel = -1;  // default level for tile queries (-1: min(world max_level, 12))
+};
+
+class Body {
+ public:
+  // Builds the base shape (bakes a shape model if the world has one) and the tile function.
+  explicit Body(WorldDesc desc, BodyOptions opt = {});
+  ~Body();
+  Body(const Body&) = delete;
+  Body& operator=(const Body&) = delete;
+
+  const WorldDesc& desc() const { return desc_; }
+  const BaseShape& shape() const { return *shape_; }
+  const HeightNode& tileFunction() const { return *tileFn_; }  // r(w) - R_ref
+  double referenceRadius() const { return rRef_; }
+  double minRadius() const;  // bounding shell of the whole surface
+  double maxRadius() const;
+  int defaultLevel() const { return queryLevel_; }
+  // Set when the base shape is a shape model.
+  const std::optional<ShapeModelReport>& shapeReport() const { return shapeReport_; }
+
+  // Coordinates (GeographicLib Geocentric / LocalCartesian on the body's ellipsoid; for a
+  // sphere or shape model, the sphere of the reference radius).
+  glm::dvec3 geodeticToBody(double latDeg, double lonDeg, double heightMeters) const;
+  void bodyToGeodetic(const glm::dvec3& p, double& latDeg, double& lonDeg, double& h) const;
+  // Columns east, north, up at the geodetic point.
+  glm::dmat3 enuFrame(double latDeg, double lonDeg) const;
+  // Direction of the reference-surface point at geodetic (lat, lon, 0).
+  glm::dvec3 directionAt(double latDeg, double lonDeg) const;
+
+  // Queries.
+  SurfacePoint surfaceAt(const glm::dvec3& direction, const Source& src) const;
+  SurfacePoint surfaceAtLatLon(double latDeg, double lonDeg, const Source& src) const;
+  std::optional<RayHit> raycast(const glm::dvec3& origin, const glm::dvec3& direction,
+                                const Source& src, double maxDistance = 1e300) const;
+  void surfaceBatch(const glm::dvec3* directions, std::size_t n, const Source& src,
+                    SurfacePoint* out) const;
+  void raycastBatch(const glm::dvec3* origins, const glm::dvec3* directions, std::size_t n,
+                    const Source& src, std::optional<RayHit>* out) const;
+
+  // Tiles of the tile function; tile() caches within the byte budget (thread-safe).
+  HermiteTile bakeTile(const TileKey& key) const;
+  std::shared_ptr<const HermiteTile> tile(const TileKey& key) const;
+  std::size_t cachedBytes() const;
+
+ private:
+  struct Impl;
+  double radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS, int* level) const;
+  SurfacePoint finish(const glm::dvec3& w, double r, const glm::dvec3& gradSr, int level) const;
+
+  WorldDesc desc_;
+  BodyOptions opt_;
+  std::unique_ptr<BaseShape> shape_;
+  NodePtr tileFn_;
+  double rRef_ = 0;
+  int queryLevel_ = 12;
+  double slopeBound_ = 0;  // bound of |grad_S r| / r_min over the body
+  std::optional<ShapeModelReport> shapeReport_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace regolith::terrain

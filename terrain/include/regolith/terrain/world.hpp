@@ -1,0 +1,89 @@
+#pragma once
+// World descriptions: the TOML world format (docs/worlds.md), parsed and validated into a
+// WorldDesc with the height graph built. Every error names file:line:column, the key and the
+// allowed range; unknown keys are errors with a "did you mean" hint.
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/hermite_tile.hpp"
+#include "regolith/terrain/layers.hpp"
+
+namespace regolith::terrain {
+
+// An error in a world file: what() is "file:line:column: message".
+class WorldError : public Error {
+ public:
+  WorldError(std::string file, int line, int column, const std::string& message);
+  const std::string& file() const { return file_; }
+  int line() const { return line_; }
+  int column() const { return column_; }
+  const std::string& message() const { return message_; }
+
+ private:
+  std::string file_;
+  int line_, column_;
+  std::string message_;
+};
+
+enum class BodyKind : std::uint8_t { Planet, Moon, Asteroid };
+enum class ShapeKind : std::uint8_t { Sphere, Ellipsoid, Mesh };
+const char* toString(BodyKind k);
+const char* toString(ShapeKind k);
+
+struct ShapeDesc {
+  ShapeKind kind = ShapeKind::Sphere;
+  double radiusMeters = 0;       // sphere radius; for mesh the mean vertex radius (reference)
+  double equatorialMeters = 0;   // ellipsoid a (= radius for a sphere)
+  double flattening = 0;         // ellipsoid f (0 for sphere and mesh)
+  std::string meshPath;          // mesh: resolved path
+  double meshScale = 1;          // mesh: metres per mesh unit
+  double meshVoxelMeters = 0;    // mesh: level-set voxel size (0: automatic, radius / 128)
+  // The reference radius layer wavelengths are measured on.
+  double referenceRadius() const { return kind == ShapeKind::Ellipsoid ? equatorialMeters : radiusMeters; }
+};
+
+struct CameraDesc {
+  double latDeg = 0, lonDeg = 0;
+  double altitudeMeters = 1e6;
+  double headingDeg = 0, pitchDeg = -90;
+};
+
+struct LayerInfo {
+  std::string name;
+  std::string type;
+  bool visible = true;
+  std::string description;
+};
+
+struct WorldDesc {
+  std::string file;   // the file it came from ("<memory>" for parseWorld without a name)
+  std::string name;
+  BodyKind body = BodyKind::Planet;
+  ShapeDesc shape;
+  std::vector<LayerInfo> layers;
+  NodePtr height;                      // sum of the visible layers (constant 0 when none)
+  std::optional<double> seaLevelMeters;
+  TileBakeSettings tiles;
+  int maxLevel = 20;
+  glm::dvec3 sunDirection{1, 0, 0};    // unit, towards the sun, body frame
+  CameraDesc camera;
+  std::vector<std::string> usedFeatures;  // e.g. "layer:craters", "sea", "shape:mesh"
+  std::vector<std::string> leftOut;       // what the world does not need, and is left out
+};
+
+// Whether this build can load shape-model (mesh) worlds (REGOLITH_WITH_OPENVDB).
+bool buildHasOpenVDB();
+
+// Parse a world file. Relative paths inside resolve against the file's folder.
+WorldDesc loadWorld(const std::string& path);
+// Parse world text; `file` is used in messages, `baseDir` for relative paths.
+WorldDesc parseWorld(std::string_view text, const std::string& file = "<memory>",
+                     const std::string& baseDir = ".");
+
+}  // namespace regolith::terrain

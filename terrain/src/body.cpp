@@ -1,0 +1,353 @@
+// Bodies: base shape + height graph, planet coordinates, queries and ray hits. See body.hpp.
+#include "regolith/terrain/body.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <list>
+#include <mutex>
+#include <numbers>
+#include <random>
+#include <unordered_map>
+
+#include <GeographicLib/Geocentric.hpp>
+#include <GeographicLib/LocalCartesian.hpp>
+#include <glm/geometric.hpp>
+#include <tbb/parallel_for.h>
+
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/shape_model.hpp"
+
+namespace regolith::terrain {
+
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+class SphereShape final : public BaseShape {
+ public:
+  explicit SphereShape(double r) : r_(r) {}
+  double radius(const glm::dvec3&, glm::dvec3* g) const override {
+    if (g) *g = glm::dvec3(0.0);
+    return r_;
+  }
+  double minRadius() const override { return r_; }
+  double maxRadius() const override { return r_; }
+  double maxSlope() const override { return 0.0; }
+
+ private:
+  double r_;
+};
+
+// Ellipsoid of revolution (MATH.md 5): r0 = c / sqrt(1 - e^2 (1 - wz^2)),
+// grad_S r0 = -kappa wz r0^3 (e_z - wz w), kappa = 1/c^2 - 1/a^2.
+class EllipsoidShape final : public BaseShape {
+ public:
+  EllipsoidShape(double a, double f) : a_(a), c_(a * (1 - f)), e2_(f * (2 - f)) {
+    kappa_ = 1.0 / (c_ * c_) - 1.0 / (a_ * a_);
+  }
+  double radius(const glm::dvec3& w, glm::dvec3* g) const override {
+    const double r0 = c_ / std::sqrt(1.0 - e2_ * (1.0 - w.z * w.z));
+    if (g) *g = -kappa_ * w.z * r0 * r0 * r0 * (glm::dvec3(0, 0, 1) - w.z * w);
+    return r0;
+  }
+  double minRadius() const override { return c_; }
+  double maxRadius() const override { return a_; }
+  double maxSlope() const override { return 1.01 * (a_ - c_) / c_; }  // tan delta <= ~f
+
+ private:
+  double a_, c_, e2_, kappa_;
+};
+
+// The tile function r(w) - R_ref = (r0(w) - R_ref) + h(w).
+class TileFunction final : public HeightNode {
+ public:
+  TileFunction(const BaseShape& s, NodePtr h, double rRef) : s_(s), h_(std::move(h)), rRef_(rRef) {}
+  HeightSample eval(const glm::dvec3& x) const override {
+    const glm::dvec3 w = glm::normalize(x);
+    glm::dvec3 g;
+    const double r0 = s_.radius(w, &g);
+    const HeightSample h = h_->eval(w);
+    return {r0 - rRef_ + h.value, g + h.grad};
+  }
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
+    std::vector<glm::dvec3> w(n);
+    for (std::size_t i = 0; i < n; ++i) w[i] = glm::normalize(x[i]);
+    h_->evalBatch(w.data(), n, out);
+    for (std::size_t i = 0; i < n; ++i) {
+      glm::dvec3 g;
+      const double r0 = s_.radius(w[i], &g);
+      out[i].value += r0 - rRef_;
+      out[i].grad += g;
+    }
+  }
+  double maxAbsHeight() const override {
+    return std::max(std::abs(s_.maxRadius() - rRef_), std::abs(s_.minRadius() - rRef_)) +
+           h_->maxAbsHeight();
+  }
+  double maxGradient() const override { return s_.maxSlope() * s_.maxRadius() + h_->maxGradient(); }
+  std::string describe() const override { return "body radius - reference radius"; }
+  std::vector<const HeightNode*> children() const override { return {h_.get()}; }
+
+ private:
+  const BaseShape& s_;
+  NodePtr h_;
+  double rRef_;
+};
+
+double normLon(double lon) {
+  double l = std::fmod(lon + 180.0, 360.0);
+  if (l < 0) l += 360.0;
+  return l - 180.0;
+}
+
+}  // namespace
+
+std::unique_ptr<BaseShape> makeSphereShape(double r) {
+  requireAbove("sphere radius", r, 0.0);
+  return std::make_unique<SphereShape>(r);
+}
+std::unique_ptr<BaseShape> makeEllipsoidShape(double a, double f) {
+  requireAbove("ellipsoid equatorial radius", a, 0.0);
+  requireRange("ellipsoid flattening", f, 0.0, 0.5);
+  return std::make_unique<EllipsoidShape>(a, f);
+}
+
+struct Body::Impl {
+  GeographicLib::Geocentric geo;
+  mutable std::mutex mu;
+  mutable std::list<std::uint64_t> lru;  // front = most recent
+  struct Entry {
+    std::shared_ptr<const HermiteTile> tile;
+    std::list<std::uint64_t>::iterator pos;
+  };
+  mutable std::unordered_map<std::uint64_t, Entry> cache;
+  mutable std::size_t bytes = 0;
+  Impl(double a, double f) : geo(a, f) {}
+};
+
+Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) {
+  const ShapeDesc& sd = desc_.shape;
+  double geoA = sd.radiusMeters, geoF = 0.0;
+  switch (sd.kind) {
+    case ShapeKind::Sphere: shape_ = makeSphereShape(sd.radiusMeters); break;
+    case ShapeKind::Ellipsoid:
+      shape_ = makeEllipsoidShape(sd.equatorialMeters, sd.flattening);
+      geoA = sd.equatorialMeters;
+      geoF = sd.flattening;
+      break;
+    case ShapeKind::Mesh:
+      shapeReport_.emplace();
+      shape_ = makeMeshShape(sd, ShapeModelOptions{}, &*shapeReport_);
+      break;
+  }
+  rRef_ = sd.referenceRadius();
+  if (!desc_.height) desc_.height = makeConstant(0.0);
+  tileFn_ = std::make_shared<TileFunction>(*shape_, desc_.height, rRef_);
+  impl_ = std::make_unique<Impl>(geoA, geoF);
+  queryLevel_ = opt.queryLevel >= 0 ? opt.queryLevel : std::min(desc_.maxLevel, 12);
+  requireRange("query level", queryLevel_, 0, kMaxTileLevel);
+
+  // Slope bound for safe ray steps (MATH.md 7): the analytic bound of each layer is rigorous but
+  // can be very loose (ridged feedback), so it is capped at 3x the largest slope seen over 8192
+  // directions (a statistical bound; tests check ray hits against height queries).
+  const double analytic = tileFn_->maxGradient();
+  std::mt19937_64 rng(0x5EED);
+  std::normal_distribution<double> nd;
+  double seen = 0;
+  for (int i = 0; i < 8192; ++i) {
+    const glm::dvec3 w = glm::normalize(glm::dvec3(nd(rng), nd(rng), nd(rng)));
+    const HeightSample s = tileFn_->eval(w);
+    seen = std::max(seen, glm::length(s.grad - glm::dot(s.grad, w) * w));
+  }
+  slopeBound_ = std::min(analytic, 3.0 * seen) / minRadius();
+}
+
+Body::~Body() = default;
+
+double Body::minRadius() const {
+  return std::max(shape_->minRadius() - desc_.height->maxAbsHeight(), 1e-3 * shape_->minRadius());
+}
+double Body::maxRadius() const { return shape_->maxRadius() + desc_.height->maxAbsHeight(); }
+
+glm::dvec3 Body::geodeticToBody(double lat, double lon, double h) const {
+  double x, y, z;
+  impl_->geo.Forward(lat, lon, h, x, y, z);
+  return {x, y, z};
+}
+
+void Body::bodyToGeodetic(const glm::dvec3& p, double& lat, double& lon, double& h) const {
+  impl_->geo.Reverse(p.x, p.y, p.z, lat, lon, h);
+  lon = normLon(lon);
+}
+
+glm::dmat3 Body::enuFrame(double lat, double lon) const {
+  const double la = lat * kDeg, lo = lon * kDeg;
+  const glm::dvec3 e{-std::sin(lo), std::cos(lo), 0.0};
+  const glm::dvec3 n{-std::sin(la) * std::cos(lo), -std::sin(la) * std::sin(lo), std::cos(la)};
+  const glm::dvec3 u{std::cos(la) * std::cos(lo), std::cos(la) * std::sin(lo), std::sin(la)};
+  return glm::dmat3(e, n, u);
+}
+
+glm::dvec3 Body::directionAt(double lat, double lon) const {
+  return glm::normalize(geodeticToBody(lat, lon, 0.0));
+}
+
+double Body::radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS, int* level) const {
+  if (src.reference) {
+    glm::dvec3 g0;
+    const double r0 = shape_->radius(w, &g0);
+    const HeightSample h = desc_.height->eval(w);
+    if (gradS) *gradS = g0 + (h.grad - glm::dot(h.grad, w) * w);
+    if (level) *level = -1;
+    return r0 + h.value;
+  }
+  const int L = src.level >= 0 ? src.level : queryLevel_;
+  const Projection pr = desc_.tiles.projection;
+  const TileKey key = tileContaining(pr, w, L);
+  const auto t = tile(key);
+  const glm::dvec2 st = key.tileCoord(projectOntoFace(pr, key.face, w));
+  const SurfaceSample s = sampleSurface(*t, src.method, st, rRef_);
+  if (gradS) *gradS = s.gradS;
+  if (level) *level = L;
+  return rRef_ + s.height;
+}
+
+SurfacePoint Body::finish(const glm::dvec3& w, double r, const glm::dvec3& gradSr, int level) const {
+  SurfacePoint p;
+  p.direction = w;
+  p.radiusMeters = r;
+  p.position = r * w;
+  p.normal = radialNormal(w, r, gradSr);
+  glm::dvec3 g0;
+  const double r0 = shape_->radius(w, &g0);
+  p.heightMeters = r - r0;
+  const glm::dvec3 n0 = radialNormal(w, r0, g0);
+  p.slopeDeg = std::acos(std::clamp(glm::dot(p.normal, n0), -1.0, 1.0)) / kDeg;
+  bodyToGeodetic(p.position, p.latDeg, p.lonDeg, p.geodeticHeightMeters);
+  p.level = level;
+  return p;
+}
+
+SurfacePoint Body::surfaceAt(const glm::dvec3& direction, const Source& src) const {
+  const double len = glm::length(direction);
+  if (!(len > 0) || !std::isfinite(len)) throw Error("query direction must be finite and non-zero");
+  const glm::dvec3 w = direction / len;
+  glm::dvec3 g;
+  int level;
+  const double r = radiusAt(w, src, &g, &level);
+  return finish(w, r, g, level);
+}
+
+SurfacePoint Body::surfaceAtLatLon(double lat, double lon, const Source& src) const {
+  requireRange("latitude", lat, -90.0, 90.0);
+  requireFinite("longitude", lon);
+  return surfaceAt(directionAt(lat, normLon(lon)), src);
+}
+
+std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, const Source& src,
+                                    double maxDistance) const {
+  for (int k = 0; k < 3; ++k) {
+    requireFinite("ray origin", o[k]);
+    requireFinite("ray direction", dir[k]);
+  }
+  const double len = glm::length(dir);
+  if (!(len > 0)) throw Error("ray direction must be non-zero");
+  const glm::dvec3 d = dir / len;
+  const double rmax = maxRadius() * (1 + 1e-9);
+  // Entry into the bounding sphere.
+  const double b = glm::dot(o, d), c = glm::dot(o, o) - rmax * rmax;
+  const double disc = b * b - c;
+  if (disc < 0) return std::nullopt;
+  const double sq = std::sqrt(disc);
+  const double t1 = -b + sq;
+  if (t1 < 0) return std::nullopt;
+  double t = std::max(-b - sq, 0.0);
+  // Tiles interpolate the function: allow a margin over the function's slope bound.
+  const double m = slopeBound_ * (src.reference ? 1.0 : 1.25);
+  const double lambda = std::sqrt(1.0 + m * m);
+  const double tol = std::max(1e-6, 1e-12 * rmax);  // metres of radial height
+  RayHit hit;
+  for (int step = 0; step < 200000; ++step) {
+    if (t > std::min(t1, maxDistance)) return std::nullopt;
+    const glm::dvec3 X = o + t * d;
+    const double rho = glm::length(X);
+    if (rho <= 0) {  // exactly at the centre: inside
+      hit.startedInside = true;
+      hit.distance = 0;
+      hit.steps = step;
+      hit.surface = surfaceAt(d, src);
+      return hit;
+    }
+    const glm::dvec3 w = X / rho;
+    glm::dvec3 g;
+    int level;
+    const double r = radiusAt(w, src, &g, &level);
+    const double gap = rho - r;
+    ++hit.steps;
+    if (gap < 0 && step == 0 && t == 0) {
+      hit.startedInside = true;
+      hit.distance = 0;
+      hit.surface = finish(w, r, g, level);
+      return hit;
+    }
+    if (gap <= tol) {
+      // Newton polish inside [t - step, t] is unnecessary: safe steps never cross the surface,
+      // so gap in (-rounding, tol] and the point is within tol / cos(theta) of the hit.
+      hit.distance = t;
+      hit.surface = finish(w, r, g, level);
+      return hit;
+    }
+    t += gap / lambda;
+  }
+  return std::nullopt;
+}
+
+void Body::surfaceBatch(const glm::dvec3* dirs, std::size_t n, const Source& src,
+                        SurfacePoint* out) const {
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { out[i] = surfaceAt(dirs[i], src); });
+}
+
+void Body::raycastBatch(const glm::dvec3* o, const glm::dvec3* d, std::size_t n, const Source& src,
+                        std::optional<RayHit>* out) const {
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { out[i] = raycast(o[i], d[i], src); });
+}
+
+HermiteTile Body::bakeTile(const TileKey& key) const {
+  TileBakeSettings s = desc_.tiles;
+  s.threads = opt_.threads;
+  return terrain::bakeTile<float>(*tileFn_, key, s, rRef_);
+}
+
+std::shared_ptr<const HermiteTile> Body::tile(const TileKey& key) const {
+  const std::uint64_t id = key.pack();
+  {
+    std::lock_guard<std::mutex> lk(impl_->mu);
+    auto it = impl_->cache.find(id);
+    if (it != impl_->cache.end()) {
+      impl_->lru.splice(impl_->lru.begin(), impl_->lru, it->second.pos);
+      return it->second.tile;
+    }
+  }
+  auto t = std::make_shared<const HermiteTile>(bakeTile(key));  // outside the lock
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  auto it = impl_->cache.find(id);
+  if (it != impl_->cache.end()) return it->second.tile;  // another thread won the race
+  impl_->lru.push_front(id);
+  impl_->cache.emplace(id, Impl::Entry{t, impl_->lru.begin()});
+  impl_->bytes += t->bytes();
+  while (impl_->bytes > opt_.tileCacheBytes && impl_->lru.size() > 1) {
+    const std::uint64_t victim = impl_->lru.back();
+    impl_->lru.pop_back();
+    auto v = impl_->cache.find(victim);
+    impl_->bytes -= v->second.tile->bytes();
+    impl_->cache.erase(v);  // callers holding the shared_ptr keep their tile alive
+  }
+  return t;
+}
+
+std::size_t Body::cachedBytes() const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  return impl_->bytes;
+}
+
+}  // namespace regolith::terrain

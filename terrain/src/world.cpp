@@ -1,0 +1,520 @@
+// The TOML world format (docs/worlds.md): parse, validate with file:line:column messages, and
+// build the height graph.
+#include "regolith/terrain/world.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <toml++/toml.h>
+
+#include "regolith/terrain/fbm.hpp"
+#include "regolith/terrain/mesh.hpp"
+
+namespace regolith::terrain {
+
+WorldError::WorldError(std::string file, int line, int column, const std::string& message)
+    : Error(file + ":" + std::to_string(line) + ":" + std::to_string(column) + ": " + message),
+      file_(std::move(file)),
+      line_(line),
+      column_(column),
+      message_(message) {}
+
+const char* toString(BodyKind k) {
+  switch (k) {
+    case BodyKind::Planet: return "planet";
+    case BodyKind::Moon: return "moon";
+    case BodyKind::Asteroid: return "asteroid";
+  }
+  return "?";
+}
+const char* toString(ShapeKind k) {
+  switch (k) {
+    case ShapeKind::Sphere: return "sphere";
+    case ShapeKind::Ellipsoid: return "ellipsoid";
+    case ShapeKind::Mesh: return "mesh";
+  }
+  return "?";
+}
+
+bool buildHasOpenVDB() {
+#ifdef REGOLITH_HAS_OPENVDB
+  return true;
+#else
+  return false;
+#endif
+}
+
+namespace {
+
+std::size_t editDistance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j)
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a[i - 1] != b[j - 1])});
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+std::string num(double v) {
+  std::ostringstream os;
+  os.precision(10);
+  os << v;
+  return os.str();
+}
+
+struct Ctx {
+  std::string file;
+  std::string baseDir;
+  [[noreturn]] void fail(const toml::source_region& r, const std::string& msg) const {
+    throw WorldError(file, static_cast<int>(r.begin.line), static_cast<int>(r.begin.column), msg);
+  }
+};
+
+// A table being read: tracks the keys used so unknown keys can be reported with a hint.
+class Table {
+ public:
+  Table(const Ctx& c, const toml::table& t, std::string path)
+      : c_(c), t_(t), path_(std::move(path)) {}
+
+  std::string key(const std::string& k) const { return path_.empty() ? k : path_ + "." + k; }
+  const toml::node* get(const std::string& k) {
+    seen_.insert(k);
+    return t_.get(k);
+  }
+  bool has(const std::string& k) const { return t_.contains(k); }
+  const toml::source_region& where() const { return t_.source(); }
+  const Ctx& ctx() const { return c_; }
+  const std::string& path() const { return path_; }
+
+  [[noreturn]] void fail(const toml::node& n, const std::string& msg) const {
+    c_.fail(n.source(), msg);
+  }
+  [[noreturn]] void failHere(const std::string& msg) const { c_.fail(t_.source(), msg); }
+
+  const toml::node& required(const std::string& k) {
+    const toml::node* n = get(k);
+    if (!n) failHere("missing required key " + key(k));
+    return *n;
+  }
+
+  // A real number in [lo, hi] (open ends when loOpen / hiOpen). Integers are accepted.
+  std::optional<double> number(const std::string& k, double lo, double hi, bool loOpen = false,
+                               bool hiOpen = false, const char* unit = "") {
+    const toml::node* n = get(k);
+    if (!n) return std::nullopt;
+    double v;
+    if (const auto* f = n->as_floating_point()) {
+      v = f->get();
+    } else if (const auto* i = n->as_integer()) {
+      v = static_cast<double>(i->get());
+    } else {
+      fail(*n, key(k) + " must be a number, got " + typeName(*n));
+    }
+    const bool bad = !std::isfinite(v) || (loOpen ? !(v > lo) : !(v >= lo)) ||
+                     (hiOpen ? !(v < hi) : !(v <= hi));
+    if (bad) {
+      fail(*n, key(k) + " must be in " + std::string(loOpen ? "(" : "[") + num(lo) + ", " +
+                   (std::isinf(hi) ? std::string("inf") : num(hi)) + (hiOpen ? ")" : "]") + unit +
+                   ", got " + num(v));
+    }
+    return v;
+  }
+  double number(const std::string& k, double lo, double hi, double def, bool loOpen = false,
+                bool hiOpen = false, const char* unit = "") {
+    return number(k, lo, hi, loOpen, hiOpen, unit).value_or(def);
+  }
+  double requiredNumber(const std::string& k, double lo, double hi, bool loOpen = false,
+                        bool hiOpen = false, const char* unit = "") {
+    required(k);
+    return *number(k, lo, hi, loOpen, hiOpen, unit);
+  }
+  std::int64_t integer(const std::string& k, std::int64_t lo, std::int64_t hi, std::int64_t def) {
+    const toml::node* n = get(k);
+    if (!n) return def;
+    const auto* i = n->as_integer();
+    if (!i) fail(*n, key(k) + " must be an integer, got " + typeName(*n));
+    const std::int64_t v = i->get();
+    if (v < lo || v > hi)
+      fail(*n, key(k) + " must be in [" + std::to_string(lo) + ", " + std::to_string(hi) +
+                   "], got " + std::to_string(v));
+    return v;
+  }
+  std::optional<std::string> string(const std::string& k) {
+    const toml::node* n = get(k);
+    if (!n) return std::nullopt;
+    const auto* s = n->as_string();
+    if (!s) fail(*n, key(k) + " must be a string, got " + typeName(*n));
+    return s->get();
+  }
+  // One of `choices`; the message lists them.
+  std::string choice(const std::string& k, const std::vector<std::string>& choices,
+                     const std::string& def) {
+    const auto s = string(k);
+    if (!s) {
+      if (def.empty()) failHere("missing required key " + key(k));
+      return def;
+    }
+    if (std::find(choices.begin(), choices.end(), *s) == choices.end()) {
+      std::string list;
+      for (const auto& c : choices) list += (list.empty() ? "" : ", ") + ("\"" + c + "\"");
+      fail(*get(k), key(k) + " must be one of " + list + ", got \"" + *s + "\"" + hint(*s, choices));
+    }
+    return *s;
+  }
+  bool boolean(const std::string& k, bool def) {
+    const toml::node* n = get(k);
+    if (!n) return def;
+    const auto* b = n->as_boolean();
+    if (!b) fail(*n, key(k) + " must be true or false, got " + typeName(*n));
+    return b->get();
+  }
+  std::optional<Table> table(const std::string& k) {
+    const toml::node* n = get(k);
+    if (!n) return std::nullopt;
+    const auto* t = n->as_table();
+    if (!t) fail(*n, key(k) + " must be a table, got " + typeName(*n));
+    return Table(c_, *t, key(k));
+  }
+
+  // Every key present must be one of `allowed`.
+  void finish(const std::vector<std::string>& allowed) const {
+    for (auto&& [k, v] : t_) {
+      const std::string ks(k.str());
+      if (std::find(allowed.begin(), allowed.end(), ks) != allowed.end()) continue;
+      c_.fail(k.source(), "unknown key " + key(ks) + hint(ks, allowed));
+    }
+  }
+
+  static std::string typeName(const toml::node& n) {
+    switch (n.type()) {
+      case toml::node_type::string: return "a string";
+      case toml::node_type::integer: return "an integer";
+      case toml::node_type::floating_point: return "a float";
+      case toml::node_type::boolean: return "a boolean";
+      case toml::node_type::array: return "an array";
+      case toml::node_type::table: return "a table";
+      default: return "a date/time";
+    }
+  }
+  static std::string hint(const std::string& got, const std::vector<std::string>& options) {
+    std::string best;
+    std::size_t bd = std::numeric_limits<std::size_t>::max();
+    for (const auto& o : options) {
+      const std::size_t d = editDistance(got, o);
+      if (d < bd) {
+        bd = d;
+        best = o;
+      }
+    }
+    if (best.empty() || bd > std::max<std::size_t>(2, got.size() / 3)) return "";
+    return " (did you mean \"" + best + "\"?)";
+  }
+
+ private:
+  const Ctx& c_;
+  const toml::table& t_;
+  std::string path_;
+  std::set<std::string> seen_;
+};
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+NoiseParams readNoise(Table& t, bool needAmplitude) {
+  NoiseParams p;
+  p.basis = t.choice("basis", {"perlin", "simplex"}, "perlin") == "simplex" ? NoiseBasis::Simplex
+                                                                            : NoiseBasis::Perlin;
+  p.octaves = static_cast<int>(t.integer("octaves", 1, kMaxOctaves, 8));
+  p.wavelengthMeters = t.requiredNumber("wavelength", 0, kInf, true, false, " m");
+  p.lacunarity = t.number("lacunarity", 1, 8, 2.0, true);
+  p.gain = t.number("gain", 0, 1, 0.5, true);
+  p.amplitudeMeters = needAmplitude ? t.requiredNumber("amplitude", 0, kInf, false, false, " m")
+                                    : t.number("amplitude", 0, kInf, 0.0);
+  p.seed = static_cast<std::uint32_t>(t.integer("seed", 0, 4294967295LL, 0));
+  return p;
+}
+
+const std::vector<std::string> kNoiseKeys = {"basis", "octaves", "wavelength", "lacunarity",
+                                             "gain", "amplitude", "seed"};
+
+struct PendingLayer {
+  LayerInfo info;
+  NodePtr node;
+  bool masked = false;
+  std::string maskLayer;
+  double maskLow = 0, maskHigh = 0;
+  toml::source_region maskWhere;
+};
+
+PendingLayer readLayer(Table& t, const LayerContext& ctx, std::set<std::string>& features) {
+  PendingLayer L;
+  L.info.type = t.choice("type", {"fbm", "billow", "ridged", "eroded", "craters", "constant"}, "");
+  L.info.name = t.string("name").value_or("");
+  L.info.visible = t.boolean("visible", true);
+  std::vector<std::string> allowed = {"type", "name", "visible", "scale", "offset", "mask", "warp"};
+  try {
+    if (L.info.type == "fbm" || L.info.type == "billow") {
+      const NoiseParams p = readNoise(t, true);
+      L.node = L.info.type == "fbm" ? makeFbm(ctx, p) : makeBillow(ctx, p);
+      allowed.insert(allowed.end(), kNoiseKeys.begin(), kNoiseKeys.end());
+    } else if (L.info.type == "ridged") {
+      RidgedParams p;
+      p.noise = readNoise(t, true);
+      p.offset = t.number("offset_ridge", 0, 2, 1.0, true);
+      p.ridgeGain = t.number("ridge_gain", 0, 8, 2.0);
+      L.node = makeRidged(ctx, p);
+      allowed.insert(allowed.end(), kNoiseKeys.begin(), kNoiseKeys.end());
+      allowed.insert(allowed.end(), {"offset_ridge", "ridge_gain"});
+    } else if (L.info.type == "eroded") {
+      ErodedParams p;
+      p.noise = readNoise(t, true);
+      p.erosion = t.number("erosion", 0, 100, 1.0);
+      L.node = makeEroded(ctx, p);
+      allowed.insert(allowed.end(), kNoiseKeys.begin(), kNoiseKeys.end());
+      allowed.push_back("erosion");
+    } else if (L.info.type == "craters") {
+      CraterParams p;
+      p.maxRadiusMeters = t.requiredNumber("max_radius", 0, 0.5 * ctx.radiusMeters, true, false, " m");
+      p.classes = static_cast<int>(t.integer("classes", 1, 16, 5));
+      p.density = t.number("density", 0, 1, 0.5, true);
+      p.powerLawSlope = t.number("power_law_slope", 0.5, 4, 2.0);
+      p.depthRatio = t.number("depth_ratio", 0, 1, 0.2);
+      p.rimRatio = t.number("rim_ratio", 0, 1, 0.04);
+      p.ejectaReach = t.number("ejecta_reach", 1, 4, 2.2, true);
+      p.seed = static_cast<std::uint32_t>(t.integer("seed", 0, 4294967295LL, 0));
+      L.node = makeCraters(ctx, p);
+      allowed.insert(allowed.end(), {"max_radius", "classes", "density", "power_law_slope",
+                                     "depth_ratio", "rim_ratio", "ejecta_reach", "seed"});
+    } else {
+      L.node = makeConstant(t.requiredNumber("height", -1e7, 1e7, false, false, " m"));
+      allowed.push_back("height");
+    }
+  } catch (const WorldError&) {
+    throw;
+  } catch (const Error& e) {  // a cross-parameter check inside the layer
+    t.failHere(t.path() + ": " + e.what());
+  }
+  features.insert("layer:" + L.info.type);
+  if (auto w = t.table("warp")) {
+    WarpParams wp;
+    wp.field = readNoise(*w, true);
+    w->finish(kNoiseKeys);
+    try {
+      L.node = makeWarp(ctx, wp, L.node);
+    } catch (const Error& e) {
+      w->failHere(e.what());
+    }
+    features.insert("warp");
+  }
+  const double scale = t.number("scale", -1e6, 1e6, 1.0);
+  const double offset = t.number("offset", -1e7, 1e7, 0.0, false, false, " m");
+  if (scale != 1.0) L.node = makeScale(L.node, scale);
+  if (offset != 0.0) L.node = makeOffset(L.node, offset);
+  if (auto m = t.table("mask")) {
+    L.masked = true;
+    L.maskWhere = m->where();
+    L.maskLayer = m->string("layer").value_or("");
+    if (L.maskLayer.empty()) m->failHere("missing required key " + m->key("layer"));
+    L.maskLow = m->requiredNumber("low", -1e7, 1e7, false, false, " m");
+    L.maskHigh = m->requiredNumber("high", -1e7, 1e7, false, false, " m");
+    if (!(L.maskHigh > L.maskLow))
+      m->fail(m->required("high"), m->key("high") + " must be > " + m->key("low") + " (" +
+                                       num(L.maskLow) + "), got " + num(L.maskHigh));
+    m->finish({"layer", "low", "high"});
+    features.insert("mask");
+  }
+  t.finish(allowed);
+  L.info.description = L.node->describe();
+  return L;
+}
+
+}  // namespace
+
+WorldDesc parseWorld(std::string_view text, const std::string& file, const std::string& baseDir) {
+  const Ctx c{file, baseDir};
+  toml::table root;
+  try {
+    root = toml::parse(text, file);
+  } catch (const toml::parse_error& e) {
+    c.fail(e.source(), "syntax error: " + std::string(e.description()));
+  }
+  Table top(c, root, "");
+  WorldDesc w;
+  w.file = file;
+  std::set<std::string> features;
+
+  w.name = top.string("name").value_or(std::filesystem::path(file).stem().string());
+  const std::string body = top.choice("body", {"planet", "moon", "asteroid"}, "planet");
+  w.body = body == "planet" ? BodyKind::Planet : body == "moon" ? BodyKind::Moon : BodyKind::Asteroid;
+
+  // Shape.
+  auto shape = top.table("shape");
+  if (!shape) top.failHere("missing required table [shape]");
+  const std::string sk = shape->choice("type", {"sphere", "ellipsoid", "mesh"}, "");
+  if (sk == "sphere") {
+    w.shape.kind = ShapeKind::Sphere;
+    w.shape.radiusMeters = shape->requiredNumber("radius", 1.0, 1e9, false, false, " m");
+    w.shape.equatorialMeters = w.shape.radiusMeters;
+    shape->finish({"type", "radius"});
+  } else if (sk == "ellipsoid") {
+    w.shape.kind = ShapeKind::Ellipsoid;
+    w.shape.equatorialMeters = shape->requiredNumber("equatorial_radius", 1.0, 1e9, false, false, " m");
+    const bool hasF = shape->has("flattening"), hasInv = shape->has("inverse_flattening");
+    if (hasF == hasInv)
+      shape->failHere("[shape] of type \"ellipsoid\" needs exactly one of shape.flattening or "
+                      "shape.inverse_flattening");
+    w.shape.flattening = hasF ? *shape->number("flattening", 0, 0.5, false, false)
+                              : 1.0 / *shape->number("inverse_flattening", 2, kInf, false, false);
+    w.shape.radiusMeters = w.shape.equatorialMeters * (1.0 - w.shape.flattening / 3.0);  // mean
+    shape->finish({"type", "equatorial_radius", "flattening", "inverse_flattening"});
+  } else {
+    w.shape.kind = ShapeKind::Mesh;
+    const auto relOpt = shape->string("file");
+    if (!relOpt) shape->failHere("missing required key shape.file");
+    const std::string rel = *relOpt;
+    std::filesystem::path p(rel);
+    if (p.is_relative()) p = std::filesystem::path(baseDir) / p;
+    w.shape.meshPath = p.lexically_normal().string();
+    w.shape.meshScale = shape->number("scale", 0, 1e9, 1.0, true);
+    w.shape.meshVoxelMeters = shape->number("voxel_size", 0, 1e9, 0.0);
+    if (!buildHasOpenVDB())
+      shape->fail(*shape->get("type"),
+                  "shape.type = \"mesh\" needs OpenVDB, which this build leaves out; reconfigure "
+                  "with -DREGOLITH_WITH_OPENVDB=ON (and install libopenvdb-dev)");
+    try {
+      const TriangleMesh m = loadMesh(w.shape.meshPath);
+      w.shape.radiusMeters = meanVertexRadius(m) * w.shape.meshScale;
+    } catch (const Error& e) {
+      shape->fail(*shape->get("file"), std::string("shape.file: ") + e.what());
+    }
+    if (!(w.shape.radiusMeters > 0)) shape->fail(*shape->get("file"), "shape.file: degenerate mesh");
+    w.shape.equatorialMeters = w.shape.radiusMeters;
+    shape->finish({"type", "file", "scale", "voxel_size"});
+    features.insert("shape:mesh");
+  }
+  if (w.shape.kind != ShapeKind::Mesh) features.insert("shape:" + sk);
+
+  // Layers.
+  const LayerContext ctx{w.shape.referenceRadius()};
+  std::vector<PendingLayer> layers;
+  if (const toml::node* ln = top.get("layers")) {
+    const auto* arr = ln->as_array();
+    if (!arr) top.fail(*ln, "layers must be an array of tables ([[layers]]), got " + Table::typeName(*ln));
+    if (arr->size() > 64) top.fail(*ln, "layers must have at most 64 entries, got " + std::to_string(arr->size()));
+    for (std::size_t i = 0; i < arr->size(); ++i) {
+      const auto* lt = (*arr)[i].as_table();
+      if (!lt) top.fail((*arr)[i], "layers[" + std::to_string(i) + "] must be a table");
+      Table t(c, *lt, "layers[" + std::to_string(i) + "]");
+      layers.push_back(readLayer(t, ctx, features));
+      const std::string& nm = layers.back().info.name;
+      for (std::size_t j = 0; j + 1 < layers.size(); ++j)
+        if (!nm.empty() && layers[j].info.name == nm)
+          t.fail(*t.get("name"), "layers[" + std::to_string(i) + "].name \"" + nm +
+                                     "\" is already used by layers[" + std::to_string(j) + "]");
+    }
+  }
+  // Masks refer to layers by name (the unmasked node of that layer).
+  std::vector<NodePtr> unmasked;
+  for (const auto& L : layers) unmasked.push_back(L.node);
+  std::vector<NodePtr> visible;
+  for (auto& L : layers) {
+    if (L.masked) {
+      std::vector<std::string> names;
+      NodePtr m;
+      for (std::size_t j = 0; j < layers.size(); ++j) {
+        names.push_back(layers[j].info.name);
+        if (layers[j].info.name == L.maskLayer) m = unmasked[j];
+      }
+      if (!m)
+        c.fail(L.maskWhere, "mask.layer \"" + L.maskLayer + "\" names no layer" +
+                                Table::hint(L.maskLayer, names));
+      if (m == unmasked[static_cast<std::size_t>(&L - layers.data())])
+        c.fail(L.maskWhere, "mask.layer \"" + L.maskLayer + "\" is the layer itself");
+      L.node = makeMask(L.node, m, L.maskLow, L.maskHigh);
+      L.info.description = L.node->describe() + " of " + L.info.description;
+    }
+    w.layers.push_back(L.info);
+    if (L.info.visible) visible.push_back(L.node);
+  }
+  w.height = visible.empty() ? makeConstant(0.0)
+             : visible.size() == 1 ? visible[0]
+                                   : makeSum(visible);
+
+  if (auto s = top.number("sea_level", -1e7, 1e7, false, false, " m")) {
+    w.seaLevelMeters = *s;
+    features.insert("sea");
+  }
+
+  // Tiles.
+  if (auto t = top.table("tiles")) {
+    w.tiles.N = static_cast<int>(t->integer("N", kMinTileN, kMaxTileN, 65));
+    w.tiles.pad = static_cast<int>(t->integer("padding", kMinTilePad, kMaxTilePad, 2));
+    w.tiles.projection = t->choice("projection", {"gnomonic", "equiangular"}, "equiangular") ==
+                                 "gnomonic"
+                             ? Projection::Gnomonic
+                             : Projection::EquiAngular;
+    w.tiles.twist = t->choice("twist", {"fd", "zero"}, "fd") == "zero" ? TwistMode::Zero
+                                                                       : TwistMode::FiniteDifference;
+    w.maxLevel = static_cast<int>(t->integer("max_level", 0, kMaxTileLevel, 20));
+    t->finish({"N", "padding", "projection", "twist", "max_level"});
+  }
+
+  // Render defaults.
+  if (auto r = top.table("render")) {
+    if (const toml::node* s = r->get("sun")) {
+      const auto* a = s->as_array();
+      if (!a || a->size() != 3)
+        r->fail(*s, "render.sun must be an array of 3 numbers (a direction in the body frame)");
+      glm::dvec3 v;
+      for (int k = 0; k < 3; ++k) {
+        const auto d = (*a)[static_cast<std::size_t>(k)].value<double>();
+        if (!d || !std::isfinite(*d)) r->fail(*s, "render.sun must be an array of 3 finite numbers");
+        v[k] = *d;
+      }
+      const double len = std::sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+      if (!(len > 0)) r->fail(*s, "render.sun must not be the zero vector");
+      w.sunDirection = v / len;
+    }
+    if (auto cam = r->table("camera")) {
+      w.camera.latDeg = cam->number("lat", -90, 90, 0.0, false, false, " deg");
+      w.camera.lonDeg = cam->number("lon", -540, 540, 0.0, false, false, " deg");
+      w.camera.altitudeMeters = cam->number("alt", -1e7, 1e12, 1e6, false, false, " m");
+      w.camera.headingDeg = cam->number("heading", -360, 360, 0.0, false, false, " deg");
+      w.camera.pitchDeg = cam->number("pitch", -90, 90, -90.0, false, false, " deg");
+      cam->finish({"lat", "lon", "alt", "heading", "pitch"});
+    }
+    r->finish({"sun", "camera"});
+  }
+  top.finish({"name", "body", "shape", "layers", "sea_level", "tiles", "render"});
+
+  w.usedFeatures.assign(features.begin(), features.end());
+  const std::pair<const char*, const char*> optional[] = {
+      {"layer:craters", "crater field"},     {"layer:eroded", "eroded fBm (Hessians)"},
+      {"layer:ridged", "ridged multifractal"}, {"layer:billow", "billow"},
+      {"warp", "domain warp"},                {"mask", "layer masks"},
+      {"sea", "sea level / water"},           {"shape:mesh", "shape model (OpenVDB)"},
+      {"shape:ellipsoid", "ellipsoid base shape"}};
+  for (const auto& [f, what] : optional)
+    if (!features.count(f)) w.leftOut.push_back(what);
+  return w;
+}
+
+WorldDesc loadWorld(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open world file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  if (text.size() > (1u << 20)) throw Error(path + ": world file larger than 1 MiB");
+  return parseWorld(text, path, std::filesystem::path(path).parent_path().string());
+}
+
+}  // namespace regolith::terrain
