@@ -10,7 +10,6 @@
 #include <unordered_map>
 
 #include <GeographicLib/Geocentric.hpp>
-#include <GeographicLib/LocalCartesian.hpp>
 #include <glm/geometric.hpp>
 #include <tbb/parallel_for.h>
 
@@ -181,11 +180,13 @@ void Body::bodyToGeodetic(const glm::dvec3& p, double& lat, double& lon, double&
 }
 
 glm::dmat3 Body::enuFrame(double lat, double lon) const {
-  const double la = lat * kDeg, lo = lon * kDeg;
-  const glm::dvec3 e{-std::sin(lo), std::cos(lo), 0.0};
-  const glm::dvec3 n{-std::sin(la) * std::cos(lo), -std::sin(la) * std::sin(lo), std::cos(la)};
-  const glm::dvec3 u{std::cos(la) * std::cos(lo), std::cos(la) * std::sin(lo), std::sin(la)};
-  return glm::dmat3(e, n, u);
+  // GeographicLib's local-frame rotation: geocentric = M enu, M row-major; its columns are
+  // east, north and up at the point.
+  std::vector<double> M(9);
+  double x, y, z;
+  impl_->geo.Forward(lat, lon, 0.0, x, y, z, M);
+  return glm::dmat3(glm::dvec3(M[0], M[3], M[6]), glm::dvec3(M[1], M[4], M[7]),
+                    glm::dvec3(M[2], M[5], M[8]));
 }
 
 glm::dvec3 Body::directionAt(double lat, double lon) const {
