@@ -5,6 +5,10 @@ install(TARGETS regolith_terrain EXPORT regolithTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(DIRECTORY terrain/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+if(TARGET worldgen)
+  install(TARGETS worldgen RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  install(DIRECTORY worlds/ DESTINATION ${CMAKE_INSTALL_DATADIR}/regolith/worlds)
+endif()
 install(EXPORT regolithTargets NAMESPACE regolith:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/regolith)
 configure_package_config_file(cmake/regolithConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/regolithConfig.cmake

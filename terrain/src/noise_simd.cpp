@@ -53,12 +53,10 @@ namespace regolith::terrain::simd {
 namespace HWY_NAMESPACE {
 namespace hn = hwy::HWY_NAMESPACE;
 
-using DF = hn::ScalableTag<float>;             // one chunk of points
-using DU = hn::RebindToUnsigned<DF>;           // hash lanes
-using DI = hn::RebindToSigned<DF>;             // table indices
-using DD = hn::Repartition<double, DF>;        // a part of a chunk, in double
-using DFH = hn::Rebind<float, DD>;             // a part of a chunk, in float
-using DIH = hn::Rebind<std::int32_t, DD>;      // a part of a chunk, int32
+using DF = hn::ScalableTag<float>;       // one chunk of points
+using DU = hn::RebindToUnsigned<DF>;     // hash lanes
+using DI = hn::RebindToSigned<DF>;       // table indices
+using DD = hn::Repartition<double, DF>;  // a part (half) of a chunk, in double
 using VF = hn::Vec<DF>;
 using VU = hn::Vec<DU>;
 using VD = hn::Vec<DD>;
@@ -258,15 +256,25 @@ struct Out {
 };
 
 // ------------------------------------------------------------------ Perlin
-// Input: the chunk's lattice coordinates as two double halves per axis.
+// The lattice split of a chunk (double work), kept apart from the float kernel so that the batch
+// loop can overlap the split of chunk i + 1 with the kernel of chunk i.
+struct Split {
+  VF f[3];      // Perlin: offsets in the cell; simplex: d0
+  Words w[3];   // cell words per axis
+};
+
+HWY_INLINE Split PerlinSplit(const DP& px, const DP& py, const DP& pz) {
+  const Axis ax = SplitAxis(px), ay = SplitAxis(py), az = SplitAxis(pz);
+  return {{ax.f, ay.f, az.f}, {ax.w, ay.w, az.w}};
+}
+
 template <bool kGrad>
-HWY_INLINE Out PerlinChunk(const GradLut& lut, VU seed, const DP& px, const DP& py, const DP& pz) {
+HWY_INLINE Out PerlinKernel(const GradLut& lut, VU seed, const Split& sp) {
   const DF df;
   const DU du;
-  const Axis ax = SplitAxis(px), ay = SplitAxis(py), az = SplitAxis(pz);
-  const AxisTerms hx = AxisHash(ax.w, hashc::kPrimeX, hashc::kHiX);
-  const AxisTerms hy = AxisHash(ay.w, hashc::kPrimeY, hashc::kHiY);
-  const AxisTerms hz = AxisHash(az.w, hashc::kPrimeZ, hashc::kHiZ);
+  const AxisTerms hx = AxisHash(sp.w[0], hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(sp.w[1], hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(sp.w[2], hashc::kPrimeZ, hashc::kHiZ);
   const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
   const VU s0 = hn::Xor(seed, tx0), s1 = hn::Xor(seed, tx1);
   const VU a00 = hn::Xor(s0, ty0), a10 = hn::Xor(s1, ty0), a01 = hn::Xor(s0, ty1),
@@ -283,7 +291,7 @@ HWY_INLINE Out PerlinChunk(const GradLut& lut, VU seed, const DP& px, const DP& 
   const G3 g111 = LookupGrad(lut, hn::Mul(hn::Xor(a11, tz1), mix));
 
   const VF one = hn::Set(df, 1.0f);
-  const VF x0 = ax.f, y0 = ay.f, z0 = az.f;
+  const VF x0 = sp.f[0], y0 = sp.f[1], z0 = sp.f[2];
   const VF x1 = hn::Sub(x0, one), y1 = hn::Sub(y0, one), z1 = hn::Sub(z0, one);
   const VF v000 = Dot(g000, x0, y0, z0), v100 = Dot(g100, x1, y0, z0);
   const VF v010 = Dot(g010, x0, y1, z0), v110 = Dot(g110, x1, y1, z0);
@@ -379,18 +387,23 @@ HWY_INLINE void SimplexCorner(const GradLut& lut, VU h, VF dx, VF dy, VF dz, Out
   }
 }
 
-template <bool kGrad>
-HWY_INLINE Out SimplexChunk(const GradLut& lut, VU seed, const DP& px, const DP& py,
-                            const DP& pz) {
-  const DF df;
-  const DU du;
+HWY_INLINE Split SimplexSplit(const DP& px, const DP& py, const DP& pz) {
   const SimplexPart sa = SimplexSplitPart(px.a, py.a, pz.a);
   const SimplexPart sb = SimplexSplitPart(px.b, py.b, pz.b);
-  const VF d0[3] = {DemoteJoin<DF>(DP{sa.d0[0], sb.d0[0]}), DemoteJoin<DF>(DP{sa.d0[1], sb.d0[1]}),
-                    DemoteJoin<DF>(DP{sa.d0[2], sb.d0[2]})};
-  const AxisTerms hx = AxisHash(CellWords(DP{sa.c[0], sb.c[0]}), hashc::kPrimeX, hashc::kHiX);
-  const AxisTerms hy = AxisHash(CellWords(DP{sa.c[1], sb.c[1]}), hashc::kPrimeY, hashc::kHiY);
-  const AxisTerms hz = AxisHash(CellWords(DP{sa.c[2], sb.c[2]}), hashc::kPrimeZ, hashc::kHiZ);
+  return {{DemoteJoin<DF>(DP{sa.d0[0], sb.d0[0]}), DemoteJoin<DF>(DP{sa.d0[1], sb.d0[1]}),
+           DemoteJoin<DF>(DP{sa.d0[2], sb.d0[2]})},
+          {CellWords(DP{sa.c[0], sb.c[0]}), CellWords(DP{sa.c[1], sb.c[1]}),
+           CellWords(DP{sa.c[2], sb.c[2]})}};
+}
+
+template <bool kGrad>
+HWY_INLINE Out SimplexKernel(const GradLut& lut, VU seed, const Split& sp) {
+  const DF df;
+  const DU du;
+  const VF* d0 = sp.f;
+  const AxisTerms hx = AxisHash(sp.w[0], hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(sp.w[1], hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(sp.w[2], hashc::kPrimeZ, hashc::kHiZ);
   const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
 
   // Corner order (noise.cpp simplexImpl, same tie-breaking): i1 / i2 per axis.
@@ -435,117 +448,178 @@ HWY_INLINE Out SimplexChunk(const GradLut& lut, VU seed, const DP& px, const DP&
   return o;
 }
 
-template <NoiseBasis kBasis, bool kGrad>
-HWY_INLINE Out NoiseChunk(const GradLut& lut, VU seed, const DP& px, const DP& py, const DP& pz) {
+template <NoiseBasis kBasis>
+HWY_INLINE Split NoiseSplit(const DP& px, const DP& py, const DP& pz) {
   if constexpr (kBasis == NoiseBasis::Perlin) {
-    return PerlinChunk<kGrad>(lut, seed, px, py, pz);
+    return PerlinSplit(px, py, pz);
   } else {
-    return SimplexChunk<kGrad>(lut, seed, px, py, pz);
+    return SimplexSplit(px, py, pz);
+  }
+}
+
+template <NoiseBasis kBasis, bool kGrad>
+HWY_INLINE Out NoiseKernelF(const GradLut& lut, VU seed, const Split& sp) {
+  if constexpr (kBasis == NoiseBasis::Perlin) {
+    return PerlinKernel<kGrad>(lut, seed, sp);
+  } else {
+    return SimplexKernel<kGrad>(lut, seed, sp);
   }
 }
 
 // ------------------------------------------------------------------ batch loops
-// Runs kernel.Run(x, y, z, value, gx, gy, gz) on every chunk of kN points; a partial last chunk
-// goes through the same (single, inlined) body on a zero-padded stack copy, so a point's result
-// does not depend on n or on where the batch was split.
-template <bool kGrad, class Kernel>
-HWY_INLINE void ForEachChunk(const Kernel& kernel, const double* px, const double* py,
-                             const double* pz, std::size_t n, float* value, float* gx, float* gy,
-                             float* gz) {
-  HWY_ALIGN double bin[3][kN];
-  HWY_ALIGN float bout[4][kN];
-  for (std::size_t i = 0; i < n; i += kN) {
-    const std::size_t m = std::min(kN, n - i);
-    const double *x = px + i, *y = py + i, *z = pz + i;
-    float *v = value + i, *ox = nullptr, *oy = nullptr, *oz = nullptr;
-    if constexpr (kGrad) {
-      ox = gx + i;
-      oy = gy + i;
-      oz = gz + i;
-    }
-    if (HWY_UNLIKELY(m < kN)) {
-      for (std::size_t j = 0; j < kN; ++j) {
-        bin[0][j] = j < m ? x[j] : 0.0;
-        bin[1][j] = j < m ? y[j] : 0.0;
-        bin[2][j] = j < m ? z[j] : 0.0;
-      }
-      x = bin[0];
-      y = bin[1];
-      z = bin[2];
-      v = bout[0];
-      ox = bout[1];
-      oy = bout[2];
-      oz = bout[3];
-    }
-    __builtin_prefetch(x + 256);
-    __builtin_prefetch(y + 256);
-    __builtin_prefetch(z + 256);
-    __builtin_prefetch(x + 256 + 8);
-    __builtin_prefetch(y + 256 + 8);
-    __builtin_prefetch(z + 256 + 8);
-    __builtin_prefetch(v + 256, 1);
-    if constexpr (kGrad) {
-      __builtin_prefetch(ox + 256, 1);
-      __builtin_prefetch(oy + 256, 1);
-      __builtin_prefetch(oz + 256, 1);
-    }
-    kernel.Run(x, y, z, v, ox, oy, oz);
-    if (HWY_UNLIKELY(m < kN)) {
-      std::memcpy(value + i, bout[0], m * sizeof(float));
-      if constexpr (kGrad) {
-        std::memcpy(gx + i, bout[1], m * sizeof(float));
-        std::memcpy(gy + i, bout[2], m * sizeof(float));
-        std::memcpy(gz + i, bout[3], m * sizeof(float));
-      }
-    }
+// Chunk i covers points [i kN, i kN + kN). A partial last chunk is read from a zero-padded stack
+// copy and written to a stack buffer (then copied out), through the same single copy of the code
+// as every other chunk, so a point's result does not depend on n or on where a batch was split.
+struct ChunkIO {
+  const double *x, *y, *z;
+  float *v, *gx, *gy, *gz;
+};
+
+struct TailBuffers {
+  HWY_ALIGN double in[3][kN];
+  HWY_ALIGN float out[4][kN];
+};
+
+// Pointers for the chunk starting at point i (0 <= i < n).
+template <bool kGrad>
+HWY_INLINE ChunkIO ChunkAt(std::size_t i, const double* px, const double* py, const double* pz,
+                           std::size_t n, float* value, float* gx, float* gy, float* gz,
+                           TailBuffers& tail) {
+  if (HWY_LIKELY(i + kN <= n)) {
+    return {px + i, py + i, pz + i, value + i, kGrad ? gx + i : nullptr, kGrad ? gy + i : nullptr,
+            kGrad ? gz + i : nullptr};
   }
+  const std::size_t m = n - i;
+  for (std::size_t j = 0; j < kN; ++j) {
+    tail.in[0][j] = j < m ? px[i + j] : 0.0;
+    tail.in[1][j] = j < m ? py[i + j] : 0.0;
+    tail.in[2][j] = j < m ? pz[i + j] : 0.0;
+  }
+  return {tail.in[0], tail.in[1], tail.in[2], tail.out[0], tail.out[1], tail.out[2], tail.out[3]};
 }
 
 template <bool kGrad>
-HWY_INLINE void StoreOut(const Out& o, float* v, float* gx, float* gy, float* gz) {
-  const DF df;
-  hn::StoreU(o.v, df, v);
+HWY_INLINE void CopyTailOut(std::size_t i, std::size_t n, float* value, float* gx, float* gy,
+                            float* gz, const TailBuffers& tail) {
+  const std::size_t m = n - i;
+  std::memcpy(value + i, tail.out[0], m * sizeof(float));
   if constexpr (kGrad) {
-    hn::StoreU(o.gx, df, gx);
-    hn::StoreU(o.gy, df, gy);
-    hn::StoreU(o.gz, df, gz);
+    std::memcpy(gx + i, tail.out[1], m * sizeof(float));
+    std::memcpy(gy + i, tail.out[2], m * sizeof(float));
+    std::memcpy(gz + i, tail.out[3], m * sizeof(float));
   }
 }
 
-template <NoiseBasis kBasis, bool kGrad>
-struct NoiseKernel {
-  GradLut lut;
-  VU seed;
-  HWY_INLINE void Run(const double* x, const double* y, const double* z, float* v, float* gx,
-                      float* gy, float* gz) const {
-    const Out o = NoiseChunk<kBasis, kGrad>(lut, seed, LoadDP(x), LoadDP(y), LoadDP(z));
-    StoreOut<kGrad>(o, v, gx, gy, gz);
+// Software prefetch 16 chunks ahead (targets with >= 8 lanes): with the hardware prefetchers
+// alone the AVX3 value-only loop (24 bytes read and 4 written per point, at about 1.2 ns) ran
+// about 20 % slower on 1e6 points than on cache-resident ones. Prefetches never fault, so running
+// past the arrays (or the tail buffers) is harmless.
+HWY_INLINE void PrefetchAhead(const ChunkIO& io, bool grad) {
+#if defined(__GNUC__) || defined(__clang__)
+  if constexpr (kN >= 8) {
+    constexpr std::size_t kAhead = 16 * kN;
+    for (const double* p : {io.x, io.y, io.z}) {
+      __builtin_prefetch(p + kAhead);
+      __builtin_prefetch(p + kAhead + kN / 2);
+    }
+    __builtin_prefetch(io.v + kAhead, 1);
+    if (grad) {
+      __builtin_prefetch(io.gx + kAhead, 1);
+      __builtin_prefetch(io.gy + kAhead, 1);
+      __builtin_prefetch(io.gz + kAhead, 1);
+    }
   }
-};
+#else
+  (void)io;
+  (void)grad;
+#endif
+}
 
+template <bool kGrad>
+HWY_INLINE void StoreOut(const Out& o, const ChunkIO& io) {
+  const DF df;
+  hn::StoreU(o.v, df, io.v);
+  if constexpr (kGrad) {
+    hn::StoreU(o.gx, df, io.gx);
+    hn::StoreU(o.gy, df, io.gy);
+    hn::StoreU(o.gz, df, io.gz);
+  }
+}
+
+// One octave. Simplex is software-pipelined: iteration j splits chunk j (double arithmetic with
+// long dependency chains) and runs the float kernel on chunk j - 1, whose split is carried over in
+// registers; the two are independent, which keeps the out-of-order core busy (measured on Zen 5,
+// AVX3: simplex value 2.0 -> 1.55 ns/pt). Iteration 0 only splits; the last splits a dummy chunk
+// and discards it; the split and the kernel each exist once in the loop body. For Perlin (a
+// shorter split) the plain loop was as fast for the value and 5 % faster with the gradient.
 template <NoiseBasis kBasis, bool kGrad>
-struct FbmKernel {
-  GradLut lut;
-  const detail::OctaveParams* oct;
-  int octaves;
-  HWY_INLINE void Run(const double* x, const double* y, const double* z, float* v, float* gx,
-                      float* gy, float* gz) const {
-    const DF df;
-    const DD dd;
-    const DU du;
-    const DP xs = LoadDP(x), ys = LoadDP(y), zs = LoadDP(z);
+HWY_NOINLINE void NoiseLoop(std::uint32_t seed, const double* px, const double* py,
+                            const double* pz, std::size_t n, float* value, float* gx, float* gy,
+                            float* gz) {
+  const GradLut lut = LoadGradLut();
+  const VU vseed = hn::Set(DU(), seed);
+  TailBuffers tail;
+  if constexpr (kBasis == NoiseBasis::Perlin) {
+    for (std::size_t i = 0; i < n; i += kN) {
+      const ChunkIO io = ChunkAt<kGrad>(i, px, py, pz, n, value, gx, gy, gz, tail);
+      PrefetchAhead(io, kGrad);
+      const Split sp = NoiseSplit<kBasis>(LoadDP(io.x), LoadDP(io.y), LoadDP(io.z));
+      StoreOut<kGrad>(NoiseKernelF<kBasis, kGrad>(lut, vseed, sp), io);
+      if (HWY_UNLIKELY(i + kN > n)) CopyTailOut<kGrad>(i, n, value, gx, gy, gz, tail);
+    }
+    return;
+  }
+  const std::size_t chunks = (n + kN - 1) / kN;
+  Split prev{};
+  ChunkIO prevIO{};
+  for (std::size_t j = 0; j <= chunks; ++j) {
+    // Split chunk j (a dummy all-zero chunk after the last).
+    ChunkIO io{tail.in[0], tail.in[0], tail.in[0], nullptr, nullptr, nullptr, nullptr};
+    if (j < chunks) {
+      io = ChunkAt<kGrad>(j * kN, px, py, pz, n, value, gx, gy, gz, tail);
+      PrefetchAhead(io, kGrad);
+    } else {
+      for (std::size_t l = 0; l < kN; ++l) tail.in[0][l] = 0.0;
+    }
+    const Split cur = NoiseSplit<kBasis>(LoadDP(io.x), LoadDP(io.y), LoadDP(io.z));
+    if (j > 0) {
+      StoreOut<kGrad>(NoiseKernelF<kBasis, kGrad>(lut, vseed, prev), prevIO);
+      if (HWY_UNLIKELY(j == chunks && n % kN != 0)) {
+        CopyTailOut<kGrad>((j - 1) * kN, n, value, gx, gy, gz, tail);
+      }
+    }
+    prev = cur;
+    prevIO = io;
+  }
+}
+
+// fBm: the octave loop inside a chunk already gives independent work.
+template <NoiseBasis kBasis, bool kGrad>
+HWY_NOINLINE void FbmLoop(const detail::OctaveParams* oct, int octaves, const double* px,
+                          const double* py, const double* pz, std::size_t n, float* value,
+                          float* gx, float* gy, float* gz) {
+  const DF df;
+  const DD dd;
+  const DU du;
+  const GradLut lut = LoadGradLut();
+  TailBuffers tail;
+  for (std::size_t i = 0; i < n; i += kN) {
+    const ChunkIO io = ChunkAt<kGrad>(i, px, py, pz, n, value, gx, gy, gz, tail);
+    PrefetchAhead(io, kGrad);
+    const DP xs = LoadDP(io.x), ys = LoadDP(io.y), zs = LoadDP(io.z);
     Out acc;
     acc.v = hn::Zero(df);
     if constexpr (kGrad) acc.gx = acc.gy = acc.gz = hn::Zero(df);
-    for (int i = 0; i < octaves; ++i) {
-      const detail::OctaveParams& op = oct[i];
+    for (int o = 0; o < octaves; ++o) {
+      const detail::OctaveParams& op = oct[o];
       const VD k = hn::Set(dd, op.k);
       const VD ox = hn::Set(dd, op.o[0]), oy = hn::Set(dd, op.o[1]), oz = hn::Set(dd, op.o[2]);
-      // (k x) + o, two roundings, as fbmScalar.
-      const DP px{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
-      const DP py{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
-      const DP pz{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
-      const Out nv = NoiseChunk<kBasis, kGrad>(lut, hn::Set(du, op.seed), px, py, pz);
+      // (k x) + o as fbmScalar (the compiler may fuse it: a difference of an ulp of p).
+      const DP qx{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
+      const DP qy{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
+      const DP qz{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
+      const Out nv = NoiseKernelF<kBasis, kGrad>(lut, hn::Set(du, op.seed),
+                                                 NoiseSplit<kBasis>(qx, qy, qz));
       acc.v = hn::MulAdd(hn::Set(df, op.w), nv.v, acc.v);
       if constexpr (kGrad) {
         const VF wk = hn::Set(df, op.wk);
@@ -554,24 +628,9 @@ struct FbmKernel {
         acc.gz = hn::MulAdd(wk, nv.gz, acc.gz);
       }
     }
-    StoreOut<kGrad>(acc, v, gx, gy, gz);
+    StoreOut<kGrad>(acc, io);
+    if (HWY_UNLIKELY(i + kN > n)) CopyTailOut<kGrad>(i, n, value, gx, gy, gz, tail);
   }
-};
-
-template <NoiseBasis kBasis, bool kGrad>
-HWY_NOINLINE void NoiseLoop(std::uint32_t seed, const double* px, const double* py,
-                            const double* pz, std::size_t n, float* value, float* gx, float* gy,
-                            float* gz) {
-  const NoiseKernel<kBasis, kGrad> kernel{LoadGradLut(), hn::Set(DU(), seed)};
-  ForEachChunk<kGrad>(kernel, px, py, pz, n, value, gx, gy, gz);
-}
-
-template <NoiseBasis kBasis, bool kGrad>
-HWY_NOINLINE void FbmLoop(const detail::OctaveParams* oct, int octaves, const double* px,
-                          const double* py, const double* pz, std::size_t n, float* value,
-                          float* gx, float* gy, float* gz) {
-  const FbmKernel<kBasis, kGrad> kernel{LoadGradLut(), oct, octaves};
-  ForEachChunk<kGrad>(kernel, px, py, pz, n, value, gx, gy, gz);
 }
 
 // ------------------------------------------------------------------ exported entry points

@@ -214,6 +214,18 @@ TEST(NoiseSimd, HighWordsAndCarriesMatchScalar) {
       }
     }
   }
+  // Exact lattice points, signed zeros and tiny negatives (offset F rounds to exactly 1, MATH.md 9).
+  const double special[] = {0.0, -0.0, -1e-300, -1e-17, 1e-17, 1.0 - 1e-16, -1.0, 1e9, -1e9 - 1e-6,
+                            4294967295.0, -4294967296.0 - 1e-6};
+  for (double sx : special) {
+    for (double sy : special) {
+      for (double sz : special) {
+        p.x.push_back(sx);
+        p.y.push_back(sy);
+        p.z.push_back(sz);
+      }
+    }
+  }
   ForEachTarget{}([&](const simd::Target&) {
     for (rt::NoiseBasis b : kBases) {
       std::vector<rt::NoiseSample> ref(p.size());
