@@ -10,6 +10,7 @@
 #include <unordered_map>
 
 #include <GeographicLib/Geocentric.hpp>
+#include <GeographicLib/Geodesic.hpp>
 #include <glm/geometric.hpp>
 #include <tbb/parallel_for.h>
 
@@ -113,6 +114,7 @@ std::unique_ptr<BaseShape> makeEllipsoidShape(double a, double f) {
 
 struct Body::Impl {
   GeographicLib::Geocentric geo;
+  GeographicLib::Geodesic geod;
   mutable std::mutex mu;
   mutable std::list<std::uint64_t> lru;  // front = most recent
   struct Entry {
@@ -121,7 +123,7 @@ struct Body::Impl {
   };
   mutable std::unordered_map<std::uint64_t, Entry> cache;
   mutable std::size_t bytes = 0;
-  Impl(double a, double f) : geo(a, f) {}
+  Impl(double a, double f) : geo(a, f), geod(a, f) {}
 };
 
 Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) {
@@ -187,6 +189,21 @@ glm::dmat3 Body::enuFrame(double lat, double lon) const {
   impl_->geo.Forward(lat, lon, 0.0, x, y, z, M);
   return glm::dmat3(glm::dvec3(M[0], M[3], M[6]), glm::dvec3(M[1], M[4], M[7]),
                     glm::dvec3(M[2], M[5], M[8]));
+}
+
+Body::GeodesicPath Body::geodesic(double lat1, double lon1, double lat2, double lon2) const {
+  requireRange("latitude", lat1, -90.0, 90.0);
+  requireRange("latitude", lat2, -90.0, 90.0);
+  GeodesicPath g{};
+  impl_->geod.Inverse(lat1, lon1, lat2, lon2, g.distanceMeters, g.azimuth1Deg, g.azimuth2Deg);
+  return g;
+}
+
+void Body::geodesicDirect(double lat, double lon, double azi, double dist, double& lat2,
+                          double& lon2) const {
+  requireRange("latitude", lat, -90.0, 90.0);
+  impl_->geod.Direct(lat, lon, azi, dist, lat2, lon2);
+  lon2 = normLon(lon2);
 }
 
 glm::dvec3 Body::directionAt(double lat, double lon) const {

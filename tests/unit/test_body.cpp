@@ -94,6 +94,16 @@ TEST(Body, EnuFrameIsOrthonormalAndGeodetic) {
   EXPECT_NEAR(glm::length(glm::cross(m[0], m[1]) - m[2]), 0.0, 1e-12);  // right-handed
 }
 
+TEST(Body, GeodesicsRoundTrip) {
+  const Body& b = shipped("earth");
+  const auto g = b.geodesic(40.0, -74.0, 51.5, -0.1);  // New York to London: 5585 km on WGS84
+  EXPECT_NEAR(g.distanceMeters / 1e3, 5585.0, 5.0);
+  double la, lo;
+  b.geodesicDirect(40.0, -74.0, g.azimuth1Deg, g.distanceMeters, la, lo);
+  EXPECT_NEAR(la, 51.5, 1e-9);
+  EXPECT_NEAR(lo, -0.1, 1e-9);
+}
+
 TEST(Body, LatLonQueriesNormaliseLongitudeAndRefuseBadLatitude) {
   const Body& b = shipped("default");
   const SurfacePoint a = b.surfaceAtLatLon(10.0, 190.0, Source::direct());

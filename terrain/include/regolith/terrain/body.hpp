@@ -112,6 +112,15 @@ class Body {
   void bodyToGeodetic(const glm::dvec3& p, double& latDeg, double& lonDeg, double& h) const;
   // Columns east, north, up at the geodetic point.
   glm::dmat3 enuFrame(double latDeg, double lonDeg) const;
+  // Geodesic on the body's ellipsoid (GeographicLib Geodesic): distance in metres along the
+  // reference surface and the forward azimuths (degrees clockwise from north) at both ends.
+  struct GeodesicPath {
+    double distanceMeters, azimuth1Deg, azimuth2Deg;
+  };
+  GeodesicPath geodesic(double lat1, double lon1, double lat2, double lon2) const;
+  // The point at `distanceMeters` along the geodesic from (lat, lon) with azimuth `azimuthDeg`.
+  void geodesicDirect(double lat, double lon, double azimuthDeg, double distanceMeters,
+                      double& lat2, double& lon2) const;
   // Direction of the reference-surface point at geodetic (lat, lon, 0).
   glm::dvec3 directionAt(double latDeg, double lonDeg) const;
 

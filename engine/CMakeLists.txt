@@ -1,0 +1,1 @@
+# regolith::engine (in progress)
