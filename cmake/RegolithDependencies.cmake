@@ -24,6 +24,11 @@ endif()
 
 if(REGOLITH_BUILD_TOOLS)
   find_package(CLI11 CONFIG REQUIRED)
+  find_package(OpenImageIO CONFIG REQUIRED)
+  # Debian bug: the target lists /usr/include/opencv4, which does not exist (TOOLCHAIN.md P3).
+  get_target_property(_oiio_inc OpenImageIO::OpenImageIO INTERFACE_INCLUDE_DIRECTORIES)
+  list(FILTER _oiio_inc EXCLUDE REGEX "opencv4")
+  set_target_properties(OpenImageIO::OpenImageIO PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_oiio_inc}")
 endif()
 if(REGOLITH_BUILD_TESTS)
   find_package(GTest CONFIG REQUIRED)

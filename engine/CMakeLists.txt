@@ -1,1 +1,42 @@
-# regolith::engine (in progress)
+# regolith::engine - the Vulkan side: context, buffers, images, compute pipelines, timers and the
+# runtime GLSL compiler. Never includes GLFW: a window surface (and its instance extensions) comes
+# in from outside through ContextOptions.
+include(RegolithEngineDeps)
+
+add_library(regolith_engine ${REGOLITH_LIBRARY_TYPE}
+  src/context.cpp
+  src/glsl.cpp
+  src/reference_glsl.cpp
+  src/renderer.cpp
+)
+add_library(regolith::engine ALIAS regolith_engine)
+set_target_properties(regolith_engine PROPERTIES EXPORT_NAME engine OUTPUT_NAME regolith_engine
+  POSITION_INDEPENDENT_CODE ON)
+target_include_directories(regolith_engine
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_features(regolith_engine PUBLIC cxx_std_20)
+target_link_libraries(regolith_engine
+  PUBLIC regolith::terrain Vulkan::Vulkan
+  PRIVATE glslang::SPIRV glslang::glslang-default-resource-limits Threads::Threads
+          $<BUILD_INTERFACE:regolith_warnings>)
+# VkFoo x{VK_STRUCTURE_TYPE_FOO} is the Vulkan idiom (P10).
+target_compile_options(regolith_engine PRIVATE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wno-missing-field-initializers>)
+# Debian's glslang is built without RTTI: UBSan's vptr check would make glsl.cpp reference
+# typeinfo for glslang::TShader/TProgram, which does not exist (link error in sanitizer builds).
+set_source_files_properties(src/glsl.cpp PROPERTIES
+  COMPILE_OPTIONS "$<$<CXX_COMPILER_ID:GNU,Clang>:-fno-sanitize=vptr>")
+# glslang and SPIRV-Tools are static archives: keep their symbols out of our dynamic symbol table
+# so a host process with its own glslang does not clash with ours.
+if(REGOLITH_LIBRARY_TYPE STREQUAL "SHARED" AND CMAKE_SYSTEM_NAME STREQUAL "Linux")
+  target_link_options(regolith_engine PRIVATE "LINKER:--exclude-libs,ALL")
+endif()
+
+# The raymarcher, compiled at build time; its shared includes (gpu_types.h, hermite.glsl,
+# cube_sphere.glsl, samplers.glsl, noise.glsl) are also read at run time for the generated
+# `reference` variant.
+regolith_add_shaders(TARGET regolith_engine SOURCES ${PROJECT_SOURCE_DIR}/shaders/raymarch.comp
+  INCLUDE_DIRS ${PROJECT_SOURCE_DIR}/shaders)
+target_include_directories(regolith_engine PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
+target_compile_definitions(regolith_engine PRIVATE REGOLITH_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")

@@ -86,6 +86,7 @@ class TileFunction final : public HeightNode {
   }
   double maxGradient() const override { return s_.maxSlope() * s_.maxRadius() + h_->maxGradient(); }
   std::string describe() const override { return "body radius - reference radius"; }
+  NodeSpec spec() const override { return {}; }
   std::vector<const HeightNode*> children() const override { return {h_.get()}; }
 
  private:

@@ -131,6 +131,13 @@ class FbmNode final : public HeightNode {
     return p_.amplitudeMeters * gradBound(s_.basis) * slopeSum(s_);
   }
   std::string describe() const override { return "fbm " + noiseDesc(p_); }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Fbm;
+    n.fbm[0] = s_;
+    n.amplitude = p_.amplitudeMeters;
+    return n;
+  }
 
  private:
   NoiseParams p_;
@@ -169,6 +176,13 @@ class BillowNode final : public HeightNode {
     return 2.0 * p_.amplitudeMeters * gradBound(s_.basis) * slopeSum(s_);
   }
   std::string describe() const override { return "billow " + noiseDesc(p_); }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Billow;
+    n.fbm[0] = s_;
+    n.amplitude = p_.amplitudeMeters;
+    return n;
+  }
 
  private:
   NoiseParams p_;
@@ -229,6 +243,15 @@ class RidgedNode final : public HeightNode {
     return "ridged " + noiseDesc(p_.noise) + " offset=" + fmt(p_.offset) +
            " ridge_gain=" + fmt(p_.ridgeGain);
   }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Ridged;
+    n.fbm[0] = s_;
+    n.amplitude = p_.noise.amplitudeMeters;
+    n.offset = p_.offset;
+    n.ridgeGain = p_.ridgeGain;
+    return n;
+  }
 
  private:
   RidgedParams p_;
@@ -278,6 +301,14 @@ class ErodedNode final : public HeightNode {
   std::string describe() const override {
     return "eroded " + noiseDesc(p_.noise) + " erosion=" + fmt(p_.erosion);
   }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Eroded;
+    n.fbm[0] = s_;
+    n.amplitude = p_.noise.amplitudeMeters;
+    n.erosion = p_.erosion;
+    return n;
+  }
 
  private:
   ErodedParams p_;
@@ -326,6 +357,13 @@ class WarpNode final : public HeightNode {
     return child_->maxGradient() * (1.0 + scale_ * 3.0 * gradBound(s_[0].basis) * slopeSum(s_[0]));
   }
   std::string describe() const override { return "warp " + noiseDesc(p_.field); }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Warp;
+    for (int c = 0; c < 3; ++c) n.fbm[c] = s_[c];
+    n.amplitude = scale_;
+    return n;
+  }
   std::vector<const HeightNode*> children() const override { return {child_.get()}; }
 
  private:
@@ -393,6 +431,13 @@ class CraterNode final : public HeightNode {
            fmt(p_.rimRatio) + " ejecta_reach=" + fmt(p_.ejectaReach) +
            " seed=" + std::to_string(p_.seed);
   }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Craters;
+    n.craters = p_;
+    n.radius = R_;
+    return n;
+  }
 
  private:
   static double unit(std::uint32_t h) { return (h >> 8) * (1.0 / 16777216.0); }
@@ -457,6 +502,12 @@ class ConstantNode final : public HeightNode {
   double maxAbsHeight() const override { return std::abs(v_); }
   double maxGradient() const override { return 0.0; }
   std::string describe() const override { return "constant " + fmt(v_) + "m"; }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Constant;
+    n.constant = v_;
+    return n;
+  }
 
  private:
   double v_;
@@ -499,6 +550,11 @@ class SumNode final : public HeightNode {
     return s;
   }
   std::string describe() const override { return "sum of " + std::to_string(c_.size()); }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Sum;
+    return n;
+  }
   std::vector<const HeightNode*> children() const override {
     std::vector<const HeightNode*> v;
     for (const auto& n : c_) v.push_back(n.get());
@@ -527,6 +583,13 @@ class AffineNode final : public HeightNode {
   double maxAbsHeight() const override { return std::abs(a_) * c_->maxAbsHeight() + std::abs(b_); }
   double maxGradient() const override { return std::abs(a_) * c_->maxGradient(); }
   std::string describe() const override { return "scale " + fmt(a_) + " offset " + fmt(b_) + "m"; }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Affine;
+    n.scale = a_;
+    n.constant = b_;
+    return n;
+  }
   std::vector<const HeightNode*> children() const override { return {c_.get()}; }
 
  private:
@@ -559,6 +622,13 @@ class MaskNode final : public HeightNode {
   }
   std::string describe() const override {
     return "mask low=" + fmt(lo_) + "m high=" + fmt(hi_) + "m (first child masked by second)";
+  }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Mask;
+    n.low = lo_;
+    n.high = hi_;
+    return n;
   }
   std::vector<const HeightNode*> children() const override { return {c_.get(), m_.get()}; }
 

@@ -16,6 +16,11 @@
 // Lanes never interact, and the tail goes through the same single copy of the loop body (on a
 // padded stack buffer), so a point's result does not depend on n, on how a batch is split, or on
 // the thread count (for a given target; different targets may differ by FMA rounding).
+// Differences from the double reference: float rounding of the offset and of the kernel (about
+// 1e-6 of the value range, tests/unit/test_noise_simd.cpp), and, where the compiler contracts the
+// double (k x) + o or p + s into an FMA, an ulp of p (2e-6 cells at kMaxLatticeCoordinate; for
+// simplex this can pick the neighbouring skewed cell within an ulp of a cell boundary, where the
+// noise is continuous).
 #include "regolith/terrain/noise_simd.hpp"
 
 #include <algorithm>
@@ -68,7 +73,9 @@ constexpr std::size_t kParts = kN / kDLanes;         // double vectors per chunk
 static_assert(kParts * kDLanes == kN && (kParts == 1 || kParts == 2), "unexpected lane counts");
 // Sub-tables of kN entries covering the 16 gradients (1 where a vector holds all 16).
 constexpr std::size_t kSub = kN >= 16 ? 1 : 16 / kN;
-constexpr int Log2(std::size_t v) { return v <= 1 ? 0 : 1 + Log2(v / 2); }
+constexpr int Log2(std::size_t v) {
+  return v <= 1 ? 0 : 1 + Log2(v / 2);
+}
 constexpr int kSubShift = Log2(kN);
 
 // One axis of a chunk in double: lanes [0, kDLanes) in a, the rest in b (on SCALAR, kParts == 1,
@@ -161,18 +168,17 @@ HWY_INLINE G3 LookupGrad(const GradLut& lut, VU h) {
 }
 
 // ------------------------------------------------------------------ lattice split
-// Low / high 32-bit words of the integer-valued doubles c (one axis of a chunk).
-struct Words {
-  VU lo, hi;
-};
-HWY_INLINE Words CellWords(const DP& c) {
+// Low / high 32-bit words of the integer-valued doubles c (one axis of a chunk). (Results are
+// returned through references: GCC 12 moved some vectors of returned nested aggregates through
+// general-purpose registers, which halved the AVX2 speed.)
+HWY_INLINE void CellWords(const DP& c, VU& lo, VU& hi) {
   const DU du;
 #if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
   // c is integral and |c| < 2^53: the int64 conversion is exact whatever the rounding mode.
   const hn::Vec512<std::int64_t> i0{_mm512_cvtpd_epi64(c.a.raw)};
   const hn::Vec512<std::int64_t> i1{_mm512_cvtpd_epi64(c.b.raw)};
-  return {hn::ConcatEven(du, hn::BitCast(du, i1), hn::BitCast(du, i0)),
-          hn::ConcatOdd(du, hn::BitCast(du, i1), hn::BitCast(du, i0))};
+  lo = hn::ConcatEven(du, hn::BitCast(du, i1), hn::BitCast(du, i0));
+  hi = hn::ConcatOdd(du, hn::BitCast(du, i1), hn::BitCast(du, i0));
 #elif HWY_TARGET == HWY_SCALAR
   // hi = floor(c 2^-32) and lo = c - hi 2^32 in [0, 2^32) are exact in double; lo - 2^31 fits
   // int32, and adding 2^31 back is an XOR of the top bit.
@@ -181,8 +187,8 @@ HWY_INLINE Words CellWords(const DP& c) {
   const DP h{hn::Floor(hn::Mul(c.a, k2m32)), hn::Floor(hn::Mul(c.b, k2m32))};
   const DP l{hn::Sub(hn::NegMulAdd(h.a, k2p32, c.a), k2p31),
              hn::Sub(hn::NegMulAdd(h.b, k2p32, c.b), k2p31)};
-  return {hn::Xor(hn::BitCast(du, DemoteJoin<DI>(l)), hn::Set(du, 0x80000000u)),
-          hn::BitCast(du, DemoteJoin<DI>(h))};
+  lo = hn::Xor(hn::BitCast(du, DemoteJoin<DI>(l)), hn::Set(du, 0x80000000u));
+  hi = hn::BitCast(du, DemoteJoin<DI>(h));
 #else
   // Magic-number conversion: for an integral |c| < 2^51, c + (2^52 + 2^51) is exact and its bit
   // pattern holds 2^51 + c in the mantissa field: the low word is lo(c), the high word is
@@ -190,16 +196,13 @@ HWY_INLINE Words CellWords(const DP& c) {
   const DD dd;
   const VD magic = hn::Set(dd, 0x1.8p52);
   const VU wa = hn::BitCast(du, hn::Add(c.a, magic)), wb = hn::BitCast(du, hn::Add(c.b, magic));
-  return {hn::ConcatEven(du, wb, wa), hn::Sub(hn::ConcatOdd(du, wb, wa), hn::Set(du, 0x43380000u))};
+  lo = hn::ConcatEven(du, wb, wa);
+  hi = hn::Sub(hn::ConcatOdd(du, wb, wa), hn::Set(du, 0x43380000u));
 #endif
 }
 
 // Cubic-lattice split of one axis: offset F = p - floor(p) (float) and the cell's words.
-struct Axis {
-  VF f;
-  Words w;
-};
-HWY_INLINE Axis SplitAxis(const DP& p) {
+HWY_INLINE void SplitAxis(const DP& p, VF& f, VU& lo, VU& hi) {
 #if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
   // F = p - floor(p) in one VREDUCEPD (round-down mode: exact for p >= 0; for -1/2 < p < 0 the
   // double result is rounded down instead of to nearest, which the float demotion hides except
@@ -211,12 +214,13 @@ HWY_INLINE Axis SplitAxis(const DP& p) {
       _mm512_cvt_roundpd_epi64(p.a.raw, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)};
   const hn::Vec512<std::int64_t> i1{
       _mm512_cvt_roundpd_epi64(p.b.raw, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC)};
-  return {VF{_mm512_insertf32x8(_mm512_castps256_ps512(fa), fb, 1)},
-          Words{hn::ConcatEven(du, hn::BitCast(du, i1), hn::BitCast(du, i0)),
-                hn::ConcatOdd(du, hn::BitCast(du, i1), hn::BitCast(du, i0))}};
+  f = VF{_mm512_insertf32x8(_mm512_castps256_ps512(fa), fb, 1)};
+  lo = hn::ConcatEven(du, hn::BitCast(du, i1), hn::BitCast(du, i0));
+  hi = hn::ConcatOdd(du, hn::BitCast(du, i1), hn::BitCast(du, i0));
 #else
   const DP c{hn::Floor(p.a), hn::Floor(p.b)};
-  return {DemoteJoin<DF>(DP{hn::Sub(p.a, c.a), hn::Sub(p.b, c.b)}), CellWords(c)};
+  f = DemoteJoin<DF>(DP{hn::Sub(p.a, c.a), hn::Sub(p.b, c.b)});
+  CellWords(c, lo, hi);
 #endif
 }
 
@@ -226,11 +230,11 @@ HWY_INLINE Axis SplitAxis(const DP& p) {
 struct AxisTerms {
   VU t0, t1;
 };
-HWY_INLINE AxisTerms AxisHash(const Words& w, std::uint32_t prime, std::uint32_t hiMul) {
+HWY_INLINE AxisTerms AxisHash(VU lo, VU hi, std::uint32_t prime, std::uint32_t hiMul) {
   const DU du;
   const VU vp = hn::Set(du, prime), vh = hn::Set(du, hiMul);
-  const VU pl = hn::Mul(w.lo, vp), ph = hn::Mul(w.hi, vh);
-  const auto carry = hn::Eq(w.lo, hn::Set(du, 0xFFFFFFFFu));
+  const VU pl = hn::Mul(lo, vp), ph = hn::Mul(hi, vh);
+  const auto carry = hn::Eq(lo, hn::Set(du, 0xFFFFFFFFu));
   return {hn::Xor(pl, ph), hn::Xor(hn::Add(pl, vp), hn::IfThenElse(carry, hn::Add(ph, vh), ph))};
 }
 
@@ -241,8 +245,8 @@ HWY_INLINE VF Dot(const G3& g, VF x, VF y, VF z) {
 // Quintic fade u = f^3 (f (6 f - 15) + 10).
 HWY_INLINE VF Fade(VF f) {
   const DF df;
-  const VF t = hn::MulAdd(f, hn::MulAdd(f, hn::Set(df, 6.0f), hn::Set(df, -15.0f)),
-                          hn::Set(df, 10.0f));
+  const VF t =
+      hn::MulAdd(f, hn::MulAdd(f, hn::Set(df, 6.0f), hn::Set(df, -15.0f)), hn::Set(df, 10.0f));
   return hn::Mul(hn::Mul(hn::Mul(f, f), f), t);
 }
 // Its derivative 30 f^2 (f - 1)^2, given fm1 = f - 1.
@@ -259,22 +263,25 @@ struct Out {
 // The lattice split of a chunk (double work), kept apart from the float kernel so that the batch
 // loop can overlap the split of chunk i + 1 with the kernel of chunk i.
 struct Split {
-  VF f[3];      // Perlin: offsets in the cell; simplex: d0
-  Words w[3];   // cell words per axis
+  VF fx, fy, fz;                    // Perlin: offsets in the cell; simplex: d0
+  VU lox, hix, loy, hiy, loz, hiz;  // cell words per axis
 };
 
 HWY_INLINE Split PerlinSplit(const DP& px, const DP& py, const DP& pz) {
-  const Axis ax = SplitAxis(px), ay = SplitAxis(py), az = SplitAxis(pz);
-  return {{ax.f, ay.f, az.f}, {ax.w, ay.w, az.w}};
+  Split sp;
+  SplitAxis(px, sp.fx, sp.lox, sp.hix);
+  SplitAxis(py, sp.fy, sp.loy, sp.hiy);
+  SplitAxis(pz, sp.fz, sp.loz, sp.hiz);
+  return sp;
 }
 
 template <bool kGrad>
 HWY_INLINE Out PerlinKernel(const GradLut& lut, VU seed, const Split& sp) {
   const DF df;
   const DU du;
-  const AxisTerms hx = AxisHash(sp.w[0], hashc::kPrimeX, hashc::kHiX);
-  const AxisTerms hy = AxisHash(sp.w[1], hashc::kPrimeY, hashc::kHiY);
-  const AxisTerms hz = AxisHash(sp.w[2], hashc::kPrimeZ, hashc::kHiZ);
+  const AxisTerms hx = AxisHash(sp.lox, sp.hix, hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(sp.loy, sp.hiy, hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
   const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
   const VU s0 = hn::Xor(seed, tx0), s1 = hn::Xor(seed, tx1);
   const VU a00 = hn::Xor(s0, ty0), a10 = hn::Xor(s1, ty0), a01 = hn::Xor(s0, ty1),
@@ -291,7 +298,7 @@ HWY_INLINE Out PerlinKernel(const GradLut& lut, VU seed, const Split& sp) {
   const G3 g111 = LookupGrad(lut, hn::Mul(hn::Xor(a11, tz1), mix));
 
   const VF one = hn::Set(df, 1.0f);
-  const VF x0 = sp.f[0], y0 = sp.f[1], z0 = sp.f[2];
+  const VF x0 = sp.fx, y0 = sp.fy, z0 = sp.fz;
   const VF x1 = hn::Sub(x0, one), y1 = hn::Sub(y0, one), z1 = hn::Sub(z0, one);
   const VF v000 = Dot(g000, x0, y0, z0), v100 = Dot(g100, x1, y0, z0);
   const VF v010 = Dot(g010, x0, y1, z0), v110 = Dot(g110, x1, y1, z0);
@@ -338,8 +345,8 @@ HWY_INLINE Out PerlinKernel(const GradLut& lut, VU seed, const Split& sp) {
 
 // ------------------------------------------------------------------ simplex
 struct SimplexPart {
-  VD c[3];   // skewed cell, integral
-  VD d0[3];  // offset of the point from the cell's unskewed origin
+  VD cx, cy, cz;     // skewed cell, integral
+  VD d0x, d0y, d0z;  // offset of the point from the cell's unskewed origin
 };
 
 // noise.cpp simplexSplit() with the same double operations: s = (x + y + z) / 3,
@@ -352,19 +359,19 @@ HWY_INLINE SimplexPart SimplexSplitPart(VD px, VD py, VD pz) {
   const DD dd;
   SimplexPart h;
   const VD s = hn::Mul(hn::Add(hn::Add(px, py), pz), hn::Set(dd, 1.0 / 3.0));
-  h.c[0] = hn::Floor(hn::Add(px, s));
-  h.c[1] = hn::Floor(hn::Add(py, s));
-  h.c[2] = hn::Floor(hn::Add(pz, s));
-  const VD sum = hn::Add(hn::Add(h.c[0], h.c[1]), h.c[2]);  // exact: |sum| < 2^53
+  h.cx = hn::Floor(hn::Add(px, s));
+  h.cy = hn::Floor(hn::Add(py, s));
+  h.cz = hn::Floor(hn::Add(pz, s));
+  const VD sum = hn::Add(hn::Add(h.cx, h.cy), h.cz);  // exact: |sum| < 2^53
   const VD q = hn::Floor(hn::Mul(sum, hn::Set(dd, 1.0 / 6.0)));
   const VD r = hn::NegMulAdd(q, hn::Set(dd, 6.0), sum);  // exact, in {0, ..., 6}
   // r / 6 exactly as the reference's double(r) / 6.0: r (1/6) is identical for r = 0..4 and 6,
   // one ulp low for r = 5.
   const VD r6 = hn::IfThenElse(hn::Eq(r, hn::Set(dd, 5.0)), hn::Set(dd, 5.0 / 6.0),
                                hn::Mul(r, hn::Set(dd, 1.0 / 6.0)));
-  h.d0[0] = hn::Add(hn::Sub(px, hn::Sub(h.c[0], q)), r6);
-  h.d0[1] = hn::Add(hn::Sub(py, hn::Sub(h.c[1], q)), r6);
-  h.d0[2] = hn::Add(hn::Sub(pz, hn::Sub(h.c[2], q)), r6);
+  h.d0x = hn::Add(hn::Sub(px, hn::Sub(h.cx, q)), r6);
+  h.d0y = hn::Add(hn::Sub(py, hn::Sub(h.cy, q)), r6);
+  h.d0z = hn::Add(hn::Sub(pz, hn::Sub(h.cz, q)), r6);
   return h;
 }
 
@@ -390,24 +397,28 @@ HWY_INLINE void SimplexCorner(const GradLut& lut, VU h, VF dx, VF dy, VF dz, Out
 HWY_INLINE Split SimplexSplit(const DP& px, const DP& py, const DP& pz) {
   const SimplexPart sa = SimplexSplitPart(px.a, py.a, pz.a);
   const SimplexPart sb = SimplexSplitPart(px.b, py.b, pz.b);
-  return {{DemoteJoin<DF>(DP{sa.d0[0], sb.d0[0]}), DemoteJoin<DF>(DP{sa.d0[1], sb.d0[1]}),
-           DemoteJoin<DF>(DP{sa.d0[2], sb.d0[2]})},
-          {CellWords(DP{sa.c[0], sb.c[0]}), CellWords(DP{sa.c[1], sb.c[1]}),
-           CellWords(DP{sa.c[2], sb.c[2]})}};
+  Split sp;
+  sp.fx = DemoteJoin<DF>(DP{sa.d0x, sb.d0x});
+  sp.fy = DemoteJoin<DF>(DP{sa.d0y, sb.d0y});
+  sp.fz = DemoteJoin<DF>(DP{sa.d0z, sb.d0z});
+  CellWords(DP{sa.cx, sb.cx}, sp.lox, sp.hix);
+  CellWords(DP{sa.cy, sb.cy}, sp.loy, sp.hiy);
+  CellWords(DP{sa.cz, sb.cz}, sp.loz, sp.hiz);
+  return sp;
 }
 
 template <bool kGrad>
 HWY_INLINE Out SimplexKernel(const GradLut& lut, VU seed, const Split& sp) {
   const DF df;
   const DU du;
-  const VF* d0 = sp.f;
-  const AxisTerms hx = AxisHash(sp.w[0], hashc::kPrimeX, hashc::kHiX);
-  const AxisTerms hy = AxisHash(sp.w[1], hashc::kPrimeY, hashc::kHiY);
-  const AxisTerms hz = AxisHash(sp.w[2], hashc::kPrimeZ, hashc::kHiZ);
+  const VF d0x = sp.fx, d0y = sp.fy, d0z = sp.fz;
+  const AxisTerms hx = AxisHash(sp.lox, sp.hix, hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(sp.loy, sp.hiy, hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
   const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
 
   // Corner order (noise.cpp simplexImpl, same tie-breaking): i1 / i2 per axis.
-  const MF xy = hn::Ge(d0[0], d0[1]), yz = hn::Ge(d0[1], d0[2]), xz = hn::Ge(d0[0], d0[2]);
+  const MF xy = hn::Ge(d0x, d0y), yz = hn::Ge(d0y, d0z), xz = hn::Ge(d0x, d0z);
   const MF i1x = hn::And(xy, xz), i1y = hn::AndNot(xy, yz), i1z = hn::Not(hn::Or(xz, yz));
   const MF i2x = hn::Or(xy, xz), i2y = hn::Or(hn::Not(xy), yz), i2z = hn::Not(hn::And(xz, yz));
 
@@ -429,15 +440,15 @@ HWY_INLINE Out SimplexKernel(const GradLut& lut, VU seed, const Split& sp) {
   Out o;
   o.v = hn::Zero(df);
   if constexpr (kGrad) o.gx = o.gy = o.gz = hn::Zero(df);
-  SimplexCorner<kGrad>(lut, h0c, d0[0], d0[1], d0[2], o);
-  SimplexCorner<kGrad>(lut, h1c, hn::Add(hn::Sub(d0[0], hn::IfThenElseZero(i1x, one)), g3),
-                       hn::Add(hn::Sub(d0[1], hn::IfThenElseZero(i1y, one)), g3),
-                       hn::Add(hn::Sub(d0[2], hn::IfThenElseZero(i1z, one)), g3), o);
-  SimplexCorner<kGrad>(lut, h2c, hn::Add(hn::Sub(d0[0], hn::IfThenElseZero(i2x, one)), g3x2),
-                       hn::Add(hn::Sub(d0[1], hn::IfThenElseZero(i2y, one)), g3x2),
-                       hn::Add(hn::Sub(d0[2], hn::IfThenElseZero(i2z, one)), g3x2), o);
-  SimplexCorner<kGrad>(lut, h3c, hn::Add(hn::Sub(d0[0], one), g3x3),
-                       hn::Add(hn::Sub(d0[1], one), g3x3), hn::Add(hn::Sub(d0[2], one), g3x3), o);
+  SimplexCorner<kGrad>(lut, h0c, d0x, d0y, d0z, o);
+  SimplexCorner<kGrad>(lut, h1c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i1x, one)), g3),
+                       hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i1y, one)), g3),
+                       hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i1z, one)), g3), o);
+  SimplexCorner<kGrad>(lut, h2c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i2x, one)), g3x2),
+                       hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i2y, one)), g3x2),
+                       hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i2z, one)), g3x2), o);
+  SimplexCorner<kGrad>(lut, h3c, hn::Add(hn::Sub(d0x, one), g3x3), hn::Add(hn::Sub(d0y, one), g3x3),
+                       hn::Add(hn::Sub(d0z, one), g3x3), o);
   const VF scale = hn::Set(df, static_cast<float>(kSimplexScale));
   o.v = hn::Mul(o.v, scale);
   if constexpr (kGrad) {
@@ -486,7 +497,12 @@ HWY_INLINE ChunkIO ChunkAt(std::size_t i, const double* px, const double* py, co
                            std::size_t n, float* value, float* gx, float* gy, float* gz,
                            TailBuffers& tail) {
   if (HWY_LIKELY(i + kN <= n)) {
-    return {px + i, py + i, pz + i, value + i, kGrad ? gx + i : nullptr, kGrad ? gy + i : nullptr,
+    return {px + i,
+            py + i,
+            pz + i,
+            value + i,
+            kGrad ? gx + i : nullptr,
+            kGrad ? gy + i : nullptr,
             kGrad ? gz + i : nullptr};
   }
   const std::size_t m = n - i;
@@ -518,10 +534,12 @@ HWY_INLINE void PrefetchAhead(const ChunkIO& io, bool grad) {
 #if defined(__GNUC__) || defined(__clang__)
   if constexpr (kN >= 8) {
     constexpr std::size_t kAhead = 16 * kN;
-    for (const double* p : {io.x, io.y, io.z}) {
-      __builtin_prefetch(p + kAhead);
-      __builtin_prefetch(p + kAhead + kN / 2);
-    }
+    __builtin_prefetch(io.x + kAhead);
+    __builtin_prefetch(io.x + kAhead + kN / 2);
+    __builtin_prefetch(io.y + kAhead);
+    __builtin_prefetch(io.y + kAhead + kN / 2);
+    __builtin_prefetch(io.z + kAhead);
+    __builtin_prefetch(io.z + kAhead + kN / 2);
     __builtin_prefetch(io.v + kAhead, 1);
     if (grad) {
       __builtin_prefetch(io.gx + kAhead, 1);
@@ -618,8 +636,8 @@ HWY_NOINLINE void FbmLoop(const detail::OctaveParams* oct, int octaves, const do
       const DP qx{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
       const DP qy{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
       const DP qz{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
-      const Out nv = NoiseKernelF<kBasis, kGrad>(lut, hn::Set(du, op.seed),
-                                                 NoiseSplit<kBasis>(qx, qy, qz));
+      const Out nv =
+          NoiseKernelF<kBasis, kGrad>(lut, hn::Set(du, op.seed), NoiseSplit<kBasis>(qx, qy, qz));
       acc.v = hn::MulAdd(hn::Set(df, op.w), nv.v, acc.v);
       if constexpr (kGrad) {
         const VF wk = hn::Set(df, op.wk);
@@ -653,9 +671,9 @@ void NoiseBatchImpl(NoiseBasis basis, std::uint32_t seed, const double* px, cons
   }
 }
 
-void FbmBatchImpl(NoiseBasis basis, const detail::OctaveParams* oct, int octaves,
-                  const double* px, const double* py, const double* pz, std::size_t n,
-                  float* value, float* gx, float* gy, float* gz) {
+void FbmBatchImpl(NoiseBasis basis, const detail::OctaveParams* oct, int octaves, const double* px,
+                  const double* py, const double* pz, std::size_t n, float* value, float* gx,
+                  float* gy, float* gz) {
   const bool grad = gx != nullptr && gy != nullptr && gz != nullptr;
   if (basis == NoiseBasis::Perlin) {
     if (grad) {
@@ -672,7 +690,9 @@ void FbmBatchImpl(NoiseBasis basis, const detail::OctaveParams* oct, int octaves
   }
 }
 
-std::int64_t CurrentTargetImpl() { return HWY_TARGET; }
+std::int64_t CurrentTargetImpl() {
+  return HWY_TARGET;
+}
 
 // NOLINTNEXTLINE(google-readability-namespace-comments)
 }  // namespace HWY_NAMESPACE
@@ -729,8 +749,8 @@ void noiseBatch(NoiseBasis basis, std::uint32_t seed, const double* px, const do
   HWY_DYNAMIC_DISPATCH(NoiseBatchImpl)(basis, seed, px, py, pz, n, value, gx, gy, gz);
 }
 
-void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const double* z,
-              std::size_t n, float* value, float* gx, float* gy, float* gz) {
+void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const double* z, std::size_t n,
+              float* value, float* gx, float* gy, float* gz) {
   if (n == 0) return;
   const int octaves = std::max(spec.octaves, 0);
   detail::OctaveParams stackOct[kMaxOctaves];
@@ -744,7 +764,10 @@ void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const doubl
   double k = spec.k0, w = 1.0;
   for (int i = 0; i < octaves; ++i) {
     const glm::dvec3 o = octaveOffset(spec.seed, i);
-    oct[i] = {k, {o.x, o.y, o.z}, octaveSeed(spec.seed, i), static_cast<float>(w),
+    oct[i] = {k,
+              {o.x, o.y, o.z},
+              octaveSeed(spec.seed, i),
+              static_cast<float>(w),
               static_cast<float>(w * k)};
     k *= spec.lacunarity;
     w *= spec.gain;

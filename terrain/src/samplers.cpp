@@ -51,8 +51,9 @@ inline void cell(double sigma, int first, int last, int& i0, double& a) {
 
 template <class Real>
 double nearest(const View<Real>& v, double x, double y) {
-  const int i = std::clamp(static_cast<int>(std::lround(x)), v.lo(), v.hi());
-  const int j = std::clamp(static_cast<int>(std::lround(y)), v.lo(), v.hi());
+  // floor(x + 1/2): ties round up, the same rule as the shader (samplers.glsl).
+  const int i = std::clamp(static_cast<int>(std::floor(x + 0.5)), v.lo(), v.hi());
+  const int j = std::clamp(static_cast<int>(std::floor(y + 0.5)), v.lo(), v.hi());
   return v.H(i, j);
 }
 

@@ -121,6 +121,7 @@ class LevelSetRays final : public HeightNode {
   double maxAbsHeight() const override { return rOuter_; }
   double maxGradient() const override { return 20.0 * rOuter_; }
   std::string describe() const override { return "shape model rays"; }
+  NodeSpec spec() const override { return {}; }
 
   std::size_t rays() const { return rays_; }
   std::size_t nonStar() const { return nonStar_; }

@@ -1,3 +1,9 @@
 # Benchmarks print figures; they never assert timing.
 add_executable(bench_terrain bench_terrain.cpp)
 target_link_libraries(bench_terrain PRIVATE regolith::terrain benchmark::benchmark TBB::tbb)
+
+if(REGOLITH_WITH_ENGINE AND REGOLITH_BUILD_TOOLS)
+  add_executable(bench_render bench_render.cpp)
+  target_compile_definitions(bench_render PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_link_libraries(bench_render PRIVATE regolith::engine OpenImageIO::OpenImageIO)
+endif()

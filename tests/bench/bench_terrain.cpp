@@ -16,12 +16,11 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <glm/geometric.hpp>
+#include <glm/vec3.hpp>
 #include <random>
 #include <string>
 #include <vector>
-
-#include <glm/geometric.hpp>
-#include <glm/vec3.hpp>
 
 #include "regolith/terrain/fbm.hpp"
 #include "regolith/terrain/noise.hpp"
@@ -45,9 +44,9 @@ struct Registrar {
 void setPerPoint(benchmark::State& st, std::size_t pointsPerIteration) {
   st.SetItemsProcessed(static_cast<std::int64_t>(st.iterations()) *
                        static_cast<std::int64_t>(pointsPerIteration));
-  st.counters["per_pt"] =
-      benchmark::Counter(static_cast<double>(pointsPerIteration),
-                         benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  st.counters["per_pt"] = benchmark::Counter(
+      static_cast<double>(pointsPerIteration),
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
 // Forces a Highway target for the lifetime of the object (0 = default dispatch).
@@ -74,8 +73,8 @@ PointSet spherePoints(std::size_t n, double r, std::uint64_t seed) {
   p.y.resize(n);
   p.z.resize(n);
   for (std::size_t i = 0; i < n; ++i) {
-    const glm::dvec3 d = glm::normalize(glm::dvec3{gauss(rng), gauss(rng), gauss(rng)}) *
-                         (r * shell(rng));
+    const glm::dvec3 d =
+        glm::normalize(glm::dvec3{gauss(rng), gauss(rng), gauss(rng)}) * (r * shell(rng));
     p.x[i] = d.x;
     p.y[i] = d.y;
     p.z[i] = d.z;
@@ -85,7 +84,7 @@ PointSet spherePoints(std::size_t n, double r, std::uint64_t seed) {
 
 // ------------------------------------------------------------------ noise
 constexpr std::size_t kNoisePoints = 1000000;
-constexpr double kNoiseK = 1e3;         // lattice units per unit x (radius / wavelength)
+constexpr double kNoiseK = 1e3;          // lattice units per unit x (radius / wavelength)
 constexpr double kFdStepLattice = 1e-3;  // forward-difference step, lattice units
 constexpr std::uint32_t kNoiseSeed = 1u;
 
@@ -110,9 +109,9 @@ rt::FbmSpec fbm8Spec() {
 // Inputs: for one-octave noise the lattice coordinates p = k x; for fBm the points x themselves.
 // Index 0 is the set itself, 1..3 the set shifted by the FD step along x, y, z.
 struct NoiseInputs {
-  PointSet base[2];        // [0] lattice coordinates (k x), [1] unit-sphere points x
+  PointSet base[2];  // [0] lattice coordinates (k x), [1] unit-sphere points x
   std::vector<double> shifted[2][3];
-  double step[2];          // FD step in the set's own units
+  double step[2];  // FD step in the set's own units
 };
 
 const NoiseInputs& noiseInputs() {
@@ -142,17 +141,23 @@ const NoiseInputs& noiseInputs() {
 
 double scalarValue(Func f, const glm::dvec3& q) {
   switch (f) {
-    case Func::Perlin: return rt::perlin(kNoiseSeed, q);
-    case Func::Simplex: return rt::simplex(kNoiseSeed, q);
-    case Func::Fbm8: return rt::fbmScalar(fbm8Spec(), q).value;
+    case Func::Perlin:
+      return rt::perlin(kNoiseSeed, q);
+    case Func::Simplex:
+      return rt::simplex(kNoiseSeed, q);
+    case Func::Fbm8:
+      return rt::fbmScalar(fbm8Spec(), q).value;
   }
   return 0.0;
 }
 rt::NoiseSample scalarGrad(Func f, const glm::dvec3& q) {
   switch (f) {
-    case Func::Perlin: return rt::perlinGrad(kNoiseSeed, q);
-    case Func::Simplex: return rt::simplexGrad(kNoiseSeed, q);
-    case Func::Fbm8: return rt::fbmScalar(fbm8Spec(), q);
+    case Func::Perlin:
+      return rt::perlinGrad(kNoiseSeed, q);
+    case Func::Simplex:
+      return rt::simplexGrad(kNoiseSeed, q);
+    case Func::Fbm8:
+      return rt::fbmScalar(fbm8Spec(), q);
   }
   return {};
 }
@@ -191,8 +196,8 @@ struct SimdOut {
   explicit SimdOut(std::size_t n) : v(n), gx(n), gy(n), gz(n), vx(n), vy(n), vz(n) {}
 };
 
-void simdCall(Func f, const double* x, const double* y, const double* z, std::size_t n,
-              float* v, float* gx, float* gy, float* gz) {
+void simdCall(Func f, const double* x, const double* y, const double* z, std::size_t n, float* v,
+              float* gx, float* gy, float* gz) {
   if (f == Func::Fbm8) {
     simd::fbmBatch(fbm8Spec(), x, y, z, n, v, gx, gy, gz);
   } else {
@@ -213,8 +218,8 @@ void BM_Simd(benchmark::State& st, Func f, Output o, std::int64_t target) {
     if (o == Output::Value) {
       simdCall(f, p.x.data(), p.y.data(), p.z.data(), n, out.v.data(), nullptr, nullptr, nullptr);
     } else if (o == Output::Grad) {
-      simdCall(f, p.x.data(), p.y.data(), p.z.data(), n, out.v.data(), out.gx.data(),
-               out.gy.data(), out.gz.data());
+      simdCall(f, p.x.data(), p.y.data(), p.z.data(), n, out.v.data(), out.gx.data(), out.gy.data(),
+               out.gz.data());
     } else {
       simdCall(f, p.x.data(), p.y.data(), p.z.data(), n, out.v.data(), nullptr, nullptr, nullptr);
       simdCall(f, in.shifted[s][0].data(), p.y.data(), p.z.data(), n, out.vx.data(), nullptr,
@@ -276,3 +281,90 @@ int main(int argc, char** argv) {
 // --- samplers and tiles (added elsewhere) ---
 // Append sections below: define benchmarks with BENCHMARK(), or a registration function plus
 // `const Registrar xRegistrar(fn);` inside an anonymous namespace (it runs before main()).
+
+// Samplers: per sample, every method on one tile, coherent (a raster walk) and random access,
+// value + gradient (finite differences for the four baselines, analytic for Hermite).
+// Tiles: a 256^2 (+ padding) Hermite tile of 8-octave fBm on 1 and 2 threads.
+#include <random>
+
+#include "regolith/terrain/hermite_tile.hpp"
+#include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/samplers.hpp"
+#include "regolith/terrain/tile_key.hpp"
+
+namespace {
+
+using namespace regolith::terrain;
+
+NodePtr benchFbm() {
+  NoiseParams p;
+  p.octaves = 8;
+  p.wavelengthMeters = 2e5;
+  p.amplitudeMeters = 1000;
+  p.seed = 3;
+  return makeFbm(LayerContext{1e6}, p);
+}
+
+const HermiteTile& samplerTile() {
+  static const HermiteTile t = [] {
+    TileBakeSettings s;
+    s.N = 65;
+    return bakeTile<float>(*benchFbm(), TileKey::make(2, 4, 5, 6), s, 1e6);
+  }();
+  return t;
+}
+
+void BM_Sampler(benchmark::State& st, SampleMethod m, bool random, bool gradient) {
+  const HermiteTile& t = samplerTile();
+  const std::size_t n = 1 << 16;
+  std::vector<glm::dvec2> pts(n);
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (std::size_t i = 0; i < n; ++i)
+    pts[i] = random ? glm::dvec2(u(rng), u(rng))
+                    : glm::dvec2(double(i % 256) / 255.0, double(i / 256) / 255.0);
+  double sink = 0;
+  for (auto _ : st) {
+    for (const auto& p : pts) {
+      const TileSample s = sampleTile(t, m, p, gradient);
+      sink += s.height + s.hs;
+    }
+  }
+  benchmark::DoNotOptimize(sink);
+  setPerPoint(st, n);
+}
+
+void BM_TileBake(benchmark::State& st, int threads) {
+  const NodePtr g = benchFbm();
+  TileBakeSettings s;
+  s.N = 256;
+  s.pad = 2;
+  s.threads = threads;
+  std::uint32_t x = 0;
+  for (auto _ : st) {
+    const HermiteTile t = bakeTile<float>(*g, TileKey::make(1, 6, x++ % 64, 9), s, 1e6);
+    benchmark::DoNotOptimize(t.texels.data());
+  }
+  st.counters["texels"] = double((s.N + 2 * s.pad + 2) * (s.N + 2 * s.pad + 2));
+}
+
+void registerSamplerBenchmarks() {
+  for (SampleMethod m : {SampleMethod::Nearest, SampleMethod::Bilinear, SampleMethod::Bicubic,
+                         SampleMethod::FastBicubic, SampleMethod::Hermite})
+    for (bool random : {false, true})
+      for (bool grad : {false, true}) {
+        const std::string name = std::string("BM_Sampler/") + toString(m) + "/" +
+                                 (random ? "random" : "coherent") + (grad ? "/value+grad" : "/value");
+        benchmark::RegisterBenchmark(name.c_str(), [m, random, grad](benchmark::State& st) {
+          BM_Sampler(st, m, random, grad);
+        });
+      }
+  for (int th : {1, 2})
+    benchmark::RegisterBenchmark(("BM_TileBake256/fbm8/threads:" + std::to_string(th)).c_str(),
+                                 [th](benchmark::State& st) { BM_TileBake(st, th); })
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+}
+const Registrar samplerRegistrar(registerSamplerBenchmarks);
+
+}  // namespace

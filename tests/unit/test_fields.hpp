@@ -26,6 +26,7 @@ class SineField final : public terrain::HeightNode {
   double maxAbsHeight() const override { return 4 * A_; }
   double maxGradient() const override { return 4 * A_ * f_ * 1.7; }  // |a_k| <= 1.7
   std::string describe() const override { return "sines"; }
+  terrain::NodeSpec spec() const override { return {}; }
 
  private:
   static constexpr glm::dvec3 kDirs[4] = {

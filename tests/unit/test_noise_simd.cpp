@@ -7,24 +7,22 @@
 //  * gradient: max_i |g_simd - g_ref|_2 / max_i |g_ref|_2             (relative to the gradient
 //              scale of the sample set, Euclidean norms).
 // Both must stay below tol::kSimdVsScalar.
-#include "regolith/terrain/noise_simd.hpp"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <glm/geometric.hpp>
 #include <limits>
 #include <random>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
-#include <glm/geometric.hpp>
-
 #include "regolith/terrain/fbm.hpp"
 #include "regolith/terrain/noise.hpp"
+#include "regolith/terrain/noise_simd.hpp"
 #include "tolerances.hpp"
 
 namespace {
@@ -132,7 +130,9 @@ rt::FbmSpec fbmSpec(rt::NoiseBasis b, double k0) {
 // fBm octave-0 scales. The finest of 8 octaves is k0 2^7: for the k = 1e9 case the finest octave
 // is put at 1e9 (k0 = 1e9 / 2^7), since k0 = 1e9 itself would take the finest octave to 1.3e11,
 // beyond kMaxLatticeCoordinate (the documented input range).
-double fbmK0(double k) { return k >= 1e9 ? k / 128.0 : k; }
+double fbmK0(double k) {
+  return k >= 1e9 ? k / 128.0 : k;
+}
 
 void expectBitwiseEqual(const std::vector<float>& a, const std::vector<float>& b,
                         const char* what) {
@@ -214,9 +214,19 @@ TEST(NoiseSimd, HighWordsAndCarriesMatchScalar) {
       }
     }
   }
-  // Exact lattice points, signed zeros and tiny negatives (offset F rounds to exactly 1, MATH.md 9).
-  const double special[] = {0.0, -0.0, -1e-300, -1e-17, 1e-17, 1.0 - 1e-16, -1.0, 1e9, -1e9 - 1e-6,
-                            4294967295.0, -4294967296.0 - 1e-6};
+  // Exact lattice points, signed zeros and tiny negatives (offset F rounds to exactly 1, MATH.md
+  // 9).
+  const double special[] = {0.0,
+                            -0.0,
+                            -1e-300,
+                            -1e-17,
+                            1e-17,
+                            1.0 - 1e-16,
+                            -1.0,
+                            1e9,
+                            -1e9 - 1e-6,
+                            4294967295.0,
+                            -4294967296.0 - 1e-6};
   for (double sx : special) {
     for (double sy : special) {
       for (double sz : special) {
@@ -321,8 +331,8 @@ TEST(NoiseSimd, TailHandling) {
           // Value only, same tail.
           std::vector<float> vo(n + kGuard, sentinel);
           if (which == 0) {
-            simd::noiseBatch(b, kSeed, in.x.data(), in.y.data(), in.z.data(), n, vo.data(),
-                             nullptr, nullptr, nullptr);
+            simd::noiseBatch(b, kSeed, in.x.data(), in.y.data(), in.z.data(), n, vo.data(), nullptr,
+                             nullptr, nullptr);
           } else {
             simd::fbmBatch(spec, in.x.data(), in.y.data(), in.z.data(), n, vo.data(), nullptr,
                            nullptr, nullptr);

@@ -8,11 +8,15 @@
 #include <filesystem>
 #include <numbers>
 #include <random>
+#include <sstream>
 
 #include <CLI/CLI.hpp>
 #include <glm/geometric.hpp>
 
 #include "default_world.hpp"
+#ifdef REGOLITH_HAS_ENGINE
+#include "render_cmd.hpp"
+#endif
 #include "regolith/terrain/body.hpp"
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/mesh.hpp"
@@ -199,6 +203,24 @@ int main(int argc, char** argv) {
   int sampleLevel = 6;
   sample->add_option("--level", sampleLevel, "tile level (0..28)")->check(CLI::Range(0, kMaxTileLevel));
 
+#ifdef REGOLITH_HAS_ENGINE
+  auto* render = app.add_subcommand("render", "render an image with the Vulkan raymarcher");
+  render->add_option("world", world, "world file, shipped world name, or empty for the default");
+  RenderArgs ra;
+  std::string camera, size = "640x360";
+  render->add_option("--camera", camera, "lat,lon,alt[,heading,pitch] (degrees, metres)");
+  render->add_option("--size", size, "WxH");
+  render->add_option("--method", ra.method, "nearest|bilinear|bicubic|fastbicubic|hermite|reference");
+  render->add_option("--level", ra.level, "uniform tile level (default: tiles chosen around the camera)")
+      ->check(CLI::Range(0, 8));
+  render->add_option("-o,--output", ra.output, "output image (.png, or .exr with --exr)");
+  render->add_flag("--exr", ra.exr, "write an EXR with depth (Z) and normals (N.X, N.Y, N.Z)");
+  render->add_flag("--stats", ra.stats, "print steps per pixel");
+  render->add_option("--frames", ra.frames, "frames to time (median)")->check(CLI::Range(1, 100));
+  render->add_option("--max-tiles", ra.maxTiles, "tile budget for the camera-driven selection")
+      ->check(CLI::Range(6, 20000));
+#endif
+
   auto* mk = app.add_subcommand("make-shape", "write the bilobed asteroid mesh that worlds/bilobe.toml uses");
   std::string out;
   double radius = 350.0;
@@ -228,6 +250,40 @@ int main(int argc, char** argv) {
       printInfo(w, body, buildMs);
       return runSample(body, sampleLevel);
     }
+#ifdef REGOLITH_HAS_ENGINE
+    if (*render) {
+      if (!camera.empty()) {
+        std::vector<double> v;
+        std::stringstream ss(camera);
+        for (std::string tok; std::getline(ss, tok, ',');) {
+          try {
+            v.push_back(std::stod(tok));
+          } catch (...) {
+            throw Error("--camera: '" + tok + "' is not a number (expected lat,lon,alt[,heading,pitch])");
+          }
+        }
+        if (v.size() != 3 && v.size() != 5)
+          throw Error("--camera expects lat,lon,alt or lat,lon,alt,heading,pitch; got " +
+                      std::to_string(v.size()) + " numbers");
+        ra.lat = v[0];
+        ra.lon = v[1];
+        ra.alt = v[2];
+        if (v.size() == 5) {
+          ra.heading = v[3];
+          ra.pitch = v[4];
+        }
+      }
+      const auto x = size.find('x');
+      if (x == std::string::npos) throw Error("--size expects WxH, got '" + size + "'");
+      try {
+        ra.width = std::stoi(size.substr(0, x));
+        ra.height = std::stoi(size.substr(x + 1));
+      } catch (...) {
+        throw Error("--size expects WxH, got '" + size + "'");
+      }
+      return runRender(body, ra);
+    }
+#endif
     if (*query) {
       const Source src = reference ? Source::direct() : Source::tiles(level);
       const SurfacePoint p = body.surfaceAtLatLon(lat, lon, src);

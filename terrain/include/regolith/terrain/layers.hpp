@@ -19,6 +19,7 @@
 
 #include <glm/vec3.hpp>
 
+#include "regolith/terrain/fbm.hpp"
 #include "regolith/terrain/noise.hpp"
 
 namespace regolith::terrain {
@@ -27,6 +28,8 @@ struct HeightSample {
   double value = 0;      // metres
   glm::dvec3 grad{0.0};  // dH/dx, metres per unit x (per radian on the unit sphere)
 };
+
+struct NodeSpec;
 
 class HeightNode {
  public:
@@ -46,6 +49,8 @@ class HeightNode {
   virtual std::string describe() const = 0;
   // Children, for printing the graph.
   virtual std::vector<const HeightNode*> children() const { return {}; }
+  // The node's kind and parameters as plain data (for code generation, e.g. the GPU reference).
+  virtual NodeSpec spec() const = 0;
 };
 using NodePtr = std::shared_ptr<const HeightNode>;
 
@@ -116,6 +121,20 @@ NodePtr makeScale(NodePtr child, double factor);
 NodePtr makeOffset(NodePtr child, double offsetMeters);
 // H = child * S((mask - lo) / (hi - lo)), S the smoothstep 3u^2 - 2u^3 clamped to [0, 1]; lo < hi.
 NodePtr makeMask(NodePtr child, NodePtr mask, double lo, double hi);
+
+// A node's kind and parameters as plain data. `children` as in HeightNode::children().
+struct NodeSpec {
+  enum class Kind { Fbm, Billow, Ridged, Eroded, Warp, Craters, Constant, Sum, Affine, Mask, Other };
+  Kind kind = Kind::Other;
+  FbmSpec fbm[3];          // Fbm/Billow/Ridged/Eroded: fbm[0]; Warp: the three displacement fields
+  double amplitude = 0;    // metres (noise layers); Warp: displacement scale A / R (x units)
+  double offset = 0, ridgeGain = 0, erosion = 0;  // Ridged / Eroded parameters
+  CraterParams craters;
+  double radius = 0;       // LayerContext radius (Craters)
+  double constant = 0;     // Constant value; Affine: offset
+  double scale = 1;        // Affine
+  double low = 0, high = 1;  // Mask
+};
 
 // Prints the graph as an indented tree.
 std::string describeGraph(const HeightNode& root);

@@ -1,0 +1,90 @@
+#pragma once
+// The raymarcher (shaders/raymarch.comp): an image of a body from any camera, drawn from its
+// Hermite tiles (or, for the comparison methods, from the same tiles with another reconstruction),
+// on any Vulkan device. No window: images come back to the CPU; presentation takes the same
+// output (flythrough issue).
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+
+#include "regolith/engine/context.hpp"
+#include "regolith/terrain/body.hpp"
+
+namespace regolith::engine {
+
+enum class RenderMethod : std::uint8_t {
+  Nearest = 0, Bilinear = 1, Bicubic = 2, FastBicubic = 3, Hermite = 4, Reference = 5
+};
+const char* toString(RenderMethod m);
+RenderMethod renderMethodFromString(const std::string& s);  // throws regolith::Error listing names
+
+// Camera pose in double, body frame.
+struct Camera {
+  glm::dvec3 position{0};
+  glm::dvec3 forward{0, 0, -1};  // unit
+  glm::dvec3 up{0, 1, 0};        // unit, orthogonal to forward
+  double fovYDeg = 60.0;
+};
+// A camera at geodetic (lat, lon, altitude above the reference surface) looking with heading
+// (degrees clockwise from north) and pitch (degrees, negative looks down; -90 straight down).
+Camera cameraFromGeodetic(const terrain::Body& body, double latDeg, double lonDeg,
+                          double altitudeMeters, double headingDeg, double pitchDeg,
+                          double fovYDeg = 60.0);
+
+struct RenderSettings {
+  int width = 640, height = 360;
+  RenderMethod method = RenderMethod::Hermite;
+  int maxSteps = 256;
+  bool aux = false;  // also return per-pixel normal and distance
+  double hitFraction = 0.25;  // stop when the gap is below this fraction of a pixel footprint
+};
+
+struct RenderStats {
+  double gpuMs = 0;
+  double stepsMean = 0, stepsP95 = 0, stepsMax = 0;
+  std::size_t tiles = 0;
+  double bakeMs = 0, uploadMs = 0;
+  double lambda = 1;  // the safe-step divisor used
+};
+
+struct RenderImage {
+  int width = 0, height = 0;
+  std::vector<std::uint32_t> rgba;  // RGBA8, row 0 at the top
+  std::vector<glm::vec4> aux;       // normal.xyz and distance (-1: sky), when requested
+  std::vector<std::uint32_t> steps; // height evaluations per pixel
+};
+
+// Tile sets.
+std::vector<terrain::TileKey> uniformTiles(int level);
+// A quadtree cut refined around the camera: a tile splits while its texels, seen from the
+// camera, subtend more than `pixelsPerTexel` pixels, down to maxLevel, within `maxTiles`.
+std::vector<terrain::TileKey> tilesAroundCamera(const terrain::Body& body, const Camera& cam,
+                                                int imageHeight, int maxLevel,
+                                                std::size_t maxTiles, double pixelsPerTexel = 1.0);
+
+class Renderer {
+ public:
+  // Creates (and so warms) the pipeline for settings.method; no pipeline is created mid-frame.
+  Renderer(const Context& ctx, const terrain::Body& body, const RenderSettings& settings);
+  ~Renderer();
+  Renderer(const Renderer&) = delete;
+  Renderer& operator=(const Renderer&) = delete;
+
+  // Bakes (through the body's tile cache) and uploads the tiles; builds the page table.
+  void setTiles(const std::vector<terrain::TileKey>& keys);
+  RenderImage render(const Camera& cam, RenderStats* stats = nullptr);
+  const RenderSettings& settings() const { return settings_; }
+
+ private:
+  struct Impl;
+  const Context& ctx_;
+  const terrain::Body& body_;
+  RenderSettings settings_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace regolith::engine

@@ -1,0 +1,372 @@
+// The raymarcher's CPU side: tile atlas and page table upload, frame parameters, dispatch,
+// readback, statistics.
+#include "regolith/engine/renderer.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstddef>
+#include <cstring>
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <sstream>
+
+#include <unistd.h>
+
+#include <glm/geometric.hpp>
+
+#include "gpu_types.h"
+#include "raymarch.comp.h"
+#include "regolith/engine/glsl.hpp"
+#include "regolith/engine/reference_glsl.hpp"
+#include "regolith/terrain/error.hpp"
+
+namespace regolith::engine {
+
+using terrain::TileKey;
+
+// One definition for both sides: check the C++ view of the shader structs.
+static_assert(sizeof(gpu::FrameParams) == 11 * 16);
+static_assert(offsetof(gpu::FrameParams, march) == 7 * 16);
+static_assert(offsetof(gpu::FrameParams, size) == 10 * 16);
+static_assert(sizeof(gpu::TileInfo) == 32);
+static_assert(offsetof(gpu::TileInfo, heights) == 16);
+static_assert(sizeof(gpu::PageNode) == 32);
+
+const char* toString(RenderMethod m) {
+  switch (m) {
+    case RenderMethod::Nearest: return "nearest";
+    case RenderMethod::Bilinear: return "bilinear";
+    case RenderMethod::Bicubic: return "bicubic";
+    case RenderMethod::FastBicubic: return "fastbicubic";
+    case RenderMethod::Hermite: return "hermite";
+    case RenderMethod::Reference: return "reference";
+  }
+  return "?";
+}
+
+RenderMethod renderMethodFromString(const std::string& s) {
+  for (int i = 0; i <= 5; ++i)
+    if (s == toString(RenderMethod(i))) return RenderMethod(i);
+  throw Error("unknown method \"" + s +
+              "\": expected one of nearest, bilinear, bicubic, fastbicubic, hermite, reference");
+}
+
+Camera cameraFromGeodetic(const terrain::Body& body, double lat, double lon, double alt,
+                          double heading, double pitch, double fov) {
+  requireRange("camera latitude", lat, -90.0, 90.0);
+  requireFinite("camera longitude", lon);
+  requireFinite("camera altitude", alt);
+  requireRange("camera pitch", pitch, -90.0, 90.0);
+  requireFinite("camera heading", heading);
+  const glm::dmat3 enu = body.enuFrame(lat, lon);
+  const double k = std::numbers::pi / 180.0;
+  const double h = heading * k, p = pitch * k;
+  const glm::dvec3 horiz = std::sin(h) * enu[0] + std::cos(h) * enu[1];
+  Camera c;
+  c.position = body.geodeticToBody(lat, lon, alt);
+  c.forward = glm::normalize(std::cos(p) * horiz + std::sin(p) * enu[2]);
+  c.up = glm::normalize(-std::sin(p) * horiz + std::cos(p) * enu[2]);
+  c.fovYDeg = fov;
+  return c;
+}
+
+std::vector<TileKey> uniformTiles(int level) {
+  requireRange("tile level", level, 0, 10);  // 6 * 4^10 tiles is already far beyond any atlas
+  std::vector<TileKey> v;
+  const std::uint32_t n = 1u << level;
+  for (int f = 0; f < 6; ++f)
+    for (std::uint32_t y = 0; y < n; ++y)
+      for (std::uint32_t x = 0; x < n; ++x) v.push_back(TileKey::make(f, level, x, y));
+  return v;
+}
+
+std::vector<TileKey> tilesAroundCamera(const terrain::Body& body, const Camera& cam,
+                                       int imageHeight, int maxLevel, std::size_t maxTiles,
+                                       double pixelsPerTexel) {
+  const auto& w = body.desc();
+  const double R = body.referenceRadius();
+  const double pixelAngle = cam.fovYDeg * std::numbers::pi / 180.0 / imageHeight;
+  const terrain::Projection pr = w.tiles.projection;
+  // Priority refinement: split the tile whose texels look largest first.
+  struct Cand {
+    TileKey key;
+    double score;
+  };
+  auto score = [&](const TileKey& k) {
+    const glm::dvec3 c = R * terrain::directionFromFace(pr, k.face, k.projectionCoord({0.5, 0.5}));
+    const double texel = R * (std::numbers::pi / 2) / double(1u << k.level) / (w.tiles.N - 1);
+    const double dist = std::max(glm::length(c - cam.position) - 0.75 * texel * (w.tiles.N - 1), 1.0);
+    return texel / dist / pixelAngle;  // pixels per texel
+  };
+  std::vector<Cand> leaves;
+  for (int f = 0; f < 6; ++f) leaves.push_back({TileKey::make(f, 0, 0, 0), 0});
+  for (auto& l : leaves) l.score = score(l.key);
+  while (leaves.size() + 3 <= maxTiles) {
+    auto it = std::max_element(leaves.begin(), leaves.end(),
+                               [](const Cand& a, const Cand& b) { return a.score < b.score; });
+    if (it->score <= pixelsPerTexel || it->key.level >= maxLevel) {
+      // The best candidate needs no split (or cannot split): try the best splittable one.
+      auto jt = std::max_element(leaves.begin(), leaves.end(), [&](const Cand& a, const Cand& b) {
+        const double sa = a.key.level < maxLevel ? a.score : -1, sb = b.key.level < maxLevel ? b.score : -1;
+        return sa < sb;
+      });
+      if (jt->key.level >= maxLevel || jt->score <= pixelsPerTexel) break;
+      it = jt;
+    }
+    const TileKey k = it->key;
+    leaves.erase(it);
+    for (int q = 0; q < 4; ++q) {
+      const TileKey c = k.child(q);
+      leaves.push_back({c, score(c)});
+    }
+  }
+  std::vector<TileKey> keys;
+  for (const auto& l : leaves) keys.push_back(l.key);
+  return keys;
+}
+
+namespace {
+
+std::vector<std::uint32_t> compileReference(const terrain::Body& body) {
+  namespace fs = std::filesystem;
+  const std::string graph = generateReferenceGlsl(body);
+  std::ifstream in(std::string(REGOLITH_SHADER_DIR) + "/raymarch.comp");
+  if (!in) throw Error(std::string("cannot read ") + REGOLITH_SHADER_DIR + "/raymarch.comp");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  std::string src = ss.str();
+  const auto eol = src.find('\n');
+  src.insert(eol + 1, "#define REGOLITH_REFERENCE 1\n");
+  static std::atomic<int> counter{0};
+  const fs::path dir = fs::temp_directory_path() /
+                       ("regolith-ref-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+  fs::create_directories(dir);
+  {
+    std::ofstream g(dir / "reference_graph.glsl");
+    g << graph;
+    if (!g) throw Error("cannot write the generated reference shader to " + dir.string());
+  }
+  std::vector<std::uint32_t> spirv;
+  try {
+    spirv = compileGlsl(src, "raymarch.comp (reference)", VK_SHADER_STAGE_COMPUTE_BIT,
+                        {REGOLITH_SHADER_DIR, dir.string()});
+  } catch (...) {
+    fs::remove_all(dir);
+    throw;
+  }
+  fs::remove_all(dir);
+  return spirv;
+}
+
+}  // namespace
+
+struct Renderer::Impl {
+  std::unique_ptr<ComputePipeline> pipeline;
+  Buffer frame, tiles, pages, color, aux, steps;
+  engine::Image atlas;
+  VkSampler sampler = VK_NULL_HANDLE;
+  std::unique_ptr<GpuTimer> timer;
+  std::size_t tileCount = 0;
+  double lambda = 1, rmin = 0, rmax = 0, bakeMs = 0, uploadMs = 0;
+  int width = 0, height = 0;
+  bool warmed = false;
+};
+
+Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSettings& s)
+    : ctx_(ctx), body_(body), settings_(s), impl_(std::make_unique<Impl>()) {
+  requireRange("image width", s.width, 1, 8192);
+  requireRange("image height", s.height, 1, 8192);
+  requireRange("max steps", s.maxSteps, 1, 4096);
+  const auto& t = body.desc().tiles;
+  if (s.method != RenderMethod::Reference &&
+      t.pad < terrain::requiredPad(terrain::SampleMethod(int(s.method))))
+    throw Error(std::string("method ") + toString(s.method) + " needs tile padding >= " +
+                std::to_string(terrain::requiredPad(terrain::SampleMethod(int(s.method)))));
+  ComputePipelineDesc d;
+  std::vector<std::uint32_t> generated;
+  if (s.method == RenderMethod::Reference) {
+    // Only the layers this world declares: the graph becomes code, compiled now (at load, never
+    // mid-frame) into a pipeline of its own.
+    generated = compileReference(body);
+    d.spirv = generated.data();
+    d.words = generated.size();
+  } else {
+    d.spirv = raymarch_comp_spv;
+    d.words = sizeof(raymarch_comp_spv) / sizeof(std::uint32_t);
+  }
+  d.bindings = {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+  d.specialization = {std::uint32_t(s.method), std::uint32_t(t.N), std::uint32_t(t.pad),
+                      std::uint32_t(t.projection == terrain::Projection::Gnomonic ? 0 : 1)};
+  impl_->pipeline = std::make_unique<ComputePipeline>(ctx, d);
+  VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
+  si.magFilter = si.minFilter = VK_FILTER_NEAREST;
+  si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
+  if (vkCreateSampler(ctx.device(), &si, nullptr, &impl_->sampler) != VK_SUCCESS)
+    throw Error("vkCreateSampler failed");
+  impl_->frame = createBuffer(ctx, sizeof(gpu::FrameParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
+  const std::size_t px = std::size_t(s.width) * s.height;
+  impl_->color = createBuffer(ctx, px * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  impl_->aux = createBuffer(ctx, s.aux ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  impl_->steps = createBuffer(ctx, px * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  impl_->timer = std::make_unique<GpuTimer>(ctx, 1);
+  impl_->width = s.width;
+  impl_->height = s.height;
+}
+
+Renderer::~Renderer() {
+  if (impl_ && impl_->sampler) vkDestroySampler(ctx_.device(), impl_->sampler, nullptr);
+}
+
+void Renderer::setTiles(const std::vector<TileKey>& keys) {
+  if (keys.empty()) throw Error("setTiles: no tiles");
+  using clock = std::chrono::steady_clock;
+  const auto t0 = clock::now();
+  const auto& ts = body_.desc().tiles;
+  const int stride = ts.N + 2 * ts.pad;
+  std::vector<std::shared_ptr<const terrain::HermiteTile>> baked(keys.size());
+  // Bake in parallel through the body's cache (each bake is itself parallel over rows).
+  for (std::size_t i = 0; i < keys.size(); ++i) baked[i] = body_.tile(keys[i]);
+  const auto t1 = clock::now();
+
+  // Page table: 6 roots, then nodes as needed.
+  std::vector<gpu::PageNode> nodes(6);
+  for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, 0, 0, 0}};
+  std::vector<gpu::TileInfo> info(keys.size());
+  double maxSlope = 0, lo = 1e300, hi = -1e300;
+  for (std::size_t i = 0; i < keys.size(); ++i) {
+    const TileKey& k = keys[i];
+    const auto& t = *baked[i];
+    info[i].key = {k.face, k.level, std::int32_t(k.x), std::int32_t(k.y)};
+    info[i].heights = {float(t.heightRef), float(t.minHeight), float(t.maxHeight), float(t.maxSlopeRad)};
+    maxSlope = std::max(maxSlope, t.maxSlopeRad);
+    lo = std::min(lo, t.minHeight);
+    hi = std::max(hi, t.maxHeight);
+    int node = k.face;
+    for (int l = 1; l <= k.level; ++l) {
+      const int shift = k.level - l;
+      const int q = int((k.x >> shift) & 1u) + 2 * int((k.y >> shift) & 1u);
+      if (nodes[node].child.at(q) < 0) {
+        const int fresh = int(nodes.size());
+        nodes.push_back({{-1, -1, -1, -1}, {-1, 0, 0, 0}});  // may reallocate: index, not pointer
+        nodes[node].child.at(q) = fresh;
+      }
+      node = nodes[node].child.at(q);
+    }
+    nodes[node].tile.x = int(i);
+  }
+  for (int f = 0; f < 6; ++f)
+    if (nodes[f].tile.x < 0 && nodes[f].child.x < 0 && nodes[f].child.y < 0)
+      throw Error("setTiles: face " + std::to_string(f) + " has no tiles");
+  const double R = body_.referenceRadius();
+  const double margin = 0.02 * (hi - lo) + 1e-3 * R * 1e-3;
+  impl_->rmin = R + lo - margin;
+  impl_->rmax = R + hi + margin;
+  // Slope bound over the resident tiles, 25 % margin for the reconstruction between nodes.
+  const double m = 1.25 * maxSlope * R / impl_->rmin;
+  impl_->lambda = std::sqrt(1.0 + m * m);
+
+  impl_->atlas = createImage2DArray(ctx_, std::uint32_t(stride), std::uint32_t(stride),
+                                    std::uint32_t(keys.size()), VK_FORMAT_R32G32B32A32_SFLOAT,
+                                    VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT);
+  for (std::size_t i = 0; i < keys.size(); ++i)
+    uploadImageLayer(ctx_, impl_->atlas, std::uint32_t(i), baked[i]->texels.data(), baked[i]->bytes());
+  impl_->tiles = createBuffer(ctx_, info.size() * sizeof(gpu::TileInfo), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  uploadBuffer(ctx_, impl_->tiles, info.data(), info.size() * sizeof(gpu::TileInfo));
+  impl_->pages = createBuffer(ctx_, nodes.size() * sizeof(gpu::PageNode), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  uploadBuffer(ctx_, impl_->pages, nodes.data(), nodes.size() * sizeof(gpu::PageNode));
+  auto& p = *impl_->pipeline;
+  p.bindBuffer(0, impl_->frame);
+  p.bindImage(1, impl_->atlas, impl_->sampler);
+  p.bindBuffer(2, impl_->tiles);
+  p.bindBuffer(3, impl_->pages);
+  p.bindBuffer(4, impl_->color);
+  p.bindBuffer(5, impl_->aux);
+  p.bindBuffer(6, impl_->steps);
+  impl_->tileCount = keys.size();
+  if (!impl_->warmed) {
+    // lavapipe compiles a pipeline's machine code at its first dispatch: do that now, at load,
+    // with an empty image (every invocation returns at once), so no frame pays for it.
+    gpu::FrameParams f{};
+    uploadBuffer(ctx_, impl_->frame, &f, sizeof f);
+    ctx_.submitAndWait([&](VkCommandBuffer cb) { impl_->pipeline->dispatch(cb, 1, 1, 1); });
+    impl_->warmed = true;
+  }
+  const auto t2 = clock::now();
+  impl_->bakeMs = std::chrono::duration<double, std::milli>(t1 - t0).count();
+  impl_->uploadMs = std::chrono::duration<double, std::milli>(t2 - t1).count();
+}
+
+RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
+  if (impl_->tileCount == 0) throw Error("render: call setTiles first");
+  for (int k = 0; k < 3; ++k) {
+    requireFinite("camera position", cam.position[k]);
+    requireFinite("camera forward", cam.forward[k]);
+  }
+  requireRange("camera field of view", cam.fovYDeg, 1e-3, 179.0);
+  const auto& w = body_.desc();
+  gpu::FrameParams f{};
+  const glm::vec3 hi = glm::vec3(cam.position);
+  const glm::dvec3 lo = cam.position - glm::dvec3(hi);
+  const glm::dvec3 fw = glm::normalize(cam.forward);
+  const glm::dvec3 right = glm::normalize(glm::cross(fw, cam.up));
+  const glm::dvec3 up = glm::cross(right, fw);
+  const double tanY = std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180.0);
+  const double aspect = double(impl_->width) / impl_->height;
+  f.cameraHi = {hi.x, hi.y, hi.z, 0};
+  f.cameraLo = {float(lo.x), float(lo.y), float(lo.z), 0};
+  f.right = {float(right.x), float(right.y), float(right.z), float(tanY * aspect)};
+  f.up = {float(up.x), float(up.y), float(up.z), float(tanY)};
+  f.forward = {float(fw.x), float(fw.y), float(fw.z), float(2.0 * tanY / impl_->height)};
+  f.sun = {float(w.sunDirection.x), float(w.sunDirection.y), float(w.sunDirection.z), 0.08f};
+  const double R = body_.referenceRadius();
+  f.body = {float(R), float(impl_->rmin), float(impl_->rmax),
+            w.seaLevelMeters ? float(R + *w.seaLevelMeters) : 0.0f};
+  f.march = {float(impl_->lambda), float(settings_.maxSteps), float(settings_.hitFraction),
+             float(int(settings_.method))};
+  f.shapeParams = {0, 0, 0, float(w.tiles.projection == terrain::Projection::Gnomonic ? 0 : 1)};
+  f.tileParams = {float(w.tiles.N), float(w.tiles.pad), float(w.tiles.N + 2 * w.tiles.pad),
+                  float(impl_->tileCount)};
+  f.size = {impl_->width, impl_->height, settings_.aux ? 1 : 0, 0};
+  uploadBuffer(ctx_, impl_->frame, &f, sizeof f);
+  const std::uint32_t gx = std::uint32_t((impl_->width + 7) / 8), gy = std::uint32_t((impl_->height + 7) / 8);
+  ctx_.submitAndWait([&](VkCommandBuffer cb) {
+    impl_->timer->begin(cb, 0);
+    impl_->pipeline->dispatch(cb, gx, gy, 1);
+    impl_->timer->end(cb, 0);
+  });
+  RenderImage img;
+  img.width = impl_->width;
+  img.height = impl_->height;
+  const std::size_t n = std::size_t(img.width) * img.height;
+  img.rgba.resize(n);
+  img.steps.resize(n);
+  downloadBuffer(ctx_, impl_->color, img.rgba.data(), n * 4);
+  downloadBuffer(ctx_, impl_->steps, img.steps.data(), n * 4);
+  if (settings_.aux) {
+    img.aux.resize(n);
+    downloadBuffer(ctx_, impl_->aux, img.aux.data(), n * 16);
+  }
+  if (stats) {
+    stats->gpuMs = impl_->timer->milliseconds(0);
+    std::vector<std::uint32_t> s = img.steps;
+    std::sort(s.begin(), s.end());
+    double sum = 0;
+    for (auto v : s) sum += v;
+    stats->stepsMean = sum / double(n);
+    stats->stepsP95 = s[std::min(n - 1, std::size_t(0.95 * double(n)))];
+    stats->stepsMax = s.back();
+    stats->tiles = impl_->tileCount;
+    stats->bakeMs = impl_->bakeMs;
+    stats->uploadMs = impl_->uploadMs;
+    stats->lambda = impl_->lambda;
+  }
+  return img;
+}
+
+}  // namespace regolith::engine

@@ -1,0 +1,51 @@
+// Structs both the C++ side and the shaders read. This file compiles as C++ (engine/src, with
+// static_asserts on size and offsets in renderer.cpp) and as GLSL (std430 / scalar-free layout:
+// only 4-byte scalars and vec4-aligned members, so std430 and C++ agree).
+#ifndef REGOLITH_GPU_TYPES_H
+#define REGOLITH_GPU_TYPES_H
+
+#ifdef __cplusplus
+#include <cstdint>
+namespace regolith::engine::gpu {
+using uint = std::uint32_t;
+struct vec4 { float x, y, z, w; };
+struct ivec4 {
+  std::int32_t x, y, z, w;
+  std::int32_t& at(int i) { return i == 0 ? x : i == 1 ? y : i == 2 ? z : w; }
+};
+#define REGOLITH_STRUCT(name) struct name
+#else
+#define REGOLITH_STRUCT(name) struct name
+#endif
+
+// Per-frame parameters (binding 0, uniform buffer, std140-compatible: all members 16-byte vec4).
+REGOLITH_STRUCT(FrameParams) {
+  vec4 cameraHi;       // xyz: camera position in the body frame, high float part (metres)
+  vec4 cameraLo;       // xyz: low part (camera = hi + lo exactly in double); w: unused
+  vec4 right;          // xyz: camera right (unit), w: tan(fov/2) * aspect
+  vec4 up;             // xyz: camera up (unit), w: tan(fov/2)
+  vec4 forward;        // xyz: camera forward (unit), w: pixel angle (radians)
+  vec4 sun;            // xyz: direction towards the sun (unit), w: ambient
+  vec4 body;           // x: reference radius R_ref, y: min radius, z: max radius (shell), w: sea level radius (0: none)
+  vec4 march;          // x: Lambda (safe-step divisor), y: max steps, z: hit tolerance factor, w: method
+  vec4 shapeParams;    // x: shape kind (0 sphere, 1 ellipsoid, 2 tiles only), y: a, z: c (polar radius), w: projection (0 gnomonic, 1 equi-angular)
+  vec4 tileParams;     // x: N, y: pad, z: stride (N + 2 pad), w: number of tiles
+  ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth), w: unused
+};
+
+// One resident tile (binding 2, storage buffer), indexed by atlas layer.
+REGOLITH_STRUCT(TileInfo) {
+  ivec4 key;           // x: face, y: level, z: tile x, w: tile y
+  vec4 heights;        // x: heightRef (r - R_ref, metres), y: min, z: max, w: max slope (|grad_S r| / R)
+};
+
+// Quadtree page table node (binding 3, storage buffer): nodes 0..5 are the face roots.
+REGOLITH_STRUCT(PageNode) {
+  ivec4 child;         // child index per quadrant (qx + 2 qy), -1 where absent
+  ivec4 tile;          // x: atlas layer of this node's tile (-1: none), yzw: unused
+};
+
+#ifdef __cplusplus
+}  // namespace regolith::engine::gpu
+#endif
+#endif

@@ -1,0 +1,203 @@
+#version 460
+// The raymarcher: one invocation per pixel. The camera position is double in the body frame
+// (hi + lo floats); the ray is marched in double (lavapipe and desktop GPUs have fp64), the
+// surface is reconstructed from the tile atlas with the method chosen at pipeline creation
+// (specialization constant), and the safe step is g / Lambda (MATH.md 7) with Lambda from the
+// resident tiles' slope bound.
+#extension GL_GOOGLE_include_directive : require
+
+layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
+
+layout(constant_id = 0) const int kMethod = 4;
+layout(constant_id = 1) const int kN = 65;
+layout(constant_id = 2) const int kPad = 2;
+layout(constant_id = 3) const int kProjection = 1;
+
+#include "gpu_types.h"
+
+layout(std140, binding = 0) uniform Frame { FrameParams frame; };
+layout(binding = 1) uniform sampler2DArray atlas;
+layout(std430, binding = 2) readonly buffer Tiles { TileInfo tiles[]; };
+layout(std430, binding = 3) readonly buffer Pages { PageNode nodes[]; };
+layout(std430, binding = 4) writeonly buffer Color { uint color[]; };
+layout(std430, binding = 5) writeonly buffer Aux { vec4 aux[]; };   // normal.xyz, distance
+layout(std430, binding = 6) writeonly buffer Steps { uint steps[]; };
+
+#include "cube_sphere.glsl"
+#include "samplers.glsl"
+
+struct Lookup {
+  int layer;
+  int face;
+  vec2 UV;
+  vec2 st;
+  int level;
+};
+
+// Walk the face's quadtree to the deepest resident tile containing w.
+Lookup findTile(dvec3 w) {
+  Lookup L;
+  L.face = faceOf(w);
+  dvec2 UV = clamp(projectOntoFace(L.face, w, kProjection), dvec2(-1.0), dvec2(1.0));
+  L.UV = vec2(UV);
+  int node = L.face;
+  L.layer = nodes[node].tile.x;
+  dvec2 f = (UV + 1.0) * 0.5;  // [0, 1] across the face
+  for (int level = 0; level < 28; ++level) {
+    dvec2 g = f * double(1 << (level + 1));
+    ivec2 q = ivec2(min(g, dvec2(double((1 << (level + 1)) - 1)))) & 1;
+    int c = nodes[node].child[q.x + 2 * q.y];
+    if (c < 0) break;
+    node = c;
+    if (nodes[c].tile.x >= 0) L.layer = nodes[c].tile.x;
+  }
+  ivec4 key = tiles[L.layer].key;
+  L.level = key.y;
+  dvec2 local = f * double(1 << key.y) - dvec2(key.zw);
+  L.st = vec2(clamp(local, dvec2(0.0), dvec2(1.0)));
+  return L;
+}
+
+#ifdef REGOLITH_REFERENCE
+// The reference: the height graph evaluated directly (generated GLSL, reference_glsl.cpp).
+#include "noise.glsl"
+#include "reference_graph.glsl"
+double radiusAt(dvec3 w) {
+  vec3 g;
+  return baseRadius(w, g) + double(heightGraph(w).x);
+}
+#else
+// r(w) from the tiles: R_ref + heightRef + H.
+double radiusAt(dvec3 w) {
+  Lookup L = findTile(w);
+  return double(frame.body.x) + double(tiles[L.layer].heights.x) +
+         double(tileValue(kMethod, L.layer, L.st));
+}
+#endif
+
+// grad_S r at the hit, from the same surface the march used.
+vec3 surfaceGradient(dvec3 wHit) {
+#ifdef REGOLITH_REFERENCE
+  vec3 g0;
+  baseRadius(wHit, g0);
+  vec4 hg = heightGraph(wHit);
+  vec3 w = vec3(wHit);
+  return hg.yzw - dot(hg.yzw, w) * w + g0;
+#else
+  Lookup Lk = findTile(wHit);
+  vec3 hg = tileValueGrad(kMethod, Lk.layer, Lk.st);
+  float dsdU = float(1 << Lk.level) * 0.5;  // h_U = h_s ds/dU
+  return sphereGradientFromFace(Lk.face, Lk.UV, hg.y * dsdU, hg.z * dsdU, kProjection);
+#endif
+}
+
+vec3 sky(vec3 d) {
+  float s = max(dot(d, frame.sun.xyz), 0.0);
+  return vec3(0.02, 0.03, 0.06) + vec3(1.0, 0.9, 0.7) * pow(s, 800.0) * 4.0;
+}
+
+vec3 terrainColour(float slope, float height, float lat) {
+  vec3 soil = vec3(0.55, 0.48, 0.40), rock = vec3(0.35, 0.33, 0.32), high = vec3(0.85, 0.85, 0.88);
+  vec3 c = mix(soil, rock, smoothstep(0.15, 0.45, slope));
+  return mix(c, high, smoothstep(0.6, 1.0, height) * (1.0 - smoothstep(0.3, 0.6, slope)));
+}
+
+uint packColour(vec3 c) {
+  c = pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2));
+  uvec3 u = uvec3(c * 255.0 + 0.5);
+  return u.x | (u.y << 8) | (u.z << 16) | (255u << 24);
+}
+
+void main() {
+  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  int W = frame.size.x, H = frame.size.y;
+  if (px.x >= W || px.y >= H) return;
+  uint idx = uint(px.y * W + px.x);
+
+  vec2 ndc = (vec2(px) + 0.5) / vec2(W, H) * 2.0 - 1.0;
+  vec3 d = normalize(frame.forward.xyz + ndc.x * frame.right.w * frame.right.xyz -
+                     ndc.y * frame.up.w * frame.up.xyz);
+  dvec3 C = dvec3(frame.cameraHi.xyz) + dvec3(frame.cameraLo.xyz);
+  dvec3 dd = dvec3(d);
+
+  double rmax = double(frame.body.z);
+  double b = dot(C, dd), c = dot(C, C) - rmax * rmax;
+  double disc = b * b - c;
+  vec3 colour = sky(d);
+  vec4 auxv = vec4(0.0, 0.0, 0.0, -1.0);
+  uint n = 0u;
+  if (disc >= 0.0) {
+    double sq = sqrt(disc);
+    double t1 = -b + sq;
+    double t = max(-b - sq, 0.0);
+    double lambda = double(frame.march.x);
+    int maxSteps = int(frame.march.y);
+    bool hit = false, inside = false;
+    double rHit = 0.0;
+    dvec3 wHit = dvec3(0.0);
+    if (t1 > 0.0) {
+      for (int i = 0; i < maxSteps; ++i) {
+        dvec3 X = C + t * dd;
+        double rho = length(X);
+        dvec3 w = rho > 0.0 ? X / rho : dd;  // at the exact centre, any direction will do
+        double r = radiusAt(w);
+        double g = rho - r;
+        ++n;
+        if (i == 0 && g < 0.0) {  // the camera is inside the body: a defined, dark image
+          inside = true;
+          break;
+        }
+        // Stop within a fraction of the pixel footprint (or on the surface to 1 mm).
+        double eps = max(t * double(frame.forward.w) * double(frame.march.z), 1e-3);
+        if (g < eps) {
+          hit = true;
+          rHit = r;
+          wHit = w;
+          break;
+        }
+        t += g / lambda;
+        if (t > t1) break;
+      }
+    }
+    // The sea: a sphere at the sea-level radius, drawn where it is nearer than the terrain.
+    double seaR = double(frame.body.w);
+    bool sea = false;
+    double tSea = 0.0;
+    if (seaR > 0.0) {
+      double cs = dot(C, C) - seaR * seaR, ds = b * b - cs;
+      if (ds >= 0.0) {
+        tSea = -b - sqrt(ds);
+        if (tSea < 0.0) tSea = -b + sqrt(ds);
+        sea = tSea > 0.0 && (!hit || tSea < t);
+      }
+    }
+    vec3 L = frame.sun.xyz;
+    float ambient = frame.sun.w;
+    if (inside) {
+      colour = vec3(0.01);
+      auxv = vec4(-d, 0.0);
+    } else if (sea) {
+      vec3 nrm = vec3(normalize(C + tSea * dd));
+      float diff = max(dot(nrm, L), 0.0);
+      float spec = pow(max(dot(reflect(-L, nrm), -d), 0.0), 120.0);
+      colour = vec3(0.02, 0.08, 0.18) * (ambient + diff) + vec3(0.6) * spec;
+      auxv = vec4(nrm, float(tSea));
+    } else if (hit) {
+      vec3 w = vec3(wHit);
+      vec3 gradS = surfaceGradient(wHit);
+      vec3 nrm = radialNormal(w, float(rHit), gradS);
+      float slope = 1.0 - clamp(dot(nrm, w), 0.0, 1.0);
+      float relief = max(frame.body.z - frame.body.x, 1e-3);
+      float hnorm = float(rHit - double(frame.body.x)) / relief;
+      vec3 albedo = terrainColour(sqrt(slope * 2.0), hnorm, 0.0);
+      float diff = max(dot(nrm, L), 0.0);
+      vec3 hv = normalize(L - d);
+      float spec = pow(max(dot(nrm, hv), 0.0), 48.0) * 0.25;
+      colour = albedo * (ambient + diff) + vec3(spec) * step(0.0, dot(nrm, L));
+      auxv = vec4(nrm, float(t));
+    }
+  }
+  color[idx] = packColour(colour);
+  if ((frame.size.z & 1) != 0) aux[idx] = auxv;
+  steps[idx] = n;
+}

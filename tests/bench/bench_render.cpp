@@ -1,0 +1,136 @@
+// Raymarcher benchmark (prints, never asserts): the same 640x360 view per method, GPU ms median
+// of several frames with timestamp queries, steps per pixel, and the ratios hermite/bicubic and
+// hermite/bilinear from the same run; then renders of every shipped world from orbit, mid
+// altitude and near the ground, and a method-comparison strip, written to the output folder.
+//   bench_render [OUTDIR] [--quick]
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <OpenImageIO/imageio.h>
+
+#include "regolith/engine/context.hpp"
+#include "regolith/engine/renderer.hpp"
+#include "regolith/terrain/world.hpp"
+
+using namespace regolith;
+using namespace regolith::engine;
+using namespace regolith::terrain;
+
+namespace {
+
+void savePng(const std::string& path, int w, int h, const std::vector<std::uint32_t>& rgba) {
+  std::vector<unsigned char> rgb(std::size_t(w) * h * 3);
+  for (std::size_t i = 0; i < rgba.size(); ++i)
+    for (int c = 0; c < 3; ++c) rgb[3 * i + c] = (rgba[i] >> (8 * c)) & 0xffu;
+  auto out = OIIO::ImageOutput::create(path);
+  OIIO::ImageSpec spec(w, h, 3, OIIO::TypeDesc::UINT8);
+  if (!out || !out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, rgb.data()) ||
+      !out->close())
+    std::fprintf(stderr, "cannot write %s\n", path.c_str());
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string outDir = "bench_render_out";
+  bool quick = false;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--quick") == 0) quick = true;
+    else outDir = argv[i];
+  }
+  std::filesystem::create_directories(outDir);
+  const std::string worlds = REGOLITH_SOURCE_DIR "/worlds";
+  const Context ctx;
+  std::printf("device: %s\n\n", ctx.deviceName().c_str());
+
+  // 1. Methods on one view of the default world.
+  const Body def(loadWorld(worlds + "/default.toml"));
+  const Camera cam = cameraFromGeodetic(def, 10.0, 20.0, 2.0e5, 40.0, -25.0);
+  const int W = 640, H = 360, frames = quick ? 3 : 7;
+  const auto keys = tilesAroundCamera(def, cam, H, def.desc().maxLevel, 800);
+  std::printf("view: default world, lat 10 lon 20 alt 200 km, pitch -25; %zu tiles (N=%d)\n",
+              keys.size(), def.desc().tiles.N);
+  std::printf("%-12s %10s %10s %8s %8s %8s\n", "method", "GPU ms", "px/s (M)", "steps", "p95", "max");
+  std::map<RenderMethod, double> ms;
+  std::vector<std::vector<std::uint32_t>> strip;
+  for (RenderMethod m : {RenderMethod::Reference, RenderMethod::Nearest, RenderMethod::Bilinear,
+                         RenderMethod::Bicubic, RenderMethod::FastBicubic, RenderMethod::Hermite}) {
+    RenderSettings s;
+    s.width = W;
+    s.height = H;
+    s.method = m;
+    Renderer r(ctx, def, s);
+    r.setTiles(keys);
+    RenderStats st;
+    RenderImage img = r.render(cam, &st);  // JIT warm-up
+    std::vector<double> t;
+    for (int f = 0; f < frames; ++f) {
+      img = r.render(cam, &st);
+      t.push_back(st.gpuMs);
+    }
+    ms[m] = median(t);
+    std::printf("%-12s %10.2f %10.2f %8.1f %8.0f %8.0f\n", toString(m), ms[m],
+                W * H / ms[m] * 1e-3, st.stepsMean, st.stepsP95, st.stepsMax);
+    savePng(outDir + "/method_" + toString(m) + ".png", W, H, img.rgba);
+    strip.push_back(img.rgba);
+  }
+  std::printf("\nratios (same run): hermite/bicubic %.3f, hermite/bilinear %.3f, "
+              "hermite/fastbicubic %.3f, hermite/reference %.3f\n",
+              ms[RenderMethod::Hermite] / ms[RenderMethod::Bicubic],
+              ms[RenderMethod::Hermite] / ms[RenderMethod::Bilinear],
+              ms[RenderMethod::Hermite] / ms[RenderMethod::FastBicubic],
+              ms[RenderMethod::Hermite] / ms[RenderMethod::Reference]);
+  // Comparison strip: the middle third of each image side by side, reference first.
+  {
+    const int cw = W / 3, n = int(strip.size());
+    std::vector<std::uint32_t> img(std::size_t(cw) * n * H);
+    for (int k = 0; k < n; ++k)
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < cw; ++x)
+          img[std::size_t(y) * cw * n + k * cw + x] = strip[k][std::size_t(y) * W + x + cw];
+    savePng(outDir + "/method_strip.png", cw * n, H, img);
+  }
+  if (quick) return 0;
+
+  // 2. Every shipped world from orbit, mid altitude and near the ground (Hermite).
+  std::printf("\nshipped worlds (hermite, 640x360):\n");
+  for (const char* name : {"default", "earth", "mars", "moon", "rubble", "bilobe"}) {
+    const std::string path = worlds + "/" + name + ".toml";
+    if (std::string(name) == "bilobe" && !buildHasOpenVDB()) continue;
+    const Body b(loadWorld(path));
+    const double R = b.referenceRadius();
+    const auto& c0 = b.desc().camera;
+    const struct {
+      const char* tag;
+      double alt, pitch;
+    } views[] = {{"orbit", 2.5 * R, -90}, {"mid", 0.05 * R, -30}, {"ground", 2e-4 * R + 2.0, -8}};
+    for (const auto& v : views) {
+      const double h = b.surfaceAtLatLon(c0.latDeg, c0.lonDeg, Source::direct()).heightMeters;
+      const Camera c = cameraFromGeodetic(b, c0.latDeg, c0.lonDeg, std::max(h, 0.0) + v.alt, 20.0, v.pitch);
+      RenderSettings s;
+      s.width = W;
+      s.height = H;
+      Renderer r(ctx, b, s);
+      r.setTiles(tilesAroundCamera(b, c, H, b.desc().maxLevel, 1000));
+      RenderStats st;
+      r.render(c, &st);
+      const RenderImage img = r.render(c, &st);
+      std::printf("  %-8s %-7s %8.2f ms  steps mean %5.1f p95 %4.0f  tiles %zu\n", name, v.tag,
+                  st.gpuMs, st.stepsMean, st.stepsP95, st.tiles);
+      savePng(outDir + "/" + name + "_" + v.tag + ".png", W, H, img.rgba);
+    }
+  }
+  std::printf("\nimages in %s\n", outDir.c_str());
+  return ctx.messageCount() == 0 ? 0 : 1;
+}

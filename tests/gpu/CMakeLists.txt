@@ -1,0 +1,17 @@
+# GPU tier: regolith::engine on whatever Vulkan 1.3 device there is (lavapipe without a GPU).
+# Needs a Vulkan driver at run time; scripts/test.sh also sets XDG_RUNTIME_DIR (the tests set a
+# private one themselves when it is unset).
+add_executable(gpu_tests
+  test_context.cpp
+  test_render.cpp
+)
+regolith_add_shaders(TARGET gpu_tests
+  SOURCES shaders/scale.comp shaders/texel_fetch.comp shaders/sample_tiles.comp shaders/noise_eval.comp
+  INCLUDE_DIRS shaders ${PROJECT_SOURCE_DIR}/shaders)
+target_compile_definitions(gpu_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(gpu_tests PRIVATE
+  REGOLITH_GPU_SHADER_DIR="${CMAKE_CURRENT_SOURCE_DIR}/shaders")
+target_link_libraries(gpu_tests PRIVATE regolith::engine GTest::gtest_main Threads::Threads
+  regolith_warnings)
+target_compile_options(gpu_tests PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wno-missing-field-initializers>)
+gtest_discover_tests(gpu_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS gpu)

@@ -1,0 +1,316 @@
+// The raymarcher on lavapipe: analytic silhouettes and shading, CPU/GPU sampler agreement, GLSL
+// noise against the C++ reference, every method, bad cameras, and a clean validation layer.
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <numbers>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "noise_eval.comp.h"
+#include "regolith/engine/context.hpp"
+#include "regolith/engine/renderer.hpp"
+#include "regolith/terrain/noise.hpp"
+#include "regolith/terrain/samplers.hpp"
+#include "regolith/terrain/world.hpp"
+#include "sample_tiles.comp.h"
+
+using namespace regolith;
+using namespace regolith::engine;
+using namespace regolith::terrain;
+
+namespace {
+
+const Context& ctx() {
+  static std::unique_ptr<Context> c = [] {
+    if (!std::getenv("XDG_RUNTIME_DIR")) {
+      static std::string dir = "/tmp/regolith-gpu-test-xdg";
+      std::filesystem::create_directories(dir);
+      std::filesystem::permissions(dir, std::filesystem::perms::owner_all);
+      setenv("XDG_RUNTIME_DIR", dir.c_str(), 1);
+    }
+    return std::make_unique<Context>();
+  }();
+  return *c;
+}
+
+std::unique_ptr<Body> sphereBody(double R, int N = 33) {
+  return std::make_unique<Body>(parseWorld("[shape]\ntype = \"sphere\"\nradius = " +
+                                           std::to_string(R) + "\n[tiles]\nN = " +
+                                           std::to_string(N) + "\n[render]\nsun = [1.0, 0.0, 0.0]\n"));
+}
+
+const Body& defaultBody() {
+  static std::unique_ptr<Body> b = std::make_unique<Body>(
+      loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/default.toml"));
+  return *b;
+}
+
+bool isHit(const RenderImage& img, int x, int y) {
+  return img.aux[std::size_t(y) * img.width + x].w >= 0.0f;
+}
+
+}  // namespace
+
+TEST(Render, ZeroReliefSphereSilhouetteMatchesTheAnalyticDisc) {
+  // Camera on +X at distance D looking at the centre: the disc's angular radius is asin(R / D);
+  // in pixels from the image centre, tan(asin(R/D)) / tan(fov/2) * H/2. Each row's first and
+  // last hit pixel must lie within half a pixel of the analytic edge (pixel centres sampled).
+  const double R = 1.0e6, D = 3.0e6;
+  auto body = sphereBody(R);
+  RenderSettings s;
+  s.width = 320;
+  s.height = 240;
+  s.aux = true;
+  Renderer r(ctx(), *body, s);
+  r.setTiles(uniformTiles(1));
+  Camera cam;
+  cam.position = {D, 0, 0};
+  cam.forward = {-1, 0, 0};
+  cam.up = {0, 0, 1};
+  cam.fovYDeg = 60;
+  const RenderImage img = r.render(cam);
+  const double tanHalf = std::tan(30.0 * std::numbers::pi / 180.0);
+  const double rho = std::tan(std::asin(R / D)) / tanHalf * s.height / 2.0;  // pixels
+  int rows = 0;
+  for (int y = 0; y < s.height; ++y) {
+    const double dy = (y + 0.5) - s.height / 2.0;
+    if (std::abs(dy) > rho - 2) continue;
+    // Direction-space disc: a pixel hits when its ray's angle from the axis is below asin(R/D);
+    // in the image plane that is a circle of radius rho (pinhole camera, tangent-plane units).
+    const double half = std::sqrt(rho * rho - dy * dy);
+    int first = -1, last = -1;
+    for (int x = 0; x < s.width; ++x)
+      if (isHit(img, x, y)) {
+        if (first < 0) first = x;
+        last = x;
+      }
+    ASSERT_GE(first, 0) << "row " << y;
+    const double edgeL = s.width / 2.0 - half, edgeR = s.width / 2.0 + half;
+    // first hit centre first + 0.5 must be the first centre inside: within half a pixel.
+    EXPECT_NEAR(first + 0.5, edgeL, 1.0) << "row " << y;
+    EXPECT_NEAR(last + 0.5, edgeR, 1.0) << "row " << y;
+    EXPECT_GE(first + 0.5, edgeL - 0.5) << "row " << y;
+    EXPECT_LE(last + 0.5, edgeR + 0.5) << "row " << y;
+    ++rows;
+  }
+  EXPECT_GT(rows, 100);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Render, ZeroReliefSphereNormalsAreRadial) {
+  // Every hit pixel's normal equals the direction of its hit point (no relief): analytic truth
+  // for the whole shading pipeline's input.
+  auto body = sphereBody(5.0e5);
+  RenderSettings s;
+  s.width = 160;
+  s.height = 120;
+  s.aux = true;
+  Renderer r(ctx(), *body, s);
+  r.setTiles(uniformTiles(1));
+  const Camera cam = cameraFromGeodetic(*body, 20.0, 30.0, 1.0e6, 0.0, -90.0);
+  const RenderImage img = r.render(cam);
+  int hits = 0;
+  double worst = 0;
+  const double tanY = std::tan(30.0 * std::numbers::pi / 180.0);
+  const glm::dvec3 fw = cam.forward, right = glm::normalize(glm::cross(fw, cam.up)),
+                   up = glm::cross(right, fw);
+  for (int y = 0; y < s.height; ++y)
+    for (int x = 0; x < s.width; ++x) {
+      const glm::vec4 a = img.aux[std::size_t(y) * s.width + x];
+      if (a.w < 0) continue;
+      const double nx = ((x + 0.5) / s.width * 2 - 1) * tanY * s.width / s.height;
+      const double ny = ((y + 0.5) / s.height * 2 - 1) * tanY;
+      const glm::dvec3 d = glm::normalize(fw + nx * right - ny * up);
+      const glm::dvec3 w = glm::normalize(cam.position + double(a.w) * d);
+      worst = std::max(worst, glm::length(glm::dvec3(a.x, a.y, a.z) - w));
+      ++hits;
+    }
+  EXPECT_GT(hits, 1000);
+  EXPECT_LT(worst, 1e-3);  // float normal and float distance: ~1e-4 rad
+}
+
+TEST(Render, GpuSamplersMatchTheCpuSamplers) {
+  // The shader's samplers.glsl against terrain/src/samplers.cpp on the same tiles. Values are
+  // compared relative to the tile's height range (float arithmetic on both sides: 1e-5),
+  // derivatives relative to the largest derivative of that method on that tile.
+  const Body& b = defaultBody();
+  const std::vector<TileKey> keys = {TileKey::make(0, 3, 2, 5), TileKey::make(4, 5, 17, 3)};
+  const int stride = b.desc().tiles.N + 2 * b.desc().tiles.pad;
+  engine::Image atlas = createImage2DArray(ctx(), stride, stride, 2, VK_FORMAT_R32G32B32A32_SFLOAT,
+                                           VK_IMAGE_USAGE_SAMPLED_BIT);
+  std::vector<std::shared_ptr<const HermiteTile>> tiles;
+  for (std::uint32_t i = 0; i < keys.size(); ++i) {
+    tiles.push_back(b.tile(keys[i]));
+    uploadImageLayer(ctx(), atlas, i, tiles[i]->texels.data(), tiles[i]->bytes());
+  }
+  VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
+  VkSampler sampler;
+  ASSERT_EQ(vkCreateSampler(ctx().device(), &si, nullptr, &sampler), VK_SUCCESS);
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<float> u(0, 1);
+  const std::uint32_t n = 4096;
+  std::vector<glm::vec4> pts(n);
+  for (auto& p : pts) p = {float(rng() % 2), u(rng), u(rng), 0};
+  pts[0] = {0, 0, 0, 0};
+  pts[1] = {1, 1, 1, 0};
+  Buffer in = createBuffer(ctx(), n * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  Buffer out = createBuffer(ctx(), n * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  uploadBuffer(ctx(), in, pts.data(), n * 16);
+  for (int m = 0; m <= 4; ++m) {
+    ComputePipelineDesc d;
+    d.spirv = sample_tiles_comp_spv;
+    d.words = sizeof(sample_tiles_comp_spv) / 4;
+    d.bindings = {VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+                  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+    d.pushConstantBytes = 4;
+    d.specialization = {std::uint32_t(b.desc().tiles.N), std::uint32_t(b.desc().tiles.pad),
+                        std::uint32_t(m)};
+    ComputePipeline p(ctx(), d);
+    p.bindImage(0, atlas, sampler);
+    p.bindBuffer(1, in);
+    p.bindBuffer(2, out);
+    ctx().submitAndWait([&](VkCommandBuffer cb) { p.dispatch(cb, (n + 63) / 64, 1, 1, &n); });
+    std::vector<glm::vec4> res(n);
+    downloadBuffer(ctx(), out, res.data(), n * 16);
+    double scaleG[2] = {1e-30, 1e-30};
+    std::vector<TileSample> cpu(n);
+    for (std::uint32_t i = 0; i < n; ++i) {
+      const int L = int(pts[i].x);
+      cpu[i] = sampleTile(*tiles[L], SampleMethod(m), {pts[i].y, pts[i].z});
+      scaleG[L] = std::max({scaleG[L], std::abs(cpu[i].hs), std::abs(cpu[i].ht)});
+    }
+    double worstV = 0, worstG = 0;
+    for (std::uint32_t i = 0; i < n; ++i) {
+      const int L = int(pts[i].x);
+      const auto& t = *tiles[L];
+      const double range = std::max(t.maxHeight - t.minHeight, 1e-3);
+      worstV = std::max(worstV, std::abs(t.heightRef + res[i].x - cpu[i].height) / range);
+      worstG = std::max(worstG, std::max(std::abs(res[i].y - cpu[i].hs), std::abs(res[i].z - cpu[i].ht)) / scaleG[L]);
+    }
+    std::printf("%-12s GPU vs CPU: value %.2e of range, gradient %.2e of max\n",
+                toString(SampleMethod(m)), worstV, worstG);
+    EXPECT_LT(worstV, 1e-5) << toString(SampleMethod(m));
+    // Finite-difference gradients divide a float difference by half a texel: 1e-4 for those.
+    EXPECT_LT(worstG, m == 4 ? 1e-5 : 1e-4) << toString(SampleMethod(m));
+  }
+  vkDestroySampler(ctx().device(), sampler, nullptr);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Render, GlslNoiseMatchesTheCppReference) {
+  // noise.glsl (double split, float kernel) against noise.cpp (double throughout): float
+  // rounding of an O(1) value, 1e-5 absolute; gradients 1e-4 (float, |grad| up to ~6); at lattice
+  // coordinates up to 1e9.
+  std::mt19937_64 rng(2);
+  std::normal_distribution<double> nd;
+  const std::uint32_t n = 8192;
+  std::vector<glm::dvec4> pts(n);
+  for (std::uint32_t i = 0; i < n; ++i) {
+    const double k = std::pow(10.0, double(i % 10));  // 1 .. 1e9
+    glm::dvec3 w = glm::normalize(glm::dvec3(nd(rng), nd(rng), nd(rng)));
+    pts[i] = glm::dvec4(k * w, double(i % 7));
+  }
+  Buffer in = createBuffer(ctx(), n * 32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  Buffer o1 = createBuffer(ctx(), n * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  Buffer o2 = createBuffer(ctx(), n * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  uploadBuffer(ctx(), in, pts.data(), n * 32);
+  ComputePipelineDesc d;
+  d.spirv = noise_eval_comp_spv;
+  d.words = sizeof(noise_eval_comp_spv) / 4;
+  d.bindings = {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+  d.pushConstantBytes = 4;
+  ComputePipeline p(ctx(), d);
+  p.bindBuffer(0, in);
+  p.bindBuffer(1, o1);
+  p.bindBuffer(2, o2);
+  ctx().submitAndWait([&](VkCommandBuffer cb) { p.dispatch(cb, (n + 63) / 64, 1, 1, &n); });
+  std::vector<glm::vec4> rp(n), rs(n);
+  downloadBuffer(ctx(), o1, rp.data(), n * 16);
+  downloadBuffer(ctx(), o2, rs.data(), n * 16);
+  double wv = 0, wg = 0;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    const glm::dvec3 q(pts[i]);
+    const auto seed = std::uint32_t(pts[i].w);
+    const NoiseSample a = perlinGrad(seed, q), b = simplexGrad(seed, q);
+    wv = std::max({wv, std::abs(rp[i].x - a.value), std::abs(rs[i].x - b.value)});
+    wg = std::max({wg, glm::length(glm::dvec3(rp[i].y, rp[i].z, rp[i].w) - a.grad),
+                   glm::length(glm::dvec3(rs[i].y, rs[i].z, rs[i].w) - b.grad)});
+  }
+  std::printf("GLSL vs C++ noise: value %.2e, gradient %.2e\n", wv, wg);
+  EXPECT_LT(wv, 1e-5);
+  EXPECT_LT(wg, 1e-4);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Render, EveryMethodRendersTheDefaultWorld) {
+  // All six methods on one view; images saved into the build tree; each is a world (not blank,
+  // not one colour); Hermite is closer to the reference than bilinear (image RMS).
+  const Body& b = defaultBody();
+  const Camera cam = cameraFromGeodetic(b, 10.0, 20.0, 2.0e5, 30.0, -50.0);
+  std::vector<std::vector<std::uint32_t>> images;
+  for (int m = 0; m <= 5; ++m) {
+    RenderSettings s;
+    s.width = 160;
+    s.height = 90;
+    s.method = RenderMethod(m);
+    Renderer r(ctx(), b, s);
+    r.setTiles(tilesAroundCamera(b, cam, s.height, 8, 300));
+    RenderStats st;
+    const RenderImage img = r.render(cam, &st);
+    std::size_t distinct = 0;
+    std::vector<std::uint32_t> seen;
+    for (std::size_t i = 0; i < img.rgba.size(); i += 7) seen.push_back(img.rgba[i]);
+    std::sort(seen.begin(), seen.end());
+    distinct = std::size_t(std::unique(seen.begin(), seen.end()) - seen.begin());
+    EXPECT_GT(distinct, 50u) << toString(RenderMethod(m));
+    images.push_back(img.rgba);
+    std::printf("%-12s %.2f ms, steps mean %.1f p95 %.0f max %.0f\n", toString(RenderMethod(m)),
+                st.gpuMs, st.stepsMean, st.stepsP95, st.stepsMax);
+  }
+  auto rms = [&](int a, int c) {
+    double s = 0;
+    for (std::size_t i = 0; i < images[a].size(); ++i)
+      for (int k = 0; k < 3; ++k) {
+        const double d = double((images[a][i] >> (8 * k)) & 255u) - double((images[c][i] >> (8 * k)) & 255u);
+        s += d * d;
+      }
+    return std::sqrt(s / (3.0 * double(images[a].size())));
+  };
+  const double hermite = rms(4, 5), bilinear = rms(1, 5);
+  std::printf("image RMS against the reference: hermite %.2f, bilinear %.2f\n", hermite, bilinear);
+  EXPECT_LT(hermite, bilinear);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Render, BadCamerasGiveDefinedImages) {
+  // Inside the terrain, at the centre, and at 1e12 m: a defined image, no non-finite normal.
+  const Body& b = defaultBody();
+  RenderSettings s;
+  s.width = 64;
+  s.height = 48;
+  s.aux = true;
+  Renderer r(ctx(), b, s);
+  r.setTiles(uniformTiles(1));
+  std::vector<Camera> cams;
+  cams.push_back(cameraFromGeodetic(b, 5.0, 5.0, -3000.0, 0.0, 0.0));
+  Camera c0;
+  c0.position = {0, 0, 0};
+  cams.push_back(c0);
+  Camera far;
+  far.position = {1e12, 0, 0};
+  far.forward = {-1, 0, 0};
+  far.up = {0, 0, 1};
+  far.fovYDeg = 0.01;
+  cams.push_back(far);
+  for (const Camera& c : cams) {
+    const RenderImage img = r.render(c);
+    for (const auto& a : img.aux)
+      ASSERT_TRUE(std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z) && std::isfinite(a.w));
+  }
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}

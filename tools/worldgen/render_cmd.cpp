@@ -1,0 +1,103 @@
+// `worldgen render`: one still image through regolith::engine, written with OpenImageIO.
+#include "render_cmd.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include <OpenImageIO/imageio.h>
+
+#include "regolith/engine/context.hpp"
+#include "regolith/engine/renderer.hpp"
+#include "regolith/terrain/error.hpp"
+
+using namespace regolith;
+using namespace regolith::engine;
+
+namespace {
+
+void writeImage(const std::string& path, const RenderImage& img, bool exr) {
+  const std::size_t n = std::size_t(img.width) * img.height;
+  if (!exr) {
+    std::vector<unsigned char> rgb(n * 3);
+    for (std::size_t i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) rgb[3 * i + c] = (img.rgba[i] >> (8 * c)) & 0xffu;
+    auto out = OIIO::ImageOutput::create(path);
+    if (!out) throw Error(path + ": cannot create image writer: " + OIIO::geterror());
+    OIIO::ImageSpec spec(img.width, img.height, 3, OIIO::TypeDesc::UINT8);
+    if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, rgb.data()) || !out->close())
+      throw Error(path + ": write failed: " + out->geterror());
+    return;
+  }
+  // EXR: linear RGB, alpha (1 where terrain), Z (distance in metres, inf for sky), normals.
+  std::vector<float> px(n * 8);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c)
+      px[8 * i + c] = std::pow(float((img.rgba[i] >> (8 * c)) & 0xffu) / 255.0f, 2.2f);
+    const glm::vec4 a = img.aux.empty() ? glm::vec4(0, 0, 0, -1) : img.aux[i];
+    px[8 * i + 3] = a.w >= 0 ? 1.0f : 0.0f;
+    px[8 * i + 4] = a.w >= 0 ? a.w : INFINITY;
+    px[8 * i + 5] = a.x;
+    px[8 * i + 6] = a.y;
+    px[8 * i + 7] = a.z;
+  }
+  auto out = OIIO::ImageOutput::create(path);
+  if (!out) throw Error(path + ": cannot create image writer: " + OIIO::geterror());
+  OIIO::ImageSpec spec(img.width, img.height, 8, OIIO::TypeDesc::FLOAT);
+  spec.channelnames = {"R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z"};
+  spec.alpha_channel = 3;
+  spec.z_channel = 4;
+  spec.attribute("compression", "zip");
+  if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::FLOAT, px.data()) || !out->close())
+    throw Error(path + ": write failed: " + out->geterror());
+}
+
+}  // namespace
+
+int runRender(const terrain::Body& body, const RenderArgs& a) {
+  const auto& cam0 = body.desc().camera;
+  const double lat = a.lat.value_or(cam0.latDeg), lon = a.lon.value_or(cam0.lonDeg);
+  const double alt = a.alt.value_or(cam0.altitudeMeters);
+  const double heading = a.heading.value_or(cam0.headingDeg), pitch = a.pitch.value_or(cam0.pitchDeg);
+  const Camera cam = cameraFromGeodetic(body, lat, lon, alt, heading, pitch);
+  RenderSettings s;
+  s.width = a.width;
+  s.height = a.height;
+  s.method = renderMethodFromString(a.method);
+  s.aux = a.exr;
+  const Context ctx;
+  Renderer r(ctx, body, s);
+  const auto keys = a.level >= 0 ? uniformTiles(a.level)
+                                 : tilesAroundCamera(body, cam, a.height, body.desc().maxLevel,
+                                                     std::size_t(a.maxTiles));
+  r.setTiles(keys);
+  RenderStats st;
+  RenderImage img = r.render(cam, &st);  // first frame: JIT warm-up on lavapipe, not counted
+  std::vector<double> ms;
+  for (int i = 0; i < std::max(a.frames, 1); ++i) {
+    img = r.render(cam, &st);
+    ms.push_back(st.gpuMs);
+  }
+  std::sort(ms.begin(), ms.end());
+  writeImage(a.output, img, a.exr);
+  int nan = 0;
+  for (const auto& v : img.aux) nan += !(std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z));
+  int levelMin = 99, levelMax = 0;
+  for (const auto& k : keys) {
+    levelMin = std::min(levelMin, k.level);
+    levelMax = std::max(levelMax, k.level);
+  }
+  std::printf("rendered %s: %dx%d, method %s, on %s\n", a.output.c_str(), a.width, a.height,
+              toString(s.method), ctx.deviceName().c_str());
+  std::printf("camera: lat %.6f lon %.6f alt %.1f m heading %.1f pitch %.1f\n", lat, lon, alt,
+              heading, pitch);
+  std::printf("tiles: %zu (levels %d..%d), baked in %.0f ms, uploaded in %.0f ms\n", st.tiles,
+              levelMin, levelMax, st.bakeMs, st.uploadMs);
+  std::printf("frame: %.2f ms GPU (median of %zu)\n", ms[ms.size() / 2], ms.size());
+  if (a.stats)
+    std::printf("steps per pixel: mean %.1f, p95 %.0f, max %.0f (safe-step Lambda %.4f)%s\n",
+                st.stepsMean, st.stepsP95, st.stepsMax, st.lambda,
+                nan ? " WARNING: non-finite normals" : "");
+  return nan ? 3 : 0;
+}

@@ -1,0 +1,20 @@
+#pragma once
+#include <optional>
+#include <string>
+
+#include "regolith/terrain/body.hpp"
+
+struct RenderArgs {
+  std::optional<double> lat, lon, alt, heading, pitch;  // default: the world's start camera
+  int width = 640, height = 360;
+  std::string method = "hermite";
+  int level = -1;  // -1: tiles chosen around the camera
+  std::string output = "out.png";
+  bool exr = false;
+  bool stats = false;
+  int frames = 5;
+  int maxTiles = 1200;
+};
+
+// Renders the world with the Vulkan raymarcher and writes the image. Returns the exit code.
+int runRender(const regolith::terrain::Body& body, const RenderArgs& args);
