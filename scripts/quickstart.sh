@@ -4,4 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 bash scripts/build.sh
-./build/bin/worldgen sample --level 6
+mkdir -p out
+./build/bin/worldgen info
+./build/bin/worldgen render --stats -o out/default.png
+echo "open out/default.png to see it"

@@ -97,7 +97,7 @@ vec3 sky(vec3 d) {
 }
 
 vec3 terrainColour(float slope, float height, float lat) {
-  vec3 soil = vec3(0.55, 0.48, 0.40), rock = vec3(0.35, 0.33, 0.32), high = vec3(0.85, 0.85, 0.88);
+  vec3 soil = vec3(0.32, 0.29, 0.26), rock = vec3(0.20, 0.19, 0.185), high = vec3(0.55, 0.55, 0.58);
   vec3 c = mix(soil, rock, smoothstep(0.15, 0.45, slope));
   return mix(c, high, smoothstep(0.6, 1.0, height) * (1.0 - smoothstep(0.3, 0.6, slope)));
 }

@@ -314,3 +314,48 @@ TEST(Render, BadCamerasGiveDefinedImages) {
   }
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
+
+#include <OpenImageIO/imageio.h>
+
+TEST(Render, GoldenImageOfTheDefaultWorld) {
+  // The default world, Hermite, one fixed camera, against tests/golden/default_hermite.png.
+  // Thresholds: lavapipe is deterministic for one build, so on this machine the difference is 0;
+  // a different LLVM or CPU may contract float operations differently, which moves silhouette and
+  // crater-rim pixels by a shade: mean |diff| <= 1 level of 255 per channel, and at most 0.5 % of
+  // pixels differ by more than 24 levels. Set REGOLITH_UPDATE_GOLDEN=1 to rewrite the file.
+  const Body& b = defaultBody();
+  RenderSettings s;
+  s.width = 320;
+  s.height = 180;
+  Renderer r(ctx(), b, s);
+  const Camera cam = cameraFromGeodetic(b, 10.0, 20.0, 2.0e5, 30.0, -50.0);
+  r.setTiles(tilesAroundCamera(b, cam, s.height, 8, 400));
+  const RenderImage img = r.render(cam);
+  const std::string path = std::string(REGOLITH_SOURCE_DIR) + "/tests/golden/default_hermite.png";
+  std::vector<unsigned char> rgb(std::size_t(s.width) * s.height * 3);
+  for (std::size_t i = 0; i < img.rgba.size(); ++i)
+    for (int c = 0; c < 3; ++c) rgb[3 * i + c] = (img.rgba[i] >> (8 * c)) & 0xffu;
+  if (std::getenv("REGOLITH_UPDATE_GOLDEN")) {
+    auto out = OIIO::ImageOutput::create(path);
+    ASSERT_TRUE(out && out->open(path, OIIO::ImageSpec(s.width, s.height, 3, OIIO::TypeDesc::UINT8)));
+    ASSERT_TRUE(out->write_image(OIIO::TypeDesc::UINT8, rgb.data()) && out->close());
+  }
+  auto in = OIIO::ImageInput::open(path);
+  ASSERT_TRUE(in) << "missing golden image " << path;
+  ASSERT_EQ(in->spec().width, s.width);
+  ASSERT_EQ(in->spec().height, s.height);
+  std::vector<unsigned char> gold(rgb.size());
+  ASSERT_TRUE(in->read_image(0, 0, 0, 3, OIIO::TypeDesc::UINT8, gold.data()));
+  double sum = 0;
+  std::size_t big = 0;
+  for (std::size_t i = 0; i < rgb.size(); ++i) {
+    const int d = std::abs(int(rgb[i]) - int(gold[i]));
+    sum += d;
+    big += d > 24;
+  }
+  const double mean = sum / double(rgb.size());
+  std::printf("golden: mean |diff| %.3f, %zu channel values differ by more than 24\n", mean, big);
+  EXPECT_LE(mean, 1.0);
+  EXPECT_LE(double(big), 0.005 * double(rgb.size()));
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}

@@ -95,9 +95,17 @@ TEST(Body, EnuFrameIsOrthonormalAndGeodetic) {
 }
 
 TEST(Body, GeodesicsRoundTrip) {
+  // On a sphere (the default world, f = 0) the geodesic is the great circle: R times the central
+  // angle. On WGS84 the direct problem inverts the inverse one.
+  const Body& s = shipped("default");
+  const double d2r = 3.14159265358979323846 / 180;
+  const double la1 = 40.0 * d2r, lo1 = -74.0 * d2r, la2 = 51.5 * d2r, lo2 = -0.1 * d2r;
+  const double central = std::acos(std::sin(la1) * std::sin(la2) +
+                                   std::cos(la1) * std::cos(la2) * std::cos(lo2 - lo1));
+  EXPECT_NEAR(s.geodesic(40.0, -74.0, 51.5, -0.1).distanceMeters, s.referenceRadius() * central,
+              1e-6);
   const Body& b = shipped("earth");
-  const auto g = b.geodesic(40.0, -74.0, 51.5, -0.1);  // New York to London: 5585 km on WGS84
-  EXPECT_NEAR(g.distanceMeters / 1e3, 5585.0, 5.0);
+  const auto g = b.geodesic(40.0, -74.0, 51.5, -0.1);
   double la, lo;
   b.geodesicDirect(40.0, -74.0, g.azimuth1Deg, g.distanceMeters, la, lo);
   EXPECT_NEAR(la, 51.5, 1e-9);

@@ -80,6 +80,15 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
   for (const auto& f : w.leftOut) out += (out.empty() ? "" : ", ") + f;
   std::printf("uses: %s\n", used.c_str());
   std::printf("left out (not built into this run): %s\n", out.empty() ? "nothing" : out.c_str());
+  {
+    std::string layers;
+    for (const auto& f : w.usedFeatures)
+      if (f.rfind("layer:", 0) == 0 || f == "warp" || f == "mask") layers += " " + f;
+    std::printf("render variant: raymarch.comp, the method chosen by a specialization constant "
+                "(one pipeline per method); reference = generated GLSL with only:%s%s%s\n",
+                layers.c_str(), w.seaLevelMeters ? " + sea pass" : " (no sea pass)",
+                w.shape.kind == ShapeKind::Mesh ? " (shape model: tile methods only)" : "");
+  }
   std::printf("SIMD target: %s; OpenVDB in this build: %s\n", simd::activeTargetName().c_str(),
               buildHasOpenVDB() ? "yes" : "no");
   std::printf("body built in %.1f ms\n", buildMs);
