@@ -26,6 +26,7 @@ if(REGOLITH_BUILD_TOOLS)
   find_package(CLI11 CONFIG REQUIRED)
 endif()
 if(REGOLITH_BUILD_TOOLS OR REGOLITH_BUILD_GPU_TESTS)
+  find_package(glfw3 3.3 CONFIG REQUIRED)  # target `glfw`; windows live in tools/ and tests only
   find_package(OpenImageIO CONFIG REQUIRED)
   # Debian bug: the target lists /usr/include/opencv4, which does not exist (TOOLCHAIN.md P3).
   get_target_property(_oiio_inc OpenImageIO::OpenImageIO INTERFACE_INCLUDE_DIRECTORIES)

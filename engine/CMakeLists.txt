@@ -6,6 +6,7 @@ include(RegolithEngineDeps)
 add_library(regolith_engine ${REGOLITH_LIBRARY_TYPE}
   src/context.cpp
   src/glsl.cpp
+  src/presenter.cpp
   src/reference_glsl.cpp
   src/renderer.cpp
 )

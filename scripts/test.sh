@@ -12,8 +12,8 @@ export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d /tmp/regolith-xdg.XXXXXX)
 chmod 700 "$XDG_RUNTIME_DIR"
 jobs="$(nproc)"
 
-echo "== release: all tiers"
-ctest --preset release -j "$jobs" --timeout 600
+echo "== release: all tiers (the GPU tier on lavapipe, under a virtual X server for the window test)"
+xvfb-run -a -s "-screen 0 1280x720x24" ctest --preset release -j "$jobs" --timeout 600
 
 echo "== consumer: an outside project against the installed package"
 rm -rf build/install build/consumer

@@ -30,7 +30,7 @@ REGOLITH_STRUCT(FrameParams) {
   vec4 march;          // x: Lambda (safe-step divisor), y: max steps, z: hit tolerance factor, w: method
   vec4 shapeParams;    // x: shape kind (0 sphere, 1 ellipsoid, 2 tiles only), y: a, z: c (polar radius), w: projection (0 gnomonic, 1 equi-angular)
   vec4 tileParams;     // x: N, y: pad, z: stride (N + 2 pad), w: number of tiles
-  ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth), w: unused
+  ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth, bit 1: BGRA), w: unused
 };
 
 // One resident tile (binding 2, storage buffer), indexed by atlas layer.

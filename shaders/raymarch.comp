@@ -104,6 +104,7 @@ vec3 terrainColour(float slope, float height, float lat) {
 
 uint packColour(vec3 c) {
   c = pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2));
+  if ((frame.size.z & 2) != 0) c = c.bgr;  // BGRA swapchains
   uvec3 u = uvec3(c * 255.0 + 0.5);
   return u.x | (u.y << 8) | (u.z << 16) | (255u << 24);
 }

@@ -211,13 +211,16 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
     throw Error("vkCreateSampler failed");
   impl_->frame = createBuffer(ctx, sizeof(gpu::FrameParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
   const std::size_t px = std::size_t(s.width) * s.height;
-  impl_->color = createBuffer(ctx, px * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  impl_->color = createBuffer(ctx, px * 4,
+                              VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
   impl_->aux = createBuffer(ctx, s.aux ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->steps = createBuffer(ctx, px * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->timer = std::make_unique<GpuTimer>(ctx, 1);
   impl_->width = s.width;
   impl_->height = s.height;
 }
+
+const Buffer& Renderer::colorBuffer() const { return impl_->color; }
 
 Renderer::~Renderer() {
   if (impl_ && impl_->sampler) vkDestroySampler(ctx_.device(), impl_->sampler, nullptr);
@@ -332,7 +335,7 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   f.shapeParams = {0, 0, 0, float(w.tiles.projection == terrain::Projection::Gnomonic ? 0 : 1)};
   f.tileParams = {float(w.tiles.N), float(w.tiles.pad), float(w.tiles.N + 2 * w.tiles.pad),
                   float(impl_->tileCount)};
-  f.size = {impl_->width, impl_->height, settings_.aux ? 1 : 0, 0};
+  f.size = {impl_->width, impl_->height, (settings_.aux ? 1 : 0) | (settings_.bgra ? 2 : 0), 0};
   uploadBuffer(ctx_, impl_->frame, &f, sizeof f);
   const std::uint32_t gx = std::uint32_t((impl_->width + 7) / 8), gy = std::uint32_t((impl_->height + 7) / 8);
   ctx_.submitAndWait([&](VkCommandBuffer cb) {

@@ -4,12 +4,13 @@
 add_executable(gpu_tests
   test_context.cpp
   test_render.cpp
+  test_present.cpp
 )
 regolith_add_shaders(TARGET gpu_tests
   SOURCES shaders/scale.comp shaders/texel_fetch.comp shaders/sample_tiles.comp shaders/noise_eval.comp
   INCLUDE_DIRS shaders ${PROJECT_SOURCE_DIR}/shaders)
 target_compile_definitions(gpu_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(gpu_tests PRIVATE OpenImageIO::OpenImageIO)
+target_link_libraries(gpu_tests PRIVATE OpenImageIO::OpenImageIO glfw)
 target_compile_definitions(gpu_tests PRIVATE
   REGOLITH_GPU_SHADER_DIR="${CMAKE_CURRENT_SOURCE_DIR}/shaders")
 target_link_libraries(gpu_tests PRIVATE regolith::engine GTest::gtest_main Threads::Threads

@@ -41,6 +41,7 @@ struct RenderSettings {
   int maxSteps = 256;
   bool aux = false;  // also return per-pixel normal and distance
   double hitFraction = 0.25;  // stop when the gap is below this fraction of a pixel footprint
+  bool bgra = false;          // pack pixels as BGRA (for BGRA swapchains)
 };
 
 struct RenderStats {
@@ -78,6 +79,9 @@ class Renderer {
   void setTiles(const std::vector<terrain::TileKey>& keys);
   RenderImage render(const Camera& cam, RenderStats* stats = nullptr);
   const RenderSettings& settings() const { return settings_; }
+  // The GPU colour buffer of the last frame (packed 8-bit RGBA, or BGRA when bgra is set), for
+  // presentation without a CPU round trip.
+  const Buffer& colorBuffer() const;
 
  private:
   struct Impl;
