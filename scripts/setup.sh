@@ -16,8 +16,8 @@ PACKAGES=(
   libsqlite3-dev libzstd-dev
   # tests and benchmarks
   libgtest-dev libbenchmark-dev
-  # headless display for window tests and screenshots
-  xvfb xauth x11-apps imagemagick
+  # headless display for window tests and screenshots; plots for `worldgen report`
+  xvfb xauth x11-apps imagemagick gnuplot-nox
 )
 
 missing=()

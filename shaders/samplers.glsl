@@ -60,12 +60,15 @@ float hBicubic(int layer, float x, float y) {
   return sum;
 }
 
+// Cubic B-spline weights folded into 2 bilinear taps per axis (see samplers.cpp).
 void foldTaps(float a, out float g0, out float g1, out float o0, out float o1) {
-  vec4 w = catmullRom(a);
-  g0 = w.x + w.y;
-  g1 = w.z + w.w;
-  o0 = abs(g0) > 1e-12 ? w.y / g0 : 0.0;
-  o1 = abs(g1) > 1e-12 ? w.w / g1 : 0.0;
+  float a2 = a * a, a3 = a2 * a, m = 1.0 - a;
+  float w0 = m * m * m / 6.0, w1 = (3.0 * a3 - 6.0 * a2 + 4.0) / 6.0;
+  float w2 = (-3.0 * a3 + 3.0 * a2 + 3.0 * a + 1.0) / 6.0, w3 = a3 / 6.0;
+  g0 = w0 + w1;
+  g1 = w2 + w3;
+  o0 = w1 / g0;
+  o1 = w3 / g1;
 }
 
 float hFastBicubic(int layer, float x, float y) {

@@ -94,16 +94,19 @@ double bicubic(const View<Real>& v, double x, double y) {
   return sum;
 }
 
-// Sigg-Hadwiger style: each axis' 4 weights folded into 2 bilinear taps. With Catmull-Rom's
-// negative lobes this is an approximation (the tap offset leaves [0, 1] when a weight pair
-// nearly cancels), which is what the paper's "fast bicubic" baseline is.
+// Sigg-Hadwiger "fast bicubic": the cubic B-spline's 4 weights per axis folded into 2 bilinear
+// taps (GPU Gems 2, ch. 20). The B-spline is used because its weights are positive: with
+// Catmull-Rom weights the two folded taps land inside the central cell and the result is exactly
+// bilinear (-w0 + w2 + 2 w3 = alpha). The B-spline approximates (it does not pass through the
+// nodes): it trades a smoothed surface for 4 taps.
 inline void foldTaps(double a, double& g0, double& g1, double& o0, double& o1) {
-  double w[4];
-  catmullRom(a, w);
-  g0 = w[0] + w[1];
-  g1 = w[2] + w[3];
-  o0 = std::abs(g0) > 1e-12 ? w[1] / g0 : 0.0;  // offset from tap -1 towards tap 0
-  o1 = std::abs(g1) > 1e-12 ? w[3] / g1 : 0.0;  // offset from tap 1 towards tap 2
+  const double a2 = a * a, a3 = a2 * a, m = 1.0 - a;
+  const double w0 = m * m * m / 6.0, w1 = (3.0 * a3 - 6.0 * a2 + 4.0) / 6.0,
+               w2 = (-3.0 * a3 + 3.0 * a2 + 3.0 * a + 1.0) / 6.0, w3 = a3 / 6.0;
+  g0 = w0 + w1;
+  g1 = w2 + w3;
+  o0 = w1 / g0;  // offset from tap -1 towards tap 0 (g0 >= 2/3 > 0)
+  o1 = w3 / g1;  // offset from tap 1 towards tap 2 (g1 >= 1/6 > 0)
 }
 
 template <class Real>

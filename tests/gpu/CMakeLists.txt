@@ -5,7 +5,10 @@ add_executable(gpu_tests
   test_context.cpp
   test_render.cpp
   test_present.cpp
+  test_report.cpp
+  ${PROJECT_SOURCE_DIR}/tools/worldgen/report_cmd.cpp
 )
+target_include_directories(gpu_tests PRIVATE ${PROJECT_SOURCE_DIR}/tools/worldgen)
 regolith_add_shaders(TARGET gpu_tests
   SOURCES shaders/scale.comp shaders/texel_fetch.comp shaders/sample_tiles.comp shaders/noise_eval.comp
   INCLUDE_DIRS shaders ${PROJECT_SOURCE_DIR}/shaders)

@@ -332,8 +332,15 @@ TEST(Hermite, EveryMethodSamplesInsideItsPadding) {
     for (glm::dvec2 st : {glm::dvec2{0, 0}, glm::dvec2{1, 1}, glm::dvec2{0, 1}, glm::dvec2{1, 0}}) {
       const TileSample s = sampleTile(t, m, st);
       EXPECT_TRUE(std::isfinite(s.height) && std::isfinite(s.hs) && std::isfinite(s.ht));
-      EXPECT_NEAR(s.height, t.heightRef + t.at(int(st.x * 16), int(st.y * 16)).x, 1e-3)
-          << toString(m);
+      const int i = int(st.x * 16), j = int(st.y * 16);
+      double expect = t.at(i, j).x;
+      if (m == SampleMethod::FastBicubic) {  // the B-spline smooths: (1, 4, 1) / 6 at a node
+        const double w[3] = {1.0 / 6, 4.0 / 6, 1.0 / 6};
+        expect = 0;
+        for (int b = -1; b <= 1; ++b)
+          for (int a = -1; a <= 1; ++a) expect += w[a + 1] * w[b + 1] * t.at(i + a, j + b).x;
+      }
+      EXPECT_NEAR(s.height, t.heightRef + expect, 1e-3) << toString(m);
     }
   }
 }

@@ -10,7 +10,7 @@ target_compile_definitions(worldgen PRIVATE REGOLITH_WORLDS_DIR="${PROJECT_SOURC
 target_link_libraries(worldgen PRIVATE regolith::terrain CLI11::CLI11 regolith_warnings)
 if(REGOLITH_WITH_ENGINE)
   # Rendering lives in its own TU so shader or engine changes do not recompile the CLI11 TU.
-  target_sources(worldgen PRIVATE render_cmd.cpp)
+  target_sources(worldgen PRIVATE render_cmd.cpp report_cmd.cpp)
   target_compile_definitions(worldgen PRIVATE REGOLITH_HAS_ENGINE=1)
   target_link_libraries(worldgen PRIVATE regolith::engine OpenImageIO::OpenImageIO)
 endif()

@@ -16,6 +16,7 @@
 #include "default_world.hpp"
 #ifdef REGOLITH_HAS_ENGINE
 #include "render_cmd.hpp"
+#include "report_cmd.hpp"
 #endif
 #include "regolith/terrain/body.hpp"
 #include "regolith/terrain/error.hpp"
@@ -228,6 +229,18 @@ int main(int argc, char** argv) {
   render->add_option("--frames", ra.frames, "frames to time (median)")->check(CLI::Range(1, 100));
   render->add_option("--max-tiles", ra.maxTiles, "tile budget for the camera-driven selection")
       ->check(CLI::Range(6, 20000));
+
+  auto* report = app.add_subcommand("report", "error against run time: every method, side by side");
+  ReportArgs rep;
+  std::vector<std::string> repWorlds;
+  std::string repViews, repNs = "8,16,32,48,64", repMethods = "all", repSize;
+  report->add_option("worlds", repWorlds, "world files or shipped world names")->required();
+  report->add_option("--views", repViews, "orbit,mid,low,grazing,corner,pole,specular");
+  report->add_option("--N", repNs, "comma-separated tile sizes");
+  report->add_option("--methods", repMethods, "all, or a comma-separated list");
+  report->add_option("-o,--output", rep.outDir, "output folder")->required();
+  report->add_flag("--quick", rep.quick, "small images, views mid and low, N = 16,32 (about 2 minutes)");
+  report->add_option("--size", repSize, "WxH (default 320x180; quick 160x90)");
 #endif
 
   auto* mk = app.add_subcommand("make-shape", "write the bilobed asteroid mesh that worlds/bilobe.toml uses");
@@ -247,6 +260,50 @@ int main(int argc, char** argv) {
                   m.triangles.size());
       return 0;
     }
+#ifdef REGOLITH_HAS_ENGINE
+    if (*report) {
+      auto split = [](const std::string& s) {
+        std::vector<std::string> v;
+        std::stringstream ss(s);
+        for (std::string t; std::getline(ss, t, ',');)
+          if (!t.empty()) v.push_back(t);
+        return v;
+      };
+      for (const auto& wname : repWorlds) {
+        const std::string shipped = std::string(REGOLITH_WORLDS_DIR) + "/" + wname + ".toml";
+        rep.worlds.push_back(std::filesystem::exists(wname) ? wname : shipped);
+        if (!std::filesystem::exists(rep.worlds.back())) throw Error(wname + ": no such world");
+      }
+      if (rep.quick) {
+        rep.width = 160;
+        rep.height = 90;
+        rep.frames = 2;
+        rep.maxTiles = 150;
+        if (repNs == "8,16,32,48,64") repNs = "16,32";
+        if (repViews.empty()) repViews = "mid,low";
+      }
+      if (repViews.empty()) repViews = "orbit,mid,low,grazing,corner,pole,specular";
+      rep.views = split(repViews);
+      rep.methods = split(repMethods);
+      for (const auto& n : split(repNs)) {
+        int v = 0;
+        try {
+          v = std::stoi(n);
+        } catch (...) {
+          throw Error("--N: '" + n + "' is not an integer");
+        }
+        requireRange("--N", v, 4, 257);
+        rep.Ns.push_back(v);
+      }
+      if (!repSize.empty()) {
+        const auto x = repSize.find('x');
+        if (x == std::string::npos) throw Error("--size expects WxH");
+        rep.width = std::stoi(repSize.substr(0, x));
+        rep.height = std::stoi(repSize.substr(x + 1));
+      }
+      return runReport(rep);
+    }
+#endif
     const WorldDesc w = openWorld(world);
     const auto t0 = Clock::now();
     const Body body(w);

@@ -4,8 +4,9 @@
 // (s, t): analytic for Hermite (from the same 4 texel reads), central finite differences of the
 // sampler itself for the others (step kFdStepTexels texels; 4 extra reconstructions).
 //
-// Texel reads per value: nearest 1, bilinear 4, bicubic (Catmull-Rom) 16, fast bicubic 4 bilinear
-// taps (16 texels read on a CPU without filtering hardware), Hermite 4 (vec4).
+// Texel reads per value: nearest 1, bilinear 4, bicubic (Catmull-Rom) 16, fast bicubic (the
+// cubic B-spline folded into 4 bilinear taps; 16 texels read without filtering hardware; it
+// smooths rather than interpolates), Hermite 4 (vec4).
 #include <cstdint>
 
 #include <glm/vec2.hpp>

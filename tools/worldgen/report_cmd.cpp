@@ -1,0 +1,443 @@
+// `worldgen report`: error against run time, every method side by side (docs/report/method.md).
+//
+// For each world, view and N: the same tiles (chosen once per view) are rendered with each method
+// and with the reference (the height graph evaluated per ray step on the GPU). Image PSNR compares
+// shaded images. Height and normal errors are measured on the visible surface points (the
+// reference render's hit directions): each method's reconstruction there, by the CPU samplers
+// (the same code as the shader's, agreeing to 1e-5, tests/gpu), against direct evaluation.
+#include "report_cmd.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numbers>
+#include <random>
+#include <set>
+#include <sstream>
+
+#include <OpenImageIO/imageio.h>
+#include <glm/geometric.hpp>
+
+#include "regolith/engine/context.hpp"
+#include "regolith/engine/renderer.hpp"
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/world.hpp"
+
+using namespace regolith;
+using namespace regolith::engine;
+using namespace regolith::terrain;
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+void savePng(const std::string& path, int w, int h, const std::vector<std::uint32_t>& rgba) {
+  std::vector<unsigned char> rgb(std::size_t(w) * h * 3);
+  for (std::size_t i = 0; i < rgba.size(); ++i)
+    for (int c = 0; c < 3; ++c) rgb[3 * i + c] = (rgba[i] >> (8 * c)) & 0xffu;
+  auto out = OIIO::ImageOutput::create(path);
+  OIIO::ImageSpec spec(w, h, 3, OIIO::TypeDesc::UINT8);
+  if (!out || !out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, rgb.data()) ||
+      !out->close())
+    throw Error(path + ": cannot write image");
+}
+
+double psnr(const std::vector<std::uint32_t>& a, const std::vector<std::uint32_t>& b) {
+  double se = 0;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    for (int c = 0; c < 3; ++c) {
+      const double d = double((a[i] >> (8 * c)) & 255u) - double((b[i] >> (8 * c)) & 255u);
+      se += d * d;
+    }
+  const double mse = se / (3.0 * double(a.size()));
+  return mse <= 0 ? INFINITY : 10.0 * std::log10(255.0 * 255.0 / mse);
+}
+
+// Angle between unit vectors, accurate for tiny angles (acos of a dot product is not).
+double angleBetween(const glm::dvec3& a, const glm::dvec3& b) {
+  return std::atan2(glm::length(glm::cross(a, b)), glm::dot(a, b));
+}
+
+struct View {
+  std::string name;
+  double lat, lon, altFrac, heading, pitch;  // altitude as a fraction of the radius
+};
+
+std::vector<View> viewsFor(const Body& b, const std::vector<std::string>& names) {
+  const auto& c = b.desc().camera;
+  // Sub-solar point, for the specular view: look at it from 25 degrees away.
+  const glm::dvec3 s = b.desc().sunDirection;
+  const double sLat = std::asin(std::clamp(s.z, -1.0, 1.0)) * 180 / std::numbers::pi;
+  const double sLon = std::atan2(s.y, s.x) * 180 / std::numbers::pi;
+  std::map<std::string, View> all = {
+      {"orbit", {"orbit", c.latDeg, c.lonDeg, 2.5, 0, -90}},
+      {"mid", {"mid", c.latDeg, c.lonDeg, 0.05, 30, -35}},
+      {"low", {"low", c.latDeg, c.lonDeg, 2e-3, 60, -12}},
+      {"grazing", {"grazing", c.latDeg, c.lonDeg, 3e-4, 90, -1.5}},
+      {"corner", {"corner", 35.2643896828, 45.0, 0.03, 0, -70}},
+      {"pole", {"pole", 89.0, 0.0, 0.03, 180, -70}},
+      {"specular", {"specular", std::clamp(sLat - 25.0, -89.0, 89.0), sLon, 0.15, 0, -65}}};
+  std::vector<View> v;
+  for (const auto& n : names) {
+    auto it = all.find(n);
+    if (it == all.end())
+      throw Error("--views: unknown view \"" + n + "\" (orbit, mid, low, grazing, corner, pole, specular)");
+    v.push_back(it->second);
+  }
+  return v;
+}
+
+// The deepest tile of the set containing w.
+const TileKey* findKey(const std::set<std::uint64_t>& set, const std::vector<TileKey>& keys,
+                       Projection pr, const glm::dvec3& w, int maxLevel) {
+  for (int L = maxLevel; L >= 0; --L) {
+    const TileKey k = tileContaining(pr, w, L);
+    if (set.count(k.pack()))
+      for (const auto& kk : keys)
+        if (kk == k) return &kk;
+  }
+  return nullptr;
+}
+
+struct Row {
+  std::string world, view, method, variant;
+  int N;
+  double psnr, hRms, hMax, nMean, nP95, nMax, gpuMs, cpuNs;
+  int reads;
+  double bytesPerFace;
+  double stepsMean;
+};
+
+int texelReads(RenderMethod m) {  // per value + gradient (finite differences: 5 evaluations)
+  switch (m) {
+    case RenderMethod::Nearest: return 5;
+    case RenderMethod::Bilinear: return 20;
+    case RenderMethod::Bicubic: return 80;
+    case RenderMethod::FastBicubic: return 80;  // 4 bilinear taps each; 4 texels per tap on lavapipe
+    case RenderMethod::Hermite: return 4;
+    default: return 0;
+  }
+}
+
+double cpuNsPerSample(const HermiteTile& t, SampleMethod m) {
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<glm::dvec2> pts(20000);
+  for (auto& p : pts) p = {u(rng), u(rng)};
+  double sink = 0;
+  const auto t0 = Clock::now();
+  for (const auto& p : pts) sink += sampleTile(t, m, p, true).hs;
+  const double ns = std::chrono::duration<double, std::nano>(Clock::now() - t0).count();
+  if (sink == 1234.5) std::printf(" ");
+  return ns / double(pts.size());
+}
+
+void writePlots(const std::string& dir, const std::vector<Row>& rows) {
+  // Data files for gnuplot, one per view (error against time) and PSNR against N per method.
+  std::set<std::string> views, methods;
+  for (const auto& r : rows) {
+    views.insert(r.world + "_" + r.view);
+    methods.insert(r.method);
+  }
+  std::ofstream gp(dir + "/plots.gp");
+  gp << "set terminal pngcairo size 900,560 noenhanced\nset grid\nset key outside right\n";
+  for (const auto& v : views) {
+    const std::string dat = dir + "/ert_" + v + ".dat";
+    std::ofstream d(dat);
+    for (const auto& m : methods) {
+      d << "# " << m << "\n";
+      for (const auto& r : rows)
+        if (r.world + "_" + r.view == v && r.method == m && r.variant == "standard")
+          d << r.gpuMs << " " << r.nMean << " " << r.N << "\n";
+      d << "\n\n";
+    }
+    gp << "set output '" << dir << "/error_vs_time_" << v << ".png'\n"
+       << "set title 'mean normal error against GPU time: " << v << " (labels: N)'\n"
+       << "set xlabel 'GPU ms per frame'\nset ylabel 'mean normal error [deg]'\nset logscale y\n"
+       << "plot ";
+    int i = 0;
+    for (const auto& m : methods) {
+      if (m == "reference") {
+        ++i;
+        continue;
+      }
+      gp << (i ? ", " : "") << "'" << dat << "' index " << i << " using 1:2 with linespoints title '"
+         << m << "', '' index " << i << " using 1:2:3 with labels offset 0.8,0.6 notitle";
+      ++i;
+    }
+    gp << "\nunset logscale y\n";
+    const std::string pd = dir + "/psnr_" + v + ".dat";
+    std::ofstream p(pd);
+    for (const auto& m : methods) {
+      p << "# " << m << "\n";
+      for (const auto& r : rows)
+        if (r.world + "_" + r.view == v && r.method == m && r.variant == "standard")
+          p << r.N << " " << (std::isfinite(r.psnr) ? r.psnr : 99.0) << "\n";
+      p << "\n\n";
+    }
+    gp << "set output '" << dir << "/psnr_vs_N_" << v << ".png'\n"
+       << "set title 'image PSNR against N: " << v << "'\nset xlabel 'N (nodes per tile edge)'\n"
+       << "set ylabel 'PSNR [dB]'\nset logscale x 2\nplot ";
+    i = 0;
+    for (const auto& m : methods) {
+      if (m == "reference") {
+        ++i;
+        continue;
+      }
+      gp << (i ? ", " : "") << "'" << pd << "' index " << i << " using 1:2 with linespoints title '" << m << "'";
+      ++i;
+    }
+    gp << "\nunset logscale x\n";
+  }
+  gp.close();
+  if (std::system(("gnuplot " + dir + "/plots.gp 2>" + dir + "/gnuplot.log").c_str()) != 0)
+    std::fprintf(stderr, "report: gnuplot failed or is missing (see %s/gnuplot.log); data files kept\n",
+                 dir.c_str());
+}
+
+}  // namespace
+
+int runReport(const ReportArgs& a) {
+  fs::create_directories(a.outDir);
+  const Context ctx;
+  std::vector<RenderMethod> methods;
+  if (a.methods.empty() || a.methods[0] == "all") {
+    methods = {RenderMethod::Nearest, RenderMethod::Bilinear, RenderMethod::Bicubic,
+               RenderMethod::FastBicubic, RenderMethod::Hermite};
+  } else {
+    for (const auto& m : a.methods)
+      if (m != "reference") methods.push_back(renderMethodFromString(m));
+  }
+  std::vector<Row> rows;
+  std::ofstream csv(a.outDir + "/results.csv");
+  csv << "world,view,method,variant,N,psnr_db,height_rms_m,height_max_m,normal_mean_deg,"
+         "normal_p95_deg,normal_max_deg,gpu_ms,cpu_ns_per_sample,texel_reads_per_sample,"
+         "bytes_per_face,steps_mean\n";
+  const auto start = Clock::now();
+  std::size_t total = a.worlds.size(), done = 0;
+  for (const auto& path : a.worlds) {
+    WorldDesc base = loadWorld(path);
+    const std::string wname = fs::path(path).stem().string();
+    const Body probe(base);
+    const auto views = viewsFor(probe, a.views);
+    total = a.worlds.size() * views.size() * a.Ns.size();
+    for (const auto& v : views) {
+      const double R = probe.referenceRadius();
+      const double h0 = std::max(0.0, probe.surfaceAtLatLon(v.lat, v.lon, Source::direct()).heightMeters);
+      const Camera cam = cameraFromGeodetic(probe, v.lat, v.lon, h0 + v.altFrac * R, v.heading, v.pitch);
+      // One tile set per view (chosen with N = 33), so N alone changes the resolution.
+      WorldDesc d33 = base;
+      d33.tiles.N = 33;
+      const Body b33(d33);
+      const auto keys = tilesAroundCamera(b33, cam, a.height, base.maxLevel, std::size_t(a.maxTiles));
+      std::set<std::uint64_t> keySet;
+      int maxL = 0;
+      for (const auto& k : keys) {
+        keySet.insert(k.pack());
+        maxL = std::max(maxL, k.level);
+      }
+      for (int N : a.Ns) {
+        struct Variant {
+          std::string name;
+          int n;
+          TwistMode twist;
+        };
+        std::vector<Variant> variants = {{"standard", N, TwistMode::FiniteDifference}};
+        if (!a.quick) {
+          variants.push_back({"zero-twist", N, TwistMode::Zero});
+          variants.push_back({"equal-storage-2N", 2 * N - 1, TwistMode::FiniteDifference});
+        }
+        // Reference render (once per N: its shell and step bound come from the tiles).
+        WorldDesc dn = base;
+        dn.tiles.N = N;
+        const Body bn(dn);
+        RenderSettings rs;
+        rs.width = a.width;
+        rs.height = a.height;
+        rs.aux = true;
+        rs.method = RenderMethod::Reference;
+        Renderer ref(ctx, bn, rs);
+        ref.setTiles(keys);
+        RenderStats rst;
+        const RenderImage refFirst = ref.render(cam, &rst);
+        RenderImage refImg = refFirst;
+        std::vector<double> refMs;
+        for (int f = 0; f < a.frames; ++f) {
+          refImg = ref.render(cam, &rst);
+          refMs.push_back(rst.gpuMs);
+        }
+        std::sort(refMs.begin(), refMs.end());
+        savePng(a.outDir + "/" + wname + "_" + v.name + "_N" + std::to_string(N) + "_reference.png",
+                a.width, a.height, refImg.rgba);
+        // Visible surface points and the reference surface there (direct evaluation).
+        std::vector<glm::dvec3> dirs;
+        const glm::dvec3 fw = glm::normalize(cam.forward), right = glm::normalize(glm::cross(fw, cam.up)),
+                         up = glm::cross(right, fw);
+        const double tanY = std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180.0);
+        for (int y = 0; y < a.height; y += (a.quick ? 2 : 1))
+          for (int x = 0; x < a.width; x += (a.quick ? 2 : 1)) {
+            const glm::vec4 aux = refImg.aux[std::size_t(y) * a.width + x];
+            if (aux.w <= 0) continue;
+            const double nx = ((x + 0.5) / a.width * 2 - 1) * tanY * a.width / a.height;
+            const double ny = ((y + 0.5) / a.height * 2 - 1) * tanY;
+            const glm::dvec3 dd = glm::normalize(fw + nx * right - ny * up);
+            dirs.push_back(glm::normalize(cam.position + double(aux.w) * dd));
+          }
+        std::vector<SurfacePoint> refPts(dirs.size());
+        bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), refPts.data());
+        {
+          // The reference against itself, measured the same way as every method (a determinism
+          // check: another frame, and direct evaluation again at the same points).
+          std::vector<SurfacePoint> again(dirs.size());
+          bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), again.data());
+          double hs = 0, hmax = 0, nmax = 0, nsum = 0;
+          for (std::size_t i = 0; i < dirs.size(); ++i) {
+            const double dh = again[i].radiusMeters - refPts[i].radiusMeters;
+            hs += dh * dh;
+            hmax = std::max(hmax, std::abs(dh));
+            const double e = angleBetween(again[i].normal, refPts[i].normal);
+            nsum += e;
+            nmax = std::max(nmax, e);
+          }
+          const double np = double(std::max<std::size_t>(dirs.size(), 1));
+          Row r{wname, v.name, "reference", "standard", N, psnr(refFirst.rgba, refImg.rgba),
+                std::sqrt(hs / np), hmax, nsum / np * 180 / std::numbers::pi, nmax * 180 / std::numbers::pi,
+                nmax * 180 / std::numbers::pi, refMs[refMs.size() / 2], 0, 0, 0, rst.stepsMean};
+          rows.push_back(r);
+        }
+        for (const auto& var : variants) {
+          WorldDesc dv = base;
+          dv.tiles.N = var.n;
+          dv.tiles.twist = var.twist;
+          const Body bv(dv);
+          for (RenderMethod m : methods) {
+            if (var.name == "zero-twist" && m != RenderMethod::Hermite) continue;
+            if (var.name == "equal-storage-2N" && m == RenderMethod::Hermite) continue;
+            RenderSettings ms = rs;
+            ms.method = m;
+            ms.aux = false;
+            Renderer r(ctx, bv, ms);
+            r.setTiles(keys);
+            RenderStats st;
+            RenderImage img = r.render(cam, &st);
+            std::vector<double> t;
+            for (int f = 0; f < a.frames; ++f) {
+              img = r.render(cam, &st);
+              t.push_back(st.gpuMs);
+            }
+            std::sort(t.begin(), t.end());
+            if (var.name == "standard")
+              savePng(a.outDir + "/" + wname + "_" + v.name + "_N" + std::to_string(N) + "_" +
+                          toString(m) + ".png",
+                      a.width, a.height, img.rgba);
+            // Height and normal errors at the visible points, from the same tiles.
+            std::vector<double> nerr;
+            double hs = 0, hmax = 0;
+            for (std::size_t i = 0; i < dirs.size(); ++i) {
+              const TileKey* k = findKey(keySet, keys, dv.tiles.projection, dirs[i], maxL);
+              if (!k) continue;
+              const auto tile = bv.tile(*k);
+              const glm::dvec2 st2 = k->tileCoord(projectOntoFace(dv.tiles.projection, k->face, dirs[i]));
+              const SurfaceSample s = sampleSurface(*tile, SampleMethod(int(m)), st2, bv.referenceRadius());
+              const double dh = (bv.referenceRadius() + s.height) - refPts[i].radiusMeters;
+              hs += dh * dh;
+              hmax = std::max(hmax, std::abs(dh));
+              nerr.push_back(angleBetween(s.normal, refPts[i].normal) * 180.0 / std::numbers::pi);
+            }
+            std::sort(nerr.begin(), nerr.end());
+            double nsum = 0;
+            for (double e : nerr) nsum += e;
+            const std::size_t np = std::max<std::size_t>(nerr.size(), 1);
+            const auto t0 = bv.tile(keys.front());
+            const double bytesTile = double(t0->bytes()) / (m == RenderMethod::Hermite ? 1.0 : 4.0);
+            Row row{wname, v.name, toString(m), var.name, var.n, psnr(img.rgba, refImg.rgba),
+                    std::sqrt(hs / double(np)), hmax, nsum / double(np),
+                    nerr.empty() ? 0 : nerr[std::size_t(0.95 * double(nerr.size() - 1))],
+                    nerr.empty() ? 0 : nerr.back(), t[t.size() / 2],
+                    cpuNsPerSample(*t0, SampleMethod(int(m))), texelReads(m),
+                    bytesTile * double(keys.size()) / 6.0, st.stepsMean};
+            rows.push_back(row);
+          }
+        }
+        ++done;
+        const double el = std::chrono::duration<double>(Clock::now() - start).count();
+        std::fprintf(stderr, "report: %zu/%zu (%s %s N=%d) %.0f s elapsed, ~%.0f s left\n", done, total,
+                     wname.c_str(), v.name.c_str(), N, el, el / double(done) * double(total - done));
+      }
+    }
+  }
+  for (const auto& r : rows) {
+    char b[512];
+    std::snprintf(b, sizeof b, "%s,%s,%s,%s,%d,%.3f,%.6g,%.6g,%.5g,%.5g,%.5g,%.4g,%.4g,%d,%.6g,%.2f\n",
+                  r.world.c_str(), r.view.c_str(), r.method.c_str(), r.variant.c_str(), r.N, r.psnr,
+                  r.hRms, r.hMax, r.nMean, r.nP95, r.nMax, r.gpuMs, r.cpuNs, r.reads,
+                  r.bytesPerFace, r.stepsMean);
+    csv << b;
+  }
+  csv.close();
+  writePlots(a.outDir, rows);
+
+  // report.md
+  std::ofstream md(a.outDir + "/report.md");
+  md << "# Error against run time\n\nDevice: " << ctx.deviceName() << ". Image " << a.width << "x"
+     << a.height << ", GPU ms = median of " << a.frames << " frames (timestamp queries). "
+     << "Errors on the visible surface points against direct evaluation of the height graph; "
+        "PSNR of the shaded image against the reference render (the height graph evaluated per "
+        "ray step on the GPU). Texel reads are per value + gradient (finite differences take 5 "
+        "reconstructions). Bytes per face assume 16 B/texel for Hermite and 4 B/texel for the "
+        "scalar methods.\n\n";
+  md << "| world | view | N | method | PSNR dB | height RMS m | normal mean / p95 / max deg | GPU ms | CPU ns | reads |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& r : rows) {
+    if (r.variant != "standard") continue;
+    char b[512];
+    std::snprintf(b, sizeof b, "| %s | %s | %d | %s | %.2f | %.4g | %.3g / %.3g / %.3g | %.2f | %.1f | %d |\n",
+                  r.world.c_str(), r.view.c_str(), r.N, r.method.c_str(), r.psnr, r.hRms, r.nMean,
+                  r.nP95, r.nMax, r.gpuMs, r.cpuNs, r.reads);
+    md << b;
+  }
+  // Summary against the paper's claims.
+  md << "\n## Against the paper's claims\n\n";
+  double minGain = 1e9, maxGain = -1e9;
+  int normalWins = 0, normalCases = 0;
+  std::vector<double> normalRed;
+  for (const auto& h : rows) {
+    if (h.method != "hermite" || h.variant != "standard") continue;
+    for (const auto& o : rows) {
+      if (o.world != h.world || o.view != h.view || o.N != h.N || o.variant != "standard") continue;
+      if (o.method == "bilinear") {
+        minGain = std::min(minGain, h.psnr - o.psnr);
+        maxGain = std::max(maxGain, h.psnr - o.psnr);
+      }
+      if (o.method == "bilinear" || o.method == "bicubic" || o.method == "fastbicubic") {
+        ++normalCases;
+        normalWins += h.nMean < o.nMean;
+        if (o.method == "bicubic" && o.nMean > 0) normalRed.push_back(100.0 * (1.0 - h.nMean / o.nMean));
+      }
+    }
+  }
+  std::sort(normalRed.begin(), normalRed.end());
+  char b[1024];
+  std::snprintf(b, sizeof b,
+                "- PSNR over bilinear: %+.1f to %+.1f dB here (paper: +8 to +41 dB on its scenes).\n"
+                "- Lower mean normal error than every finite-difference method in %d of %d cases; "
+                "against 16-tap bicubic + finite differences the reduction is %.0f %% to %.0f %% "
+                "(paper: 9 to 13 %% on complex surfaces).\n"
+                "- Texel reads per value + gradient: Hermite 4, bilinear + FD 20, bicubic + FD 80.\n",
+                minGain, maxGain, normalWins, normalCases, normalRed.empty() ? 0.0 : normalRed.front(),
+                normalRed.empty() ? 0.0 : normalRed.back());
+  md << b;
+  md << "\nPlots: `error_vs_time_<world>_<view>.png` (one point per method and N), "
+        "`psnr_vs_N_<world>_<view>.png`; raw rows in `results.csv` (variants: zero-twist Hermite, "
+        "equal storage: scalar methods at 2N - 1).\n";
+  md.close();
+  std::printf("report: %zu rows in %s/results.csv, summary in %s/report.md (%.0f s)\n", rows.size(),
+              a.outDir.c_str(), a.outDir.c_str(),
+              std::chrono::duration<double>(Clock::now() - start).count());
+  return 0;
+}
