@@ -130,12 +130,14 @@ glm::dvec3 directionFromFace(Projection p, int face, const glm::dvec2& UV) {
 }
 
 FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV) {
-  const FaceFrame& f = faceFrame(face);
   checkProjectionCoord(p, UV);
   const double u = planeFromProjection(p, UV.x);
   const double v = planeFromProjection(p, UV.y);
-  const double cu = planeDerivative(p, u);
-  const double cv = planeDerivative(p, v);
+  return faceJacobianFromPlane(face, u, v, planeDerivative(p, u), planeDerivative(p, v));
+}
+
+FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv) {
+  const FaceFrame& f = faceFrame(face);
   const glm::dvec3 P = f.major + u * f.s + v * f.t;
   const double rho2 = 1.0 + u * u + v * v;  // = |P|^2 (the frame is orthonormal)
   const double invRho = 1.0 / std::sqrt(rho2);

@@ -35,17 +35,32 @@ struct Grid {
   std::size_t idx(int gi, int gj) const { return std::size_t(gj) * M + gi; }
 };
 
-void bakeRow(const HeightNode& f, const TileKey& key, const TileBakeSettings& s, int ext, int gj,
-             Grid& g) {
+// Gnomonic plane coordinates and c(u) of the grid's columns (x) or rows (y), computed once.
+struct Axis {
+  std::vector<double> u, c;
+};
+Axis axisOf(const TileKey& key, const TileBakeSettings& s, int ext, int M, bool rows) {
+  Axis a;
+  for (int g = 0; g < M; ++g) {
+    // i / (N - 1), not i * d: the last node lands exactly on s = 1, so the shared edge nodes of
+    // neighbouring tiles get identical directions and identical bits.
+    const double st = (g - ext) / double(s.N - 1);
+    const glm::dvec2 UV = key.projectionCoord(rows ? glm::dvec2(0.0, st) : glm::dvec2(st, 0.0));
+    const double U = rows ? UV.y : UV.x;
+    a.u.push_back(planeFromProjection(s.projection, U));
+    a.c.push_back(planeDerivative(s.projection, a.u.back()));
+  }
+  return a;
+}
+
+void bakeRow(const HeightNode& f, const TileKey& key, const TileBakeSettings& s, const Axis& ax,
+             const Axis& ay, int gj, Grid& g) {
   const double d = 1.0 / (s.N - 1);
   const double dUds = std::ldexp(1.0, 1 - key.level);
   std::vector<glm::dvec3> x(g.M), wU(g.M), wV(g.M);
   std::vector<HeightSample> out(g.M);
   for (int gi = 0; gi < g.M; ++gi) {
-    // i / (N - 1), not i * d: the last node lands exactly on s = 1, so the shared edge nodes of
-    // neighbouring tiles get identical directions and identical bits.
-    const glm::dvec2 st{(gi - ext) / double(s.N - 1), (gj - ext) / double(s.N - 1)};
-    const FaceJacobian J = faceJacobian(s.projection, key.face, key.projectionCoord(st));
+    const FaceJacobian J = faceJacobianFromPlane(key.face, ax.u[gi], ay.u[gj], ax.c[gi], ay.c[gj]);
     x[gi] = J.w;
     wU[gi] = J.wU;
     wV[gi] = J.wV;
@@ -72,9 +87,10 @@ BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
   const int N = s.N, pad = s.pad;
   const int ext = pad + (s.twist == TwistMode::FiniteDifference ? 1 : 0);
   Grid g(N + 2 * ext);
+  const Axis ax = axisOf(key, s, ext, g.M, false), ay = axisOf(key, s, ext, g.M, true);
 
   auto rows = [&](const tbb::blocked_range<int>& r) {
-    for (int gj = r.begin(); gj != r.end(); ++gj) bakeRow(f, key, s, ext, gj, g);
+    for (int gj = r.begin(); gj != r.end(); ++gj) bakeRow(f, key, s, ax, ay, gj, g);
   };
   if (s.threads == 1) {
     rows(tbb::blocked_range<int>(0, g.M));

@@ -220,10 +220,21 @@ int runReport(const ReportArgs& a) {
          "bytes_per_face,steps_mean\n";
   const auto start = Clock::now();
   std::size_t total = a.worlds.size(), done = 0;
+  std::vector<std::string> skipped;
   for (const auto& path : a.worlds) {
     WorldDesc base = loadWorld(path);
     const std::string wname = fs::path(path).stem().string();
     const Body probe(base);
+    try {
+      RenderSettings probeSettings;
+      probeSettings.width = probeSettings.height = 8;
+      probeSettings.method = RenderMethod::Reference;
+      Renderer check(ctx, probe, probeSettings);  // the reference must exist for this world
+    } catch (const Error& e) {
+      std::fprintf(stderr, "report: skipping %s: %s\n", wname.c_str(), e.what());
+      skipped.push_back(wname + ": " + e.what());
+      continue;
+    }
     const auto views = viewsFor(probe, a.views);
     total = a.worlds.size() * views.size() * a.Ns.size();
     for (const auto& v : views) {
@@ -432,6 +443,7 @@ int runReport(const ReportArgs& a) {
                 minGain, maxGain, normalWins, normalCases, normalRed.empty() ? 0.0 : normalRed.front(),
                 normalRed.empty() ? 0.0 : normalRed.back());
   md << b;
+  for (const auto& sk : skipped) md << "\nSkipped " << sk << "\n";
   md << "\nPlots: `error_vs_time_<world>_<view>.png` (one point per method and N), "
         "`psnr_vs_N_<world>_<view>.png`; raw rows in `results.csv` (variants: zero-twist Hermite, "
         "equal storage: scalar methods at 2N - 1).\n";

@@ -57,6 +57,9 @@ struct FaceJacobian {
   glm::dvec3 wUV;  // d2w/dUdV
 };
 FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV);
+// The same from gnomonic plane coordinates (u, v) and c(u), c(v) already computed (the tile bake
+// computes them once per column and row instead of once per texel).
+FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv);
 
 // Gradient on the unit sphere (a tangent vector, units of h per radian) from the derivatives of
 // h with respect to the projection coordinates (h_U, h_V) at (face, U, V). MATH.md section 4.

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Regenerates docs/report/ (the committed error-against-run-time report for the shipped worlds).
+# Set-up and build as the quick start does; then the default report set. Takes tens of minutes on
+# lavapipe; pass extra worldgen report options after the script name (e.g. --quick).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+bash scripts/build.sh
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d /tmp/regolith-xdg.XXXXXX)}"
+chmod 700 "$XDG_RUNTIME_DIR"
+rm -rf docs/report.new
+./build/bin/worldgen report default rubble moon mars earth -o docs/report.new "$@"
+rm -rf docs/report && mv docs/report.new docs/report
+# Keep the repository light: the per-method images stay out of git except the strips below.
+echo "docs/report regenerated"
