@@ -101,7 +101,9 @@ class LevelSetRays final : public HeightNode {
     // grad_S r0 = r0 (w - n / (n . w)) from the level set's normal at the hit.
     const glm::dvec3 p = r0 * w;
     glm::dvec3 n;
-    const double h = 0.5 * voxel_;
+    // Central differences over 2 voxels: the gradient of a trilinear field jumps at voxel faces,
+    // and a half-voxel stencil shows those jumps as terraces in the shading.
+    const double h = 2.0 * voxel_;
     for (int a = 0; a < 3; ++a) {
       glm::dvec3 e(0.0);
       e[a] = h;

@@ -116,8 +116,9 @@ int main(int argc, char** argv) {
       double alt, pitch;
     } views[] = {{"orbit", 2.5 * R, -90}, {"mid", 0.05 * R, -30}, {"ground", 2e-4 * R + 2.0, -8}};
     for (const auto& v : views) {
-      const double h = b.surfaceAtLatLon(c0.latDeg, c0.lonDeg, Source::direct()).heightMeters;
-      const Camera c = cameraFromGeodetic(b, c0.latDeg, c0.lonDeg, std::max(h, 0.0) + v.alt, 20.0, v.pitch);
+      // Altitude above the surface itself (for a shape model the reference sphere may lie inside).
+      const double h = b.surfaceAtLatLon(c0.latDeg, c0.lonDeg, Source::direct()).geodeticHeightMeters;
+      const Camera c = cameraFromGeodetic(b, c0.latDeg, c0.lonDeg, h + v.alt, 20.0, v.pitch);
       RenderSettings s;
       s.width = W;
       s.height = H;

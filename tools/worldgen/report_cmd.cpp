@@ -239,7 +239,8 @@ int runReport(const ReportArgs& a) {
     total = a.worlds.size() * views.size() * a.Ns.size();
     for (const auto& v : views) {
       const double R = probe.referenceRadius();
-      const double h0 = std::max(0.0, probe.surfaceAtLatLon(v.lat, v.lon, Source::direct()).heightMeters);
+      // Altitude above the surface itself (for a shape model the reference sphere may lie inside).
+      const double h0 = probe.surfaceAtLatLon(v.lat, v.lon, Source::direct()).geodeticHeightMeters;
       const Camera cam = cameraFromGeodetic(probe, v.lat, v.lon, h0 + v.altFrac * R, v.heading, v.pitch);
       // One tile set per view (chosen with N = 33), so N alone changes the resolution.
       WorldDesc d33 = base;
