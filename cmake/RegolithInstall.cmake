@@ -1,6 +1,13 @@
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
-install(TARGETS regolith_terrain EXPORT regolithTargets
+set(_regolith_targets regolith_terrain)
+if(TARGET regolith_engine)
+  list(APPEND _regolith_targets regolith_engine)
+  install(DIRECTORY engine/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  # The generated `reference` variant compiles shaders at run time from these sources.
+  install(DIRECTORY shaders/ DESTINATION ${CMAKE_INSTALL_DATADIR}/regolith/shaders)
+endif()
+install(TARGETS ${_regolith_targets} EXPORT regolithTargets
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

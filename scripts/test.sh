@@ -21,6 +21,7 @@ cmake --install build --prefix "$PWD/build/install" >/dev/null
 cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH="$PWD/build/install" >/dev/null
 cmake --build build/consumer
 ./build/consumer/consumer
+./build/consumer/consumer_engine
 
 echo "== without OpenVDB: unit tier"
 cmake --preset novdb >/dev/null

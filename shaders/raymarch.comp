@@ -154,6 +154,28 @@ void main() {
           hit = true;
           rHit = r;
           wHit = w;
+          // Refine: safe steps stop above the surface; bracket the root just beyond and bisect
+          // (at most 7 more evaluations), keeping the point on the outer side.
+          if (g > 0.0) {
+            double tb = t + 4.0 * g;
+            dvec3 Xb = C + tb * dd;
+            double gb = length(Xb) - radiusAt(normalize(Xb));
+            ++n;
+            if (gb < 0.0) {
+              double ta = t;
+              for (int k = 0; k < 6; ++k) {
+                double tm = 0.5 * (ta + tb);
+                dvec3 Xm = C + tm * dd;
+                double gm = length(Xm) - radiusAt(normalize(Xm));
+                ++n;
+                if (gm >= 0.0) ta = tm; else tb = tm;
+              }
+              t = ta;
+              dvec3 Xa = C + t * dd;
+              wHit = normalize(Xa);
+              rHit = radiusAt(wHit);
+            }
+          }
           break;
         }
         t += g / lambda;

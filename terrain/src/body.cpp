@@ -11,6 +11,7 @@
 
 #include <GeographicLib/Geocentric.hpp>
 #include <GeographicLib/Geodesic.hpp>
+#include <GeographicLib/LocalCartesian.hpp>
 #include <glm/geometric.hpp>
 #include <tbb/parallel_for.h>
 
@@ -180,6 +181,21 @@ glm::dvec3 Body::geodeticToBody(double lat, double lon, double h) const {
 void Body::bodyToGeodetic(const glm::dvec3& p, double& lat, double& lon, double& h) const {
   impl_->geo.Reverse(p.x, p.y, p.z, lat, lon, h);
   lon = normLon(lon);
+}
+
+glm::dvec3 Body::bodyToEnu(double lat0, double lon0, double h0, const glm::dvec3& p) const {
+  const GeographicLib::LocalCartesian lc(lat0, lon0, h0, impl_->geo);
+  double lat, lon, h, e, n, u;
+  impl_->geo.Reverse(p.x, p.y, p.z, lat, lon, h);
+  lc.Forward(lat, lon, h, e, n, u);
+  return {e, n, u};
+}
+
+glm::dvec3 Body::enuToBody(double lat0, double lon0, double h0, const glm::dvec3& enu) const {
+  const GeographicLib::LocalCartesian lc(lat0, lon0, h0, impl_->geo);
+  double lat, lon, h;
+  lc.Reverse(enu.x, enu.y, enu.z, lat, lon, h);
+  return geodeticToBody(lat, lon, h);
 }
 
 glm::dmat3 Body::enuFrame(double lat, double lon) const {

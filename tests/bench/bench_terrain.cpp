@@ -368,3 +368,32 @@ void registerSamplerBenchmarks() {
 const Registrar samplerRegistrar(registerSamplerBenchmarks);
 
 }  // namespace
+
+// Queries through the library API on the default world: height + normal at a direction, from
+// the Hermite tiles (resident in the body's cache after the first pass) and by direct evaluation.
+#include "regolith/terrain/body.hpp"
+#include "regolith/terrain/world.hpp"
+
+namespace {
+
+const Body& queryBody() {
+  static const Body b(loadWorld(REGOLITH_SOURCE_DIR "/worlds/default.toml"));
+  return b;
+}
+
+void BM_Query(benchmark::State& st, bool reference) {
+  const Body& b = queryBody();
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> nd(0.0, 0.02);
+  std::vector<glm::dvec3> dirs(4096);
+  for (auto& d : dirs) d = glm::normalize(glm::dvec3(0.4 + nd(rng), 0.5 + nd(rng), 0.77 + nd(rng)));
+  const Source src = reference ? Source::direct() : Source::tiles(10);
+  for (const auto& d : dirs) benchmark::DoNotOptimize(b.surfaceAt(d, src));  // warm the tile cache
+  for (auto _ : st)
+    for (const auto& d : dirs) benchmark::DoNotOptimize(b.surfaceAt(d, src).heightMeters);
+  setPerPoint(st, dirs.size());
+}
+BENCHMARK_CAPTURE(BM_Query, tiles_level10, false);
+BENCHMARK_CAPTURE(BM_Query, reference, true);
+
+}  // namespace

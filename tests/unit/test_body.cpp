@@ -112,6 +112,19 @@ TEST(Body, GeodesicsRoundTrip) {
   EXPECT_NEAR(lo, -0.1, 1e-9);
 }
 
+TEST(Body, LocalCartesianRoundTripsAndMatchesTheFrame) {
+  const Body& b = shipped("mars");
+  const glm::dvec3 p = b.geodeticToBody(18.0, -133.8, 2500.0);
+  const glm::dvec3 enu = b.bodyToEnu(18.2, -134.0, 0.0, p);
+  EXPECT_NEAR(glm::length(b.enuToBody(18.2, -134.0, 0.0, enu) - p), 0.0, 1e-6);
+  // A small offset along the frame's up axis is the ENU "up" coordinate.
+  const glm::dmat3 m = b.enuFrame(18.2, -134.0);
+  const glm::dvec3 o = b.geodeticToBody(18.2, -134.0, 0.0);
+  const glm::dvec3 e2 = b.bodyToEnu(18.2, -134.0, 0.0, o + 10.0 * m[2] + 3.0 * m[0]);
+  EXPECT_NEAR(e2.x, 3.0, 1e-6);
+  EXPECT_NEAR(e2.z, 10.0, 1e-6);
+}
+
 TEST(Body, LatLonQueriesNormaliseLongitudeAndRefuseBadLatitude) {
   const Body& b = shipped("default");
   const SurfacePoint a = b.surfaceAtLatLon(10.0, 190.0, Source::direct());

@@ -110,6 +110,10 @@ class Body {
   // sphere or shape model, the sphere of the reference radius).
   glm::dvec3 geodeticToBody(double latDeg, double lonDeg, double heightMeters) const;
   void bodyToGeodetic(const glm::dvec3& p, double& latDeg, double& lonDeg, double& h) const;
+  // Local east-north-up coordinates (GeographicLib LocalCartesian) about the geodetic origin
+  // (lat0, lon0, h0): body frame <-> ENU metres.
+  glm::dvec3 bodyToEnu(double lat0, double lon0, double h0, const glm::dvec3& p) const;
+  glm::dvec3 enuToBody(double lat0, double lon0, double h0, const glm::dvec3& enu) const;
   // Columns east, north, up at the geodetic point.
   glm::dmat3 enuFrame(double latDeg, double lonDeg) const;
   // Geodesic on the body's ellipsoid (GeographicLib Geodesic): distance in metres along the
