@@ -9,7 +9,7 @@ bash scripts/build.sh
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d /tmp/regolith-xdg.XXXXXX)}"
 chmod 700 "$XDG_RUNTIME_DIR"
 rm -rf docs/report.new
-./build/bin/worldgen report default rubble moon mars earth -o docs/report.new "$@"
+./build/bin/worldgen report default rubble moon earth -o docs/report.new "$@"
+rm -f docs/report.new/*.dat docs/report.new/*_N*_*.png docs/report.new/gnuplot.log
 rm -rf docs/report && mv docs/report.new docs/report
-# Keep the repository light: the per-method images stay out of git except the strips below.
 echo "docs/report regenerated"

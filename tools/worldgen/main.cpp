@@ -233,14 +233,14 @@ int main(int argc, char** argv) {
   auto* report = app.add_subcommand("report", "error against run time: every method, side by side");
   ReportArgs rep;
   std::vector<std::string> repWorlds;
-  std::string repViews, repNs = "8,16,32,48,64", repMethods = "all", repSize;
+  std::string repViews, repNs = "16,32,48", repMethods = "all", repSize;
   report->add_option("worlds", repWorlds, "world files or shipped world names")->required();
   report->add_option("--views", repViews, "orbit,mid,low,grazing,corner,pole,specular");
   report->add_option("--N", repNs, "comma-separated tile sizes");
   report->add_option("--methods", repMethods, "all, or a comma-separated list");
   report->add_option("-o,--output", rep.outDir, "output folder")->required();
   report->add_flag("--quick", rep.quick, "small images, views mid and low, N = 16,32 (about 2 minutes)");
-  report->add_option("--size", repSize, "WxH (default 320x180; quick 160x90)");
+  report->add_option("--size", repSize, "WxH (default 192x108; quick 160x90)");
 #endif
 
   auto* mk = app.add_subcommand("make-shape", "write the bilobed asteroid mesh that worlds/bilobe.toml uses");
@@ -279,7 +279,7 @@ int main(int argc, char** argv) {
         rep.height = 90;
         rep.frames = 2;
         rep.maxTiles = 150;
-        if (repNs == "8,16,32,48,64") repNs = "16,32";
+        if (repNs == "16,32,48") repNs = "16,32";
         if (repViews.empty()) repViews = "mid,low";
       }
       if (repViews.empty()) repViews = "orbit,mid,low,grazing,corner,pole,specular";

@@ -9,9 +9,9 @@ struct ReportArgs {
   std::vector<std::string> methods;  // or {"all"}
   std::string outDir = "report";
   bool quick = false;
-  int width = 320, height = 180;
-  int frames = 3;
-  int maxTiles = 400;
+  int width = 192, height = 108;
+  int frames = 2;
+  int maxTiles = 250;
 };
 
 // `worldgen report`: error against run time for every method, side by side. Returns exit code.
