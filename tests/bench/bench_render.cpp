@@ -14,6 +14,7 @@
 
 #include <OpenImageIO/imageio.h>
 
+#include "image_io.hpp"
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
 #include "regolith/terrain/world.hpp"
@@ -25,14 +26,11 @@ using namespace regolith::terrain;
 namespace {
 
 void savePng(const std::string& path, int w, int h, const std::vector<std::uint32_t>& rgba) {
-  std::vector<unsigned char> rgb(std::size_t(w) * h * 3);
-  for (std::size_t i = 0; i < rgba.size(); ++i)
-    for (int c = 0; c < 3; ++c) rgb[3 * i + c] = (rgba[i] >> (8 * c)) & 0xffu;
-  auto out = OIIO::ImageOutput::create(path);
-  OIIO::ImageSpec spec(w, h, 3, OIIO::TypeDesc::UINT8);
-  if (!out || !out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, rgb.data()) ||
-      !out->close())
-    std::fprintf(stderr, "cannot write %s\n", path.c_str());
+  try {
+    tools::writeRgb8(path, w, h, rgba);
+  } catch (const Error& e) {
+    std::fprintf(stderr, "%s\n", e.what());
+  }
 }
 
 double median(std::vector<double> v) {

@@ -1,6 +1,8 @@
 // `worldgen render`: one still image through regolith::engine, written with OpenImageIO.
 #include "render_cmd.hpp"
 
+#include "image_io.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -20,14 +22,7 @@ namespace {
 void writeImage(const std::string& path, const RenderImage& img, bool exr) {
   const std::size_t n = std::size_t(img.width) * img.height;
   if (!exr) {
-    std::vector<unsigned char> rgb(n * 3);
-    for (std::size_t i = 0; i < n; ++i)
-      for (int c = 0; c < 3; ++c) rgb[3 * i + c] = (img.rgba[i] >> (8 * c)) & 0xffu;
-    auto out = OIIO::ImageOutput::create(path);
-    if (!out) throw Error(path + ": cannot create image writer: " + OIIO::geterror());
-    OIIO::ImageSpec spec(img.width, img.height, 3, OIIO::TypeDesc::UINT8);
-    if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, rgb.data()) || !out->close())
-      throw Error(path + ": write failed: " + out->geterror());
+    tools::writeRgb8(path, img.width, img.height, img.rgba);
     return;
   }
   // EXR: linear RGB, alpha (1 where terrain), Z (distance in metres, inf for sky), normals.

@@ -7,6 +7,8 @@
 // (the same code as the shader's, agreeing to 1e-5, tests/gpu), against direct evaluation.
 #include "report_cmd.hpp"
 
+#include "image_io.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -37,14 +39,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 void savePng(const std::string& path, int w, int h, const std::vector<std::uint32_t>& rgba) {
-  std::vector<unsigned char> rgb(std::size_t(w) * h * 3);
-  for (std::size_t i = 0; i < rgba.size(); ++i)
-    for (int c = 0; c < 3; ++c) rgb[3 * i + c] = (rgba[i] >> (8 * c)) & 0xffu;
-  auto out = OIIO::ImageOutput::create(path);
-  OIIO::ImageSpec spec(w, h, 3, OIIO::TypeDesc::UINT8);
-  if (!out || !out->open(path, spec) || !out->write_image(OIIO::TypeDesc::UINT8, rgb.data()) ||
-      !out->close())
-    throw Error(path + ": cannot write image");
+  tools::writeRgb8(path, w, h, rgba);
 }
 
 double psnr(const std::vector<std::uint32_t>& a, const std::vector<std::uint32_t>& b) {
