@@ -128,8 +128,13 @@ HermiteResult<double> hermite(const BasicHermiteTile<Real>& t, double x, double 
   double a, b;
   cell(x, -t.pad, t.N - 2 + t.pad, i, a);
   cell(y, -t.pad, t.N - 2 + t.pad, j, b);
-  return hermiteBlend<double>(t.at(i, j), t.at(i + 1, j), t.at(i, j + 1), t.at(i + 1, j + 1), a,
-                              b);
+  // The blend runs in the tile's own precision (float tiles: float, as on the GPU); the texels
+  // of the 2x2 footprint are two adjacent pairs in memory.
+  const auto* row0 = &t.at(i, j);
+  const auto* row1 = row0 + t.stride();
+  const HermiteResult<Real> r =
+      hermiteBlend<Real>(row0[0], row0[1], row1[0], row1[1], Real(a), Real(b));
+  return {double(r.value), double(r.dAlpha), double(r.dBeta)};
 }
 
 }  // namespace
