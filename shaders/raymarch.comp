@@ -35,11 +35,27 @@ struct Lookup {
 };
 
 // Walk the face's quadtree to the deepest resident tile containing w.
+// The last tile found by this invocation: consecutive march steps mostly stay in one tile, and
+// the resident set is a quadtree cut (one tile covers each point), so a hit skips the walk.
+int gLastLayer = -1;
+
 Lookup findTile(dvec3 w) {
   Lookup L;
   L.face = faceOf(w);
   dvec2 UV = clamp(projectOntoFace(L.face, w, kProjection), dvec2(-1.0), dvec2(1.0));
   L.UV = vec2(UV);
+  if (gLastLayer >= 0) {
+    ivec4 k = tiles[gLastLayer].key;
+    if (k.x == L.face) {
+      dvec2 local = (UV + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
+      if (all(greaterThanEqual(local, dvec2(0.0))) && all(lessThanEqual(local, dvec2(1.0)))) {
+        L.layer = gLastLayer;
+        L.level = k.y;
+        L.st = vec2(local);
+        return L;
+      }
+    }
+  }
   int node = L.face;
   L.layer = nodes[node].tile.x;
   dvec2 f = (UV + 1.0) * 0.5;  // [0, 1] across the face
@@ -55,6 +71,7 @@ Lookup findTile(dvec3 w) {
   L.level = key.y;
   dvec2 local = f * double(1 << key.y) - dvec2(key.zw);
   L.st = vec2(clamp(local, dvec2(0.0), dvec2(1.0)));
+  gLastLayer = L.layer;
   return L;
 }
 
