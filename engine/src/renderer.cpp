@@ -263,9 +263,11 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
     }
     nodes[node].tile.x = int(i);
   }
-  for (int f = 0; f < 6; ++f)
-    if (nodes[f].tile.x < 0 && nodes[f].child.x < 0 && nodes[f].child.y < 0)
+  for (int f = 0; f < 6; ++f) {
+    const gpu::ivec4& c = nodes[f].child;
+    if (nodes[f].tile.x < 0 && c.x < 0 && c.y < 0 && c.z < 0 && c.w < 0)
       throw Error("setTiles: face " + std::to_string(f) + " has no tiles");
+  }
   const double R = body_.referenceRadius();
   const double margin = 0.02 * (hi - lo) + 1e-3 * R * 1e-3;
   impl_->rmin = R + lo - margin;

@@ -17,6 +17,7 @@
 #include <fstream>
 #include <map>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <set>
 #include <sstream>
@@ -88,15 +89,13 @@ std::vector<View> viewsFor(const Body& b, const std::vector<std::string>& names)
 }
 
 // The deepest tile of the set containing w.
-const TileKey* findKey(const std::set<std::uint64_t>& set, const std::vector<TileKey>& keys,
-                       Projection pr, const glm::dvec3& w, int maxLevel) {
+std::optional<TileKey> findKey(const std::set<std::uint64_t>& set, Projection pr,
+                               const glm::dvec3& w, int maxLevel) {
   for (int L = maxLevel; L >= 0; --L) {
     const TileKey k = tileContaining(pr, w, L);
-    if (set.count(k.pack()))
-      for (const auto& kk : keys)
-        if (kk == k) return &kk;
+    if (set.count(k.pack())) return k;
   }
-  return nullptr;
+  return std::nullopt;
 }
 
 struct Row {
@@ -346,7 +345,7 @@ int runReport(const ReportArgs& a) {
             std::vector<double> nerr;
             double hs = 0, hmax = 0;
             for (std::size_t i = 0; i < dirs.size(); ++i) {
-              const TileKey* k = findKey(keySet, keys, dv.tiles.projection, dirs[i], maxL);
+              const std::optional<TileKey> k = findKey(keySet, dv.tiles.projection, dirs[i], maxL);
               if (!k) continue;
               const auto tile = bv.tile(*k);
               const glm::dvec2 st2 = k->tileCoord(projectOntoFace(dv.tiles.projection, k->face, dirs[i]));
