@@ -6,6 +6,12 @@ find_package(TBB CONFIG REQUIRED)
 find_package(hwy REQUIRED)
 find_package(tomlplusplus CONFIG REQUIRED)
 
+# The tile store (tile_store.hpp): SQLite for the file, zstd for the tile blobs. Both private to
+# regolith::terrain. Debian's libzstd-dev ships a pkg-config file but no CMake config.
+find_package(SQLite3 REQUIRED)               # SQLite::SQLite3
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)   # PkgConfig::ZSTD
+
 # GeographicLib ships a Find module that gives only variables; wrap them in a target (P9).
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED)

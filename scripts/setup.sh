@@ -9,11 +9,11 @@ PACKAGES=(
   # core libraries
   libglm-dev libhwy-dev libtbb-dev libgeographiclib-dev libtomlplusplus-dev libcli11-dev
   # Vulkan, shaders, window (engine and tools)
-  libglfw3-dev mesa-vulkan-drivers libvulkan-dev vulkan-tools vulkan-validationlayers
+  libglfw3-dev libimgui-dev mesa-vulkan-drivers libvulkan-dev vulkan-tools vulkan-validationlayers
   glslang-tools glslang-dev spirv-tools
   # images, volumes, stores
   libopenimageio-dev openimageio-tools libopenvdb-dev libboost-iostreams-dev
-  libsqlite3-dev libzstd-dev
+  libsqlite3-dev sqlite3 libzstd-dev
   # tests and benchmarks
   libgtest-dev libbenchmark-dev
   # headless display for window tests and screenshots; plots for `worldgen report`

@@ -31,12 +31,16 @@ REGOLITH_STRUCT(FrameParams) {
   vec4 shapeParams;    // x: shape kind (0 sphere, 1 ellipsoid, 2 tiles only), y: a, z: c (polar radius), w: projection (0 gnomonic, 1 equi-angular)
   vec4 tileParams;     // x: N, y: pad, z: stride (N + 2 pad), w: number of tiles
   ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth, bit 1: BGRA), w: unused
+  vec4 lod;            // x: 1 = streamed tiles with the level blend (terrain/streaming.hpp), 0 = deepest tile only;
+                       // y: lod bias (lambda = bias - log2(distance)), z: blend start,
+                       // w: over-relaxation omega of the march (1: plain safe steps)
 };
 
 // One resident tile (binding 2, storage buffer), indexed by atlas layer.
 REGOLITH_STRUCT(TileInfo) {
   ivec4 key;           // x: face, y: level, z: tile x, w: tile y
   vec4 heights;        // x: heightRef (r - R_ref, metres), y: min, z: max, w: max slope (|grad_S r| / R)
+  vec4 extra;          // x: fade-in weight (0..1; streaming), yzw: unused
 };
 
 // Quadtree page table node (binding 3, storage buffer): nodes 0..5 are the face roots.

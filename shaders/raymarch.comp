@@ -75,17 +75,91 @@ Lookup findTile(dvec3 w) {
   return L;
 }
 
+// Streamed tiles: the level blend of terrain/streaming.hpp (ResidentSurface::sample is the CPU
+// twin). Every page-table node holds a tile (the selection is ancestor-closed).
+struct Blend {
+  int upper, lower;  // atlas layers of levels Lr and Lr - 1 (lower = -1 when a = 1)
+  int upperLevel;
+  float a;           // weight of the upper level
+  int face;
+  vec2 UV;
+};
+int gUpper = -1, gLower = -1, gNode = -1;
+
+bool insideTile(int layer, dvec2 UV, out dvec2 local) {
+  ivec4 k = tiles[layer].key;
+  local = (UV + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
+  return all(greaterThanEqual(local, dvec2(0.0))) && all(lessThanEqual(local, dvec2(1.0)));
+}
+
+Blend findBlend(dvec3 w, double dist) {
+  Blend B;
+  B.face = faceOf(w);
+  dvec2 UV = clamp(projectOntoFace(B.face, w, kProjection), dvec2(-1.0), dvec2(1.0));
+  B.UV = vec2(UV);
+  float lambda = frame.lod.y - log2(max(float(dist), 1e-3));
+  int target = clamp(int(ceil(lambda)), 0, 28);
+  dvec2 local;
+  bool cached = false;
+  if (gUpper >= 0 && tiles[gUpper].key.x == B.face && insideTile(gUpper, UV, local)) {
+    int lv = tiles[gUpper].key.y;
+    ivec4 c = nodes[gNode].child;
+    cached = lv == target || (lv < target && c.x < 0 && c.y < 0 && c.z < 0 && c.w < 0);
+  }
+  if (!cached) {
+    int node = B.face;
+    gUpper = nodes[node].tile.x;
+    gLower = -1;
+    dvec2 f = (UV + 1.0) * 0.5;
+    for (int level = 0; level < target; ++level) {
+      dvec2 g = f * double(1 << (level + 1));
+      ivec2 q = ivec2(min(g, dvec2(double((1 << (level + 1)) - 1)))) & 1;
+      int c = nodes[node].child[q.x + 2 * q.y];
+      if (c < 0 || nodes[c].tile.x < 0) break;
+      node = c;
+      gLower = gUpper;
+      gUpper = nodes[c].tile.x;
+    }
+    gNode = node;
+  }
+  int Lr = tiles[gUpper].key.y;
+  float fade = Lr == 0 ? 1.0 : tiles[gUpper].extra.x;
+  float l = min(lambda, float(Lr - 1) + fade);
+  float u = clamp(l - float(Lr - 1), 0.0, 1.0);
+  float b = frame.lod.z;
+  float x = clamp((u - b) / (1.0 - b), 0.0, 1.0);
+  B.a = Lr == 0 ? 1.0 : x * x * (3.0 - 2.0 * x);
+  B.upper = gUpper;
+  B.lower = B.a < 1.0 ? gLower : -1;
+  B.upperLevel = Lr;
+  return B;
+}
+
+vec2 stIn(int layer, vec2 UV) {
+  ivec4 k = tiles[layer].key;
+  dvec2 local = (dvec2(UV) + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
+  return vec2(clamp(local, dvec2(0.0), dvec2(1.0)));
+}
+
 #ifdef REGOLITH_REFERENCE
 // The reference: the height graph evaluated directly (generated GLSL, reference_glsl.cpp).
 #include "noise.glsl"
 #include "reference_graph.glsl"
-double radiusAt(dvec3 w) {
+double radiusAt(dvec3 w, double dist) {
   vec3 g;
   return baseRadius(w, g) + double(heightGraph(w).x);
 }
 #else
-// r(w) from the tiles: R_ref + heightRef + H.
-double radiusAt(dvec3 w) {
+// r(w) from the tiles: R_ref + heightRef + H (blended across levels when streaming).
+double radiusAt(dvec3 w, double dist) {
+  if (frame.lod.x > 0.5) {
+    Blend B = findBlend(w, dist);
+    double r = double(frame.body.x);
+    double hu = double(tiles[B.upper].heights.x) + double(tileValue(kMethod, B.upper, stIn(B.upper, B.UV)));
+    if (B.lower < 0) return r + hu;
+    double hl = double(tiles[B.lower].heights.x) + double(tileValue(kMethod, B.lower, stIn(B.lower, B.UV)));
+    return r + mix(hl, hu, double(B.a));
+  }
   Lookup L = findTile(w);
   return double(frame.body.x) + double(tiles[L.layer].heights.x) +
          double(tileValue(kMethod, L.layer, L.st));
@@ -93,7 +167,7 @@ double radiusAt(dvec3 w) {
 #endif
 
 // grad_S r at the hit, from the same surface the march used.
-vec3 surfaceGradient(dvec3 wHit) {
+vec3 surfaceGradient(dvec3 wHit, double dist) {
 #ifdef REGOLITH_REFERENCE
   vec3 g0;
   baseRadius(wHit, g0);
@@ -101,6 +175,16 @@ vec3 surfaceGradient(dvec3 wHit) {
   vec3 w = vec3(wHit);
   return hg.yzw - dot(hg.yzw, w) * w + g0;
 #else
+  if (frame.lod.x > 0.5) {
+    Blend B = findBlend(wHit, dist);
+    vec3 gu = tileValueGrad(kMethod, B.upper, stIn(B.upper, B.UV));
+    vec2 hUV = gu.yz * (float(1 << B.upperLevel) * 0.5);
+    if (B.lower >= 0) {
+      vec3 gl = tileValueGrad(kMethod, B.lower, stIn(B.lower, B.UV));
+      hUV = mix(gl.yz * (float(1 << (B.upperLevel - 1)) * 0.5), hUV, B.a);
+    }
+    return sphereGradientFromFace(B.face, B.UV, hUV.x, hUV.y, kProjection);
+  }
   Lookup Lk = findTile(wHit);
   vec3 hg = tileValueGrad(kMethod, Lk.layer, Lk.st);
   float dsdU = float(1 << Lk.level) * 0.5;  // h_U = h_s ds/dU
@@ -154,16 +238,28 @@ void main() {
     double rHit = 0.0;
     dvec3 wHit = dvec3(0.0);
     if (t1 > 0.0) {
+      // Over-relaxed safe steps (Keinert et al. 2014): step omega g / Lambda; when the
+      // unbounding intervals of the last accepted point and the new one do not overlap, the
+      // relaxed step may have jumped a crossing, so go back and take the safe step instead
+      // (and stay at omega = 1 for the rest of this ray). omega = 1 is the plain safe march.
+      double omega = max(double(frame.lod.w), 1.0);
+      double tPrev = t, rPrev = 0.0, step = 0.0;
       for (int i = 0; i < maxSteps; ++i) {
         dvec3 X = C + t * dd;
         double rho = length(X);
         dvec3 w = rho > 0.0 ? X / rho : dd;  // at the exact centre, any direction will do
-        double r = radiusAt(w);
+        double r = radiusAt(w, t);
         double g = rho - r;
         ++n;
         if (i == 0 && g < 0.0) {  // the camera is inside the body: a defined, dark image
           inside = true;
           break;
+        }
+        if (i > 0 && omega > 1.0 && abs(g) / lambda + rPrev < step) {
+          omega = 1.0;
+          step = rPrev;
+          t = tPrev + step;
+          continue;
         }
         // Stop within a fraction of the pixel footprint (or on the surface to 1 mm).
         double eps = max(t * double(frame.forward.w) * double(frame.march.z), 1e-3);
@@ -171,44 +267,68 @@ void main() {
           hit = true;
           rHit = r;
           wHit = w;
-          // Refine: safe steps stop above the surface; bracket the root just beyond and bisect
-          // (at most 7 more evaluations), keeping the point on the outer side.
-          if (g > 0.0) {
-            double tb = t + 4.0 * g;
+          // Refine: bracket the root (just beyond a point above the surface, or between the
+          // last point above and this one below) and bisect, keeping the point on the outer side.
+          double ta = t, tb = t + 4.0 * g;
+          bool bracketed = g < 0.0;
+          if (bracketed) {
+            ta = tPrev;
+            tb = t;
+          } else if (g > 0.0) {
             dvec3 Xb = C + tb * dd;
-            double gb = length(Xb) - radiusAt(normalize(Xb));
+            double gb = length(Xb) - radiusAt(normalize(Xb), tb);
             ++n;
-            if (gb < 0.0) {
-              double ta = t;
-              for (int k = 0; k < 6; ++k) {
-                double tm = 0.5 * (ta + tb);
-                dvec3 Xm = C + tm * dd;
-                double gm = length(Xm) - radiusAt(normalize(Xm));
-                ++n;
-                if (gm >= 0.0) ta = tm; else tb = tm;
-              }
-              t = ta;
-              dvec3 Xa = C + t * dd;
-              wHit = normalize(Xa);
-              rHit = radiusAt(wHit);
+            bracketed = gb < 0.0;
+          }
+          if (bracketed) {
+            for (int k = 0; k < (g < 0.0 ? 10 : 6); ++k) {
+              double tm = 0.5 * (ta + tb);
+              dvec3 Xm = C + tm * dd;
+              double gm = length(Xm) - radiusAt(normalize(Xm), tm);
+              ++n;
+              if (gm >= 0.0) ta = tm; else tb = tm;
             }
+            t = ta;
+            dvec3 Xa = C + t * dd;
+            wHit = normalize(Xa);
+            rHit = radiusAt(wHit, t);
           }
           break;
         }
-        t += g / lambda;
+        tPrev = t;
+        rPrev = g / lambda;
+        step = omega * rPrev;
+        t += step;
         if (t > t1) break;
+        if (i == maxSteps - 1) {
+          // Out of steps inside the shell: a ray grazing the terrain for longer than the step
+          // budget. Draw the surface under the last point rather than a hole of sky.
+          hit = true;
+          t = tPrev;
+          wHit = normalize(C + t * dd);
+          rHit = radiusAt(wHit, t);
+        }
       }
     }
-    // The sea: a sphere at the sea-level radius, drawn where it is nearer than the terrain.
-    double seaR = double(frame.body.w);
+    // The sea: the base ellipsoid (semi-axes a, a, c) raised by the sea level, drawn where it
+    // is nearer than the terrain. Intersected in the frame scaled by a / c along z (a sphere).
     bool sea = false;
     double tSea = 0.0;
-    if (seaR > 0.0) {
-      double cs = dot(C, C) - seaR * seaR, ds = b * b - cs;
-      if (ds >= 0.0) {
-        tSea = -b - sqrt(ds);
-        if (tSea < 0.0) tSea = -b + sqrt(ds);
+    dvec3 seaNormal = dvec3(0.0);
+    if (frame.body.w > -1e29) {
+      double sa = double(frame.shapeParams.y) + double(frame.body.w);
+      double sc = double(frame.shapeParams.z) + double(frame.body.w);
+      dvec3 k = dvec3(1.0, 1.0, sa / sc);
+      dvec3 Cs = C * k, ds3 = dd * k;
+      double A = dot(ds3, ds3), Bh = dot(Cs, ds3), Cq = dot(Cs, Cs) - sa * sa;
+      double D = Bh * Bh - A * Cq;
+      if (D >= 0.0) {
+        double sqD = sqrt(D);
+        tSea = (-Bh - sqD) / A;
+        if (tSea < 0.0) tSea = (-Bh + sqD) / A;
         sea = tSea > 0.0 && (!hit || tSea < t);
+        dvec3 P = C + tSea * dd;
+        seaNormal = normalize(P * k * k);
       }
     }
     vec3 L = frame.sun.xyz;
@@ -217,14 +337,14 @@ void main() {
       colour = vec3(0.01);
       auxv = vec4(-d, 0.0);
     } else if (sea) {
-      vec3 nrm = vec3(normalize(C + tSea * dd));
+      vec3 nrm = vec3(seaNormal);
       float diff = max(dot(nrm, L), 0.0);
       float spec = pow(max(dot(reflect(-L, nrm), -d), 0.0), 120.0);
       colour = vec3(0.02, 0.08, 0.18) * (ambient + diff) + vec3(0.6) * spec;
       auxv = vec4(nrm, float(tSea));
     } else if (hit) {
       vec3 w = vec3(wHit);
-      vec3 gradS = surfaceGradient(wHit);
+      vec3 gradS = surfaceGradient(wHit, t);
       vec3 nrm = radialNormal(w, float(rHit), gradS);
       float slope = 1.0 - clamp(dot(nrm, w), 0.0, 1.0);
       float relief = max(frame.body.z - frame.body.x, 1e-3);

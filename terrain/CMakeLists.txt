@@ -13,6 +13,8 @@ add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   src/layers.cpp
   src/hermite_tile.cpp
   src/samplers.cpp
+  src/streaming.cpp
+  src/tile_store.cpp
 )
 add_library(regolith::terrain ALIAS regolith_terrain)
 set_target_properties(regolith_terrain PROPERTIES EXPORT_NAME terrain OUTPUT_NAME regolith_terrain
@@ -24,7 +26,8 @@ target_compile_features(regolith_terrain PUBLIC cxx_std_20)
 target_link_libraries(regolith_terrain
   PUBLIC glm::glm
   PRIVATE hwy::hwy TBB::tbb Threads::Threads tomlplusplus::tomlplusplus
-          GeographicLib::GeographicLib $<BUILD_INTERFACE:regolith_warnings>)
+          GeographicLib::GeographicLib SQLite::SQLite3 PkgConfig::ZSTD
+          $<BUILD_INTERFACE:regolith_warnings>)
 if(REGOLITH_WITH_OPENVDB)
   target_link_libraries(regolith_terrain PRIVATE OpenVDB::openvdb)
   target_compile_definitions(regolith_terrain PRIVATE REGOLITH_HAS_OPENVDB=1)

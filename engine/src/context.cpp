@@ -901,6 +901,36 @@ void uploadImageLayer(const Context& ctx, Image& img, uint32_t layer, const void
   });
 }
 
+void uploadImageLayers(const Context& ctx, Image& img, const Buffer& staging,
+                       const std::vector<uint32_t>& layers) {
+  if (layers.empty()) return;
+  if (!img) throw Error("uploadImageLayers: the image is empty");
+  const VkDeviceSize layerBytes = VkDeviceSize{img.width} * img.height * formatTexelBytes(img.format);
+  if (layerBytes == 0) throw Error("uploadImageLayers: unknown texel size for this format");
+  if (staging.size < layerBytes * layers.size())
+    throw Error("uploadImageLayers: the staging buffer holds fewer than " +
+                std::to_string(layers.size()) + " layers");
+  std::vector<VkBufferImageCopy> regions(layers.size());
+  for (std::size_t i = 0; i < layers.size(); ++i) {
+    requireRange("uploadImageLayers layer", layers[i], 0u, img.layers - 1);
+    regions[i].bufferOffset = layerBytes * i;
+    regions[i].imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, layers[i], 1};
+    regions[i].imageExtent = {img.width, img.height, 1};
+  }
+  ctx.submitAndWait([&](VkCommandBuffer cmd) {
+    imageBarrier(cmd, img.image, VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                 VK_PIPELINE_STAGE_2_ALL_COMMANDS_BIT,
+                 VK_ACCESS_2_MEMORY_READ_BIT | VK_ACCESS_2_MEMORY_WRITE_BIT,
+                 VK_PIPELINE_STAGE_2_COPY_BIT, VK_ACCESS_2_TRANSFER_WRITE_BIT, 0, img.layers);
+    vkCmdCopyBufferToImage(cmd, staging.buffer, img.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL,
+                           uint32_t(regions.size()), regions.data());
+    imageBarrier(cmd, img.image, VK_IMAGE_LAYOUT_TRANSFER_DST_OPTIMAL, VK_IMAGE_LAYOUT_GENERAL,
+                 VK_PIPELINE_STAGE_2_COPY_BIT, VK_ACCESS_2_TRANSFER_WRITE_BIT,
+                 VK_PIPELINE_STAGE_2_ALL_COMMANDS_BIT,
+                 VK_ACCESS_2_MEMORY_READ_BIT | VK_ACCESS_2_MEMORY_WRITE_BIT, 0, img.layers);
+  });
+}
+
 // ---------------------------------------------------------------------------------------------
 // ComputePipeline
 

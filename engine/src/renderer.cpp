@@ -12,6 +12,8 @@
 #include <fstream>
 #include <numbers>
 #include <sstream>
+#include <unordered_map>
+#include <unordered_set>
 
 #include <unistd.h>
 
@@ -28,10 +30,12 @@ namespace regolith::engine {
 using terrain::TileKey;
 
 // One definition for both sides: check the C++ view of the shader structs.
-static_assert(sizeof(gpu::FrameParams) == 11 * 16);
+static_assert(sizeof(gpu::FrameParams) == 12 * 16);
+static_assert(offsetof(gpu::FrameParams, lod) == 11 * 16);
 static_assert(offsetof(gpu::FrameParams, march) == 7 * 16);
 static_assert(offsetof(gpu::FrameParams, size) == 10 * 16);
-static_assert(sizeof(gpu::TileInfo) == 32);
+static_assert(sizeof(gpu::TileInfo) == 48);
+static_assert(offsetof(gpu::TileInfo, extra) == 32);
 static_assert(offsetof(gpu::TileInfo, heights) == 16);
 static_assert(sizeof(gpu::PageNode) == 32);
 
@@ -163,6 +167,23 @@ std::vector<std::uint32_t> compileReference(const terrain::Body& body) {
 
 }  // namespace
 
+// Page table: nodes 0..5 are the face roots; walks the key's path, adding nodes as needed, and
+// puts the atlas layer on the key's node.
+static void insertPageNode(std::vector<gpu::PageNode>& nodes, const TileKey& k, int layer) {
+  int node = k.face;
+  for (int l = 1; l <= k.level; ++l) {
+    const int shift = k.level - l;
+    const int q = int((k.x >> shift) & 1u) + 2 * int((k.y >> shift) & 1u);
+    if (nodes[std::size_t(node)].child.at(q) < 0) {
+      const int fresh = int(nodes.size());
+      nodes.push_back({{-1, -1, -1, -1}, {-1, 0, 0, 0}});  // may reallocate: index, not pointer
+      nodes[std::size_t(node)].child.at(q) = fresh;
+    }
+    node = nodes[std::size_t(node)].child.at(q);
+  }
+  nodes[std::size_t(node)].tile.x = layer;
+}
+
 struct Renderer::Impl {
   std::unique_ptr<ComputePipeline> pipeline;
   Buffer frame, tiles, pages, color, aux, steps;
@@ -173,6 +194,22 @@ struct Renderer::Impl {
   double lambda = 1, rmin = 0, rmax = 0, bakeMs = 0, uploadMs = 0;
   int width = 0, height = 0;
   bool warmed = false;
+  // Streaming.
+  terrain::TileStreamer* streamer = nullptr;
+  GpuStreamSettings gs;
+  Buffer staging;
+  struct GpuTile {
+    std::uint32_t layer;
+    std::uint64_t appeared;  // frame the tile was uploaded
+    std::uint64_t lastUsed;
+    std::shared_ptr<const terrain::HermiteTile> tile;
+  };
+  std::unordered_map<std::uint64_t, GpuTile> gpu;
+  std::vector<std::uint32_t> freeLayers;
+  std::vector<std::uint64_t> drawn;  // keys in the last page table
+  std::uint64_t frameNo = 0;
+  double bias = 0;
+  GpuStreamStats last;
 };
 
 Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSettings& s)
@@ -180,6 +217,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
   requireRange("image width", s.width, 1, 8192);
   requireRange("image height", s.height, 1, 8192);
   requireRange("max steps", s.maxSteps, 1, 4096);
+  requireRange("relaxation", s.relaxation, 1.0, 1.99);
   const auto& t = body.desc().tiles;
   if (s.method != RenderMethod::Reference &&
       t.pad < terrain::requiredPad(terrain::SampleMethod(int(s.method))))
@@ -250,18 +288,7 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
     maxSlope = std::max(maxSlope, t.maxSlopeRad);
     lo = std::min(lo, t.minHeight);
     hi = std::max(hi, t.maxHeight);
-    int node = k.face;
-    for (int l = 1; l <= k.level; ++l) {
-      const int shift = k.level - l;
-      const int q = int((k.x >> shift) & 1u) + 2 * int((k.y >> shift) & 1u);
-      if (nodes[node].child.at(q) < 0) {
-        const int fresh = int(nodes.size());
-        nodes.push_back({{-1, -1, -1, -1}, {-1, 0, 0, 0}});  // may reallocate: index, not pointer
-        nodes[node].child.at(q) = fresh;
-      }
-      node = nodes[node].child.at(q);
-    }
-    nodes[node].tile.x = int(i);
+    insertPageNode(nodes, k, int(i));
   }
   for (int f = 0; f < 6; ++f) {
     const gpu::ivec4& c = nodes[f].child;
@@ -285,6 +312,15 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
   uploadBuffer(ctx_, impl_->tiles, info.data(), info.size() * sizeof(gpu::TileInfo));
   impl_->pages = createBuffer(ctx_, nodes.size() * sizeof(gpu::PageNode), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   uploadBuffer(ctx_, impl_->pages, nodes.data(), nodes.size() * sizeof(gpu::PageNode));
+  impl_->tileCount = keys.size();
+  impl_->streamer = nullptr;
+  bindAll();
+  const auto t2 = clock::now();
+  impl_->bakeMs = std::chrono::duration<double, std::milli>(t1 - t0).count();
+  impl_->uploadMs = std::chrono::duration<double, std::milli>(t2 - t1).count();
+}
+
+void Renderer::bindAll() {
   auto& p = *impl_->pipeline;
   p.bindBuffer(0, impl_->frame);
   p.bindImage(1, impl_->atlas, impl_->sampler);
@@ -293,7 +329,6 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
   p.bindBuffer(4, impl_->color);
   p.bindBuffer(5, impl_->aux);
   p.bindBuffer(6, impl_->steps);
-  impl_->tileCount = keys.size();
   if (!impl_->warmed) {
     // lavapipe compiles a pipeline's machine code at its first dispatch: do that now, at load,
     // with an empty image (every invocation returns at once), so no frame pays for it.
@@ -302,18 +337,182 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
     ctx_.submitAndWait([&](VkCommandBuffer cb) { impl_->pipeline->dispatch(cb, 1, 1, 1); });
     impl_->warmed = true;
   }
+}
+
+void Renderer::setStreamer(terrain::TileStreamer& streamer, const GpuStreamSettings& g) {
+  if (&streamer.body() != &body_) throw Error("setStreamer: the streamer serves another body");
+  if (g.atlasLayers < 6) throw Error("setStreamer: the atlas pool needs at least 6 layers");
+  requireRange("uploads per frame", g.uploadsPerFrame, 6, 4096);
+  requireRange("fade frames", g.fadeFrames, 0, 1000);
+  const auto& ts = body_.desc().tiles;
+  const std::uint32_t stride = std::uint32_t(ts.N + 2 * ts.pad);
+  impl_->streamer = &streamer;
+  impl_->gs = g;
+  impl_->atlas = createImage2DArray(ctx_, stride, stride, g.atlasLayers, VK_FORMAT_R32G32B32A32_SFLOAT,
+                                    VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT);
+  const std::size_t layerBytes = std::size_t(stride) * stride * 16;
+  impl_->staging = createBuffer(ctx_, layerBytes * std::size_t(g.uploadsPerFrame),
+                                VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
+  impl_->tiles = createBuffer(ctx_, g.atlasLayers * sizeof(gpu::TileInfo), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  // An ancestor-closed tree of at most atlasLayers tiles has at most that many nodes.
+  impl_->pages = createBuffer(ctx_, (g.atlasLayers + 6) * sizeof(gpu::PageNode), VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  std::memset(impl_->tiles.mapped, 0, g.atlasLayers * sizeof(gpu::TileInfo));
+  impl_->gpu.clear();
+  impl_->drawn.clear();
+  impl_->freeLayers.clear();
+  for (std::uint32_t l = g.atlasLayers; l-- > 0;) impl_->freeLayers.push_back(l);
+  impl_->tileCount = 0;
+  impl_->last = {};
+  impl_->last.atlasLayers = g.atlasLayers;
+  impl_->last.atlasBytes = layerBytes * g.atlasLayers;
+  bindAll();
+}
+
+void Renderer::integrate(const Camera& cam, RenderStats* stats) {
+  using clock = std::chrono::steady_clock;
+  auto& I = *impl_;
+  const auto t0 = clock::now();
+  terrain::View v;
+  v.position = cam.position;
+  v.forward = cam.forward;
+  v.up = cam.up;
+  v.fovYDeg = cam.fovYDeg;
+  v.width = I.width;
+  v.height = I.height;
+  const terrain::Selection& sel = I.streamer->update(v);
+  // The face roots stand in for everything: on the first frame wait for them, so no frame
+  // draws a hole.
+  for (int f = 0; f < 6; ++f)
+    if (!I.streamer->find(TileKey::make(f, 0, 0, 0))) {
+      I.streamer->waitIdle();
+      if (!I.streamer->find(TileKey::make(f, 0, 0, 0)))
+        throw Error("streaming: the root tile of face " + std::to_string(f) + " could not be produced");
+    }
+  const auto t1 = clock::now();
+  ++I.frameNo;
+  I.bias = sel.bias;
+  // What the page table holds: selected tiles that are CPU-resident and either already on the
+  // GPU or uploaded now, each only when its parent is in (coarse first: sel.tiles is ordered).
+  std::unordered_set<std::uint64_t> in;
+  std::vector<std::uint64_t> order;
+  std::vector<std::uint32_t> uploadLayers;
+  std::vector<std::shared_ptr<const terrain::HermiteTile>> uploadTiles;
+  std::size_t waiting = 0;
+  for (const TileKey& k : sel.tiles) {
+    const std::uint64_t id = k.pack();
+    if (k.level > 0 && !in.count(k.parent().pack())) {
+      ++waiting;
+      continue;
+    }
+    auto it = I.gpu.find(id);
+    if (it == I.gpu.end()) {
+      auto t = I.streamer->find(k);
+      if (!t || uploadTiles.size() >= std::size_t(I.gs.uploadsPerFrame)) {
+        ++waiting;
+        continue;
+      }
+      if (I.freeLayers.empty()) {
+        // Evict the least recently used GPU tile that this frame does not use.
+        std::uint64_t victim = 0, oldest = ~std::uint64_t(0);
+        bool found = false;
+        for (const auto& [vid, g] : I.gpu)
+          if (g.lastUsed < I.frameNo && !in.count(vid) && g.lastUsed < oldest) {
+            oldest = g.lastUsed;
+            victim = vid;
+            found = true;
+          }
+        if (!found) {
+          ++waiting;
+          continue;  // the pool is full of tiles in use: the parent keeps standing in
+        }
+        I.freeLayers.push_back(I.gpu[victim].layer);
+        I.gpu.erase(victim);
+      }
+      const std::uint32_t layer = I.freeLayers.back();
+      I.freeLayers.pop_back();
+      it = I.gpu.emplace(id, Impl::GpuTile{layer, I.frameNo, I.frameNo, t}).first;
+      uploadLayers.push_back(layer);
+      uploadTiles.push_back(std::move(t));
+    }
+    it->second.lastUsed = I.frameNo;
+    in.insert(id);
+    order.push_back(id);
+  }
+  if (!uploadLayers.empty()) {
+    const std::size_t lb = uploadTiles[0]->bytes();
+    auto* dst = static_cast<std::byte*>(I.staging.mapped);
+    for (std::size_t i = 0; i < uploadTiles.size(); ++i)
+      std::memcpy(dst + i * lb, uploadTiles[i]->texels.data(), lb);
+    uploadImageLayers(ctx_, I.atlas, I.staging, uploadLayers);
+  }
+  // Page table and tile records of the drawn set.
+  std::vector<gpu::PageNode> nodes(6);
+  for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, 0, 0, 0}};
+  auto* info = static_cast<gpu::TileInfo*>(I.tiles.mapped);
+  double maxSlope = 0, lo = 1e300, hi = -1e300;
+  std::size_t fading = 0;
+  const double fadeFrames = I.gs.fadeFrames;
+  for (std::uint64_t id : order) {
+    const auto& g = I.gpu.at(id);
+    const auto& t = *g.tile;
+    const TileKey& k = t.key;
+    const double age = double(I.frameNo - g.appeared);
+    const float fade = fadeFrames <= 0 ? 1.0f : float(std::min(1.0, age / fadeFrames));
+    if (fade < 1.0f) ++fading;
+    gpu::TileInfo& ti = info[g.layer];
+    ti.key = {k.face, k.level, std::int32_t(k.x), std::int32_t(k.y)};
+    ti.heights = {float(t.heightRef), float(t.minHeight), float(t.maxHeight), float(t.maxSlopeRad)};
+    ti.extra = {fade, 0, 0, 0};
+    maxSlope = std::max(maxSlope, t.maxSlopeRad);
+    lo = std::min(lo, t.minHeight);
+    hi = std::max(hi, t.maxHeight);
+    insertPageNode(nodes, k, int(g.layer));
+  }
+  for (int f = 0; f < 6; ++f)
+    if (nodes[f].tile.x < 0) throw Error("streaming: the root tile of face " + std::to_string(f) + " is not resident");
+  std::memcpy(I.pages.mapped, nodes.data(), nodes.size() * sizeof(gpu::PageNode));
+  const double R = body_.referenceRadius();
+  const double margin = 0.02 * (hi - lo) + 1e-3 * R * 1e-3;
+  I.rmin = R + lo - margin;
+  I.rmax = R + hi + margin;
+  const double m = 1.25 * maxSlope * R / I.rmin;
+  I.lambda = std::sqrt(1.0 + m * m);
+  I.tileCount = order.size();
+  I.drawn = std::move(order);
   const auto t2 = clock::now();
-  impl_->bakeMs = std::chrono::duration<double, std::milli>(t1 - t0).count();
-  impl_->uploadMs = std::chrono::duration<double, std::milli>(t2 - t1).count();
+  GpuStreamStats& st = I.last;
+  st.gpuResident = I.tileCount;
+  st.uploaded = uploadLayers.size();
+  st.waiting = waiting;
+  st.fading = fading;
+  st.updateMs = std::chrono::duration<double, std::milli>(t1 - t0).count();
+  st.integrateMs = std::chrono::duration<double, std::milli>(t2 - t1).count();
+  st.cpu = I.streamer->stats();
+  if (stats) {
+    stats->streaming = true;
+    stats->stream = st;
+  }
+}
+
+terrain::ResidentSurface Renderer::residentSurface() const {
+  terrain::ResidentSurface rs(body_, impl_->bias, impl_->streamer ? impl_->streamer->settings().lod.blendStart : 0.5);
+  const double fadeFrames = impl_->gs.fadeFrames;
+  for (std::uint64_t id : impl_->drawn) {
+    const auto& g = impl_->gpu.at(id);
+    const double age = double(impl_->frameNo - g.appeared);
+    rs.add(g.tile, fadeFrames <= 0 ? 1.0f : float(std::min(1.0, age / fadeFrames)));
+  }
+  return rs;
 }
 
 RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
-  if (impl_->tileCount == 0) throw Error("render: call setTiles first");
+  if (impl_->tileCount == 0 && !impl_->streamer) throw Error("render: call setTiles or setStreamer first");
   for (int k = 0; k < 3; ++k) {
     requireFinite("camera position", cam.position[k]);
     requireFinite("camera forward", cam.forward[k]);
   }
   requireRange("camera field of view", cam.fovYDeg, 1e-3, 179.0);
+  if (impl_->streamer) integrate(cam, stats);
   const auto& w = body_.desc();
   gpu::FrameParams f{};
   const glm::vec3 hi = glm::vec3(cam.position);
@@ -331,13 +530,21 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   f.sun = {float(w.sunDirection.x), float(w.sunDirection.y), float(w.sunDirection.z), 0.08f};
   const double R = body_.referenceRadius();
   f.body = {float(R), float(impl_->rmin), float(impl_->rmax),
-            w.seaLevelMeters ? float(R + *w.seaLevelMeters) : 0.0f};
+            w.seaLevelMeters ? float(*w.seaLevelMeters) : -1e30f};
   f.march = {float(impl_->lambda), float(settings_.maxSteps), float(settings_.hitFraction),
              float(int(settings_.method))};
-  f.shapeParams = {0, 0, 0, float(w.tiles.projection == terrain::Projection::Gnomonic ? 0 : 1)};
+  // The sea follows the base ellipsoid (a sphere for spheres and shape models).
+  const bool ell = w.shape.kind == terrain::ShapeKind::Ellipsoid;
+  const double ea = ell ? w.shape.equatorialMeters : R, ec = ell ? ea * (1.0 - w.shape.flattening) : R;
+  f.shapeParams = {ell ? 1.0f : 0.0f, float(ea), float(ec),
+                   float(w.tiles.projection == terrain::Projection::Gnomonic ? 0 : 1)};
   f.tileParams = {float(w.tiles.N), float(w.tiles.pad), float(w.tiles.N + 2 * w.tiles.pad),
                   float(impl_->tileCount)};
   f.size = {impl_->width, impl_->height, (settings_.aux ? 1 : 0) | (settings_.bgra ? 2 : 0), 0};
+  f.lod = {0.0f, 0.0f, 0.0f, float(settings_.relaxation)};
+  if (impl_->streamer)
+    f.lod = {1.0f, float(impl_->bias), float(impl_->streamer->settings().lod.blendStart),
+             float(settings_.relaxation)};
   uploadBuffer(ctx_, impl_->frame, &f, sizeof f);
   const std::uint32_t gx = std::uint32_t((impl_->width + 7) / 8), gy = std::uint32_t((impl_->height + 7) / 8);
   ctx_.submitAndWait([&](VkCommandBuffer cb) {
@@ -370,6 +577,10 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     stats->bakeMs = impl_->bakeMs;
     stats->uploadMs = impl_->uploadMs;
     stats->lambda = impl_->lambda;
+    if (impl_->streamer) {
+      stats->streaming = true;
+      stats->stream = impl_->last;
+    }
   }
   return img;
 }

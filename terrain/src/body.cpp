@@ -17,6 +17,7 @@
 
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/shape_model.hpp"
+#include "regolith/terrain/tile_store.hpp"
 
 namespace regolith::terrain {
 
@@ -125,6 +126,7 @@ struct Body::Impl {
   };
   mutable std::unordered_map<std::uint64_t, Entry> cache;
   mutable std::size_t bytes = 0;
+  std::shared_ptr<const TileStore> store;  // attachStore(); read under mu
   Impl(double a, double f) : geo(a, f), geod(a, f) {}
 };
 
@@ -146,6 +148,18 @@ Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) 
   rRef_ = sd.referenceRadius();
   if (!desc_.height) desc_.height = makeConstant(0.0);
   tileFn_ = std::make_shared<TileFunction>(*shape_, desc_.height, rRef_);
+  // Band-limited tile functions, one per level (streaming issue): a level-L tile leaves out the
+  // octaves whose wavelength is below two of its texels. The texel is taken at its smallest
+  // (the face corners: 0.943 x the centre spacing in both projections), so nothing a tile can
+  // resolve is dropped.
+  for (int L = 0; L <= kMaxTileLevel; ++L) {
+    const double centre = desc_.tiles.projection == Projection::Gnomonic ? 2.0 : std::numbers::pi / 2;
+    const double texel = 0.943 * centre / std::ldexp(1.0, L) / (desc_.tiles.N - 1);
+    const double maxK = 1.0 / (2.0 * texel);
+    const NodePtr lim = desc_.bandLimit ? bandLimit(desc_.height, maxK) : desc_.height;
+    levelFn_[L] = lim == desc_.height ? tileFn_ : std::make_shared<TileFunction>(*shape_, lim, rRef_);
+    detail_[L] = lim == desc_.height ? 0.0 : 1.1 * std::max(desc_.height->maxAbsHeight() - lim->maxAbsHeight(), 0.0);
+  }
   impl_ = std::make_unique<Impl>(geoA, geoF);
   queryLevel_ = opt.queryLevel >= 0 ? opt.queryLevel : std::min(desc_.maxLevel, 12);
   requireRange("query level", queryLevel_, 0, kMaxTileLevel);
@@ -347,10 +361,22 @@ void Body::raycastBatch(const glm::dvec3* o, const glm::dvec3* d, std::size_t n,
   tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { out[i] = raycast(o[i], d[i], src); });
 }
 
-HermiteTile Body::bakeTile(const TileKey& key) const {
+HermiteTile Body::bakeTile(const TileKey& key) const { return bakeTile(key, desc_.bandLimit); }
+
+HermiteTile Body::bakeTile(const TileKey& key, bool bandLimited) const {
   TileBakeSettings s = desc_.tiles;
   s.threads = opt_.threads;
-  return terrain::bakeTile<float>(*tileFn_, key, s, rRef_);
+  return terrain::bakeTile<float>(bandLimited ? *levelFn_[key.level] : *tileFn_, key, s, rRef_);
+}
+
+double Body::detailBound(int level) const {
+  requireRange("tile level", level, 0, kMaxTileLevel);
+  return detail_[level];
+}
+
+const HeightNode& Body::tileFunction(int level) const {
+  requireRange("tile level", level, 0, kMaxTileLevel);
+  return *levelFn_[level];
 }
 
 std::shared_ptr<const HermiteTile> Body::tile(const TileKey& key) const {
@@ -363,7 +389,14 @@ std::shared_ptr<const HermiteTile> Body::tile(const TileKey& key) const {
       return it->second.tile;
     }
   }
-  auto t = std::make_shared<const HermiteTile>(bakeTile(key));  // outside the lock
+  std::shared_ptr<const TileStore> store;
+  {
+    std::lock_guard<std::mutex> lk(impl_->mu);
+    store = impl_->store;
+  }
+  std::optional<HermiteTile> stored;
+  if (store) stored = store->get(key);  // outside the lock; throws TileCorruptError if damaged
+  auto t = std::make_shared<const HermiteTile>(stored ? std::move(*stored) : bakeTile(key));
   std::lock_guard<std::mutex> lk(impl_->mu);
   auto it = impl_->cache.find(id);
   if (it != impl_->cache.end()) return it->second.tile;  // another thread won the race
@@ -378,6 +411,17 @@ std::shared_ptr<const HermiteTile> Body::tile(const TileKey& key) const {
     impl_->cache.erase(v);  // callers holding the shared_ptr keep their tile alive
   }
   return t;
+}
+
+void Body::attachStore(std::shared_ptr<const TileStore> store) {
+  if (store && store->meta().worldHash != worldHash(*this))
+    throw Error("tile store " + store->path() + ": world hash " + hashHex(store->meta().worldHash) +
+                " does not match this world's " + hashHex(worldHash(*this)));
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  impl_->store = std::move(store);
+  impl_->cache.clear();  // tiles baked before may differ in origin; drop them
+  impl_->lru.clear();
+  impl_->bytes = 0;
 }
 
 std::size_t Body::cachedBytes() const {

@@ -17,6 +17,22 @@ void HeightNode::evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out
   for (std::size_t i = 0; i < n; ++i) out[i] = eval(x[i]);
 }
 
+NodePtr HeightNode::withoutDetailAbove(double) const { return nullptr; }
+
+NodePtr bandLimit(const NodePtr& n, double maxK) {
+  if (!n) return n;
+  NodePtr b = n->withoutDetailAbove(maxK);
+  return b ? b : n;
+}
+
+int octavesBelow(const FbmSpec& s, double maxK) {
+  int m = 0;
+  double k = s.k0;
+  for (int i = 0; i < s.octaves; ++i, k *= s.lacunarity)
+    if (k <= maxK) m = i + 1;
+  return std::max(m, 1);
+}
+
 namespace {
 
 // Noise range bound used for maxAbsHeight (|N| <= 1.1 for both bases; measured max of Perlin
@@ -139,6 +155,15 @@ class FbmNode final : public HeightNode {
     return n;
   }
 
+  NodePtr withoutDetailAbove(double maxK) const override {
+    const int m = octavesBelow(s_, maxK);
+    if (m >= s_.octaves) return nullptr;
+    auto c = std::make_shared<FbmNode>(*this);
+    c->p_.octaves = m;
+    c->s_.octaves = m;
+    return c;
+  }
+
  private:
   NoiseParams p_;
   FbmSpec s_;
@@ -182,6 +207,15 @@ class BillowNode final : public HeightNode {
     n.fbm[0] = s_;
     n.amplitude = p_.amplitudeMeters;
     return n;
+  }
+
+  NodePtr withoutDetailAbove(double maxK) const override {
+    const int m = octavesBelow(s_, maxK);
+    if (m >= s_.octaves) return nullptr;
+    auto c = std::make_shared<BillowNode>(*this);
+    c->p_.octaves = m;
+    c->s_.octaves = m;
+    return c;
   }
 
  private:
@@ -253,6 +287,15 @@ class RidgedNode final : public HeightNode {
     return n;
   }
 
+  NodePtr withoutDetailAbove(double maxK) const override {
+    const int m = octavesBelow(s_, maxK);
+    if (m >= s_.octaves) return nullptr;
+    auto c = std::make_shared<RidgedNode>(*this);
+    c->p_.noise.octaves = m;
+    c->s_.octaves = m;
+    return c;
+  }
+
  private:
   RidgedParams p_;
   FbmSpec s_;
@@ -310,6 +353,15 @@ class ErodedNode final : public HeightNode {
     return n;
   }
 
+  NodePtr withoutDetailAbove(double maxK) const override {
+    const int m = octavesBelow(s_, maxK);
+    if (m >= s_.octaves) return nullptr;
+    auto c = std::make_shared<ErodedNode>(*this);
+    c->p_.noise.octaves = m;
+    c->s_.octaves = m;
+    return c;
+  }
+
  private:
   ErodedParams p_;
   FbmSpec s_;
@@ -365,6 +417,22 @@ class WarpNode final : public HeightNode {
     return n;
   }
   std::vector<const HeightNode*> children() const override { return {child_.get()}; }
+
+  NodePtr withoutDetailAbove(double maxK) const override {
+    NodePtr child = child_->withoutDetailAbove(maxK);
+    int m[3];
+    bool changed = child != nullptr;
+    for (int c = 0; c < 3; ++c) {
+      m[c] = octavesBelow(s_[c], maxK);
+      changed = changed || m[c] < s_[c].octaves;
+    }
+    if (!changed) return nullptr;
+    auto w = std::make_shared<WarpNode>(*this);
+    if (child) w->child_ = std::move(child);
+    for (int c = 0; c < 3; ++c) w->s_[c].octaves = m[c];
+    w->p_.field.octaves = m[0];
+    return w;
+  }
 
  private:
   WarpParams p_;
@@ -437,6 +505,19 @@ class CraterNode final : public HeightNode {
     n.craters = p_;
     n.radius = R_;
     return n;
+  }
+
+  NodePtr withoutDetailAbove(double maxK) const override {
+    // Class j has rim radius maxRadius / 2^j: keep it while its diameter (in x units) is at
+    // least 1 / maxK.
+    int m = 0;
+    for (int j = 0; j < p_.classes; ++j)
+      if (2.0 * p_.maxRadiusMeters / std::ldexp(1.0, j) / R_ >= 1.0 / maxK) m = j + 1;
+    m = std::max(m, 1);
+    if (m >= p_.classes) return nullptr;
+    auto c = std::make_shared<CraterNode>(*this);
+    c->p_.classes = m;
+    return c;
   }
 
  private:
@@ -561,6 +642,17 @@ class SumNode final : public HeightNode {
     return v;
   }
 
+  NodePtr withoutDetailAbove(double maxK) const override {
+    bool changed = false;
+    std::vector<NodePtr> v;
+    for (const auto& n : c_) {
+      NodePtr b = n->withoutDetailAbove(maxK);
+      changed = changed || b;
+      v.push_back(b ? b : n);
+    }
+    return changed ? std::make_shared<SumNode>(std::move(v)) : nullptr;
+  }
+
  private:
   std::vector<NodePtr> c_;
 };
@@ -591,6 +683,11 @@ class AffineNode final : public HeightNode {
     return n;
   }
   std::vector<const HeightNode*> children() const override { return {c_.get()}; }
+
+  NodePtr withoutDetailAbove(double maxK) const override {
+    NodePtr b = c_->withoutDetailAbove(maxK);
+    return b ? std::make_shared<AffineNode>(b, a_, b_) : nullptr;
+  }
 
  private:
   NodePtr c_;
@@ -631,6 +728,12 @@ class MaskNode final : public HeightNode {
     return n;
   }
   std::vector<const HeightNode*> children() const override { return {c_.get(), m_.get()}; }
+
+  NodePtr withoutDetailAbove(double maxK) const override {
+    NodePtr c = c_->withoutDetailAbove(maxK), m = m_->withoutDetailAbove(maxK);
+    if (!c && !m) return nullptr;
+    return std::make_shared<MaskNode>(c ? c : c_, m ? m : m_, lo_, hi_);
+  }
 
  private:
   HeightSample combine(const HeightSample& c, const HeightSample& m) const {

@@ -464,7 +464,8 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
     w.tiles.twist = t->choice("twist", {"fd", "zero"}, "fd") == "zero" ? TwistMode::Zero
                                                                        : TwistMode::FiniteDifference;
     w.maxLevel = static_cast<int>(t->integer("max_level", 0, kMaxTileLevel, 20));
-    t->finish({"N", "padding", "projection", "twist", "max_level"});
+    w.bandLimit = t->boolean("band_limit", true);
+    t->finish({"N", "padding", "projection", "twist", "max_level", "band_limit"});
   }
 
   // Render defaults.

@@ -4,6 +4,7 @@
 // altitude and near the ground, and a method-comparison strip, written to the output folder.
 //   bench_render [OUTDIR] [--quick]
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -17,6 +18,7 @@
 #include "image_io.hpp"
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
+#include "regolith/terrain/streaming.hpp"
 #include "regolith/terrain/world.hpp"
 
 using namespace regolith;
@@ -38,19 +40,87 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// A scripted descent on the Earth-sized world from 1e7 m to 1 m above the ground at 640x360,
+// tiles produced in the background while frames are drawn: per-frame CPU time (selection,
+// integration, the frame), GPU time, tiles produced and uploaded per frame, and memory.
+void runDescent(const Context& ctx, const std::string& worlds, int frames) {
+  const Body b(loadWorld(worlds + "/earth.toml"));
+  RenderSettings rs;
+  Renderer r(ctx, b, rs);
+  StreamSettings ss;
+  ss.lod.maxTiles = 1024;
+  TileStreamer st(b, ss);
+  GpuStreamSettings g;
+  g.atlasLayers = 1024;
+  r.setStreamer(st, g);
+  const double lat = 46.5, lon = 8.0;
+  const double ground = b.surfaceAtLatLon(lat, lon, Source::direct()).heightMeters;
+  std::vector<double> frameMs, gpuMs, integrateMs, updateMs;
+  std::vector<double> uploaded;
+  std::size_t producedBefore = 0, maxCpu = 0, maxGpu = 0, atlasBytes = 0;
+  std::vector<double> produced;
+  using clock = std::chrono::steady_clock;
+  for (int f = 0; f <= frames; ++f) {
+    const double alt = std::pow(10.0, 7.0 - 7.0 * f / frames);
+    const double pitch = -90.0 + 80.0 * f / frames;
+    const Camera c = cameraFromGeodetic(b, lat, lon + 1e-4 * f, ground + alt, 30.0, pitch);
+    RenderStats s;
+    const auto t0 = clock::now();
+    r.render(c, &s);
+    const double ms = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+    if (f == 0) continue;  // the first frame waits for the six roots and warms the pipeline
+    frameMs.push_back(ms);
+    gpuMs.push_back(s.gpuMs);
+    integrateMs.push_back(s.stream.integrateMs);
+    updateMs.push_back(s.stream.updateMs);
+    uploaded.push_back(double(s.stream.uploaded));
+    produced.push_back(double(s.stream.cpu.produced - producedBefore));
+    producedBefore = s.stream.cpu.produced;
+    maxCpu = std::max(maxCpu, s.stream.cpu.cpuBytes);
+    maxGpu = std::max(maxGpu, s.stream.gpuResident);
+    atlasBytes = s.stream.atlasBytes;
+  }
+  auto pct = [](std::vector<double> v, double q) {
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, std::size_t(q * double(v.size())))];
+  };
+  auto row = [&](const char* name, const std::vector<double>& v) {
+    std::printf("  %-26s median %8.2f  p99 %8.2f  max %8.2f\n", name, pct(v, 0.5), pct(v, 0.99),
+                pct(v, 1.0));
+  };
+  std::printf("descent: earth, 1e7 m -> 1 m above the ground, %d frames at %dx%d, background production\n",
+              frames, rs.width, rs.height);
+  row("frame wall ms", frameMs);
+  row("GPU ms", gpuMs);
+  row("selection + requests ms", updateMs);
+  row("integration ms", integrateMs);
+  row("tiles produced / frame", produced);
+  row("tiles uploaded / frame", uploaded);
+  std::printf("  memory: CPU tiles max %.1f MiB (budget %.0f MiB), GPU atlas %.1f MiB for %u layers, "
+              "at most %zu tiles drawn\n\n",
+              double(maxCpu) / (1 << 20), double(ss.cpuBudgetBytes) / (1 << 20),
+              double(atlasBytes) / (1 << 20),
+              g.atlasLayers, maxGpu);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   std::string outDir = "bench_render_out";
-  bool quick = false;
+  bool quick = false, descent = false;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) quick = true;
+    else if (std::strcmp(argv[i], "--descent") == 0) descent = true;
     else outDir = argv[i];
   }
   std::filesystem::create_directories(outDir);
   const std::string worlds = REGOLITH_SOURCE_DIR "/worlds";
   const Context ctx;
   std::printf("device: %s\n\n", ctx.deviceName().c_str());
+  if (descent) {
+    runDescent(ctx, worlds, 60);
+    return 0;
+  }
 
   // 1. Methods on one view of the default world.
   const Body def(loadWorld(worlds + "/default.toml"));

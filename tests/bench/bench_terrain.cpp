@@ -397,3 +397,80 @@ BENCHMARK_CAPTURE(BM_Query, tiles_level10, false);
 BENCHMARK_CAPTURE(BM_Query, reference, true);
 
 }  // namespace
+
+// Streaming: one 65^2 tile of the Earth-sized world at a coarse, a middle and a fine level,
+// full and band-limited (the octaves below two texels left out), on one thread; and tiles per
+// second through the streamer (a whole selection, produced in the waiting mode) on 1 and 2
+// threads.
+#include <map>
+#include <memory>
+
+#include <tbb/task_arena.h>
+
+#include "regolith/terrain/streaming.hpp"
+
+namespace {
+
+const Body& earthBody(int threads) {
+  static std::map<int, std::unique_ptr<Body>> bodies;
+  auto& b = bodies[threads];
+  if (!b) {
+    BodyOptions o;
+    o.threads = threads;
+    o.tileCacheBytes = 1;  // measure production, not the cache
+    b = std::make_unique<Body>(loadWorld(REGOLITH_SOURCE_DIR "/worlds/earth.toml"), o);
+  }
+  return *b;
+}
+
+void BM_StreamTile(benchmark::State& st, int level, bool bandLimited) {
+  const Body& b = earthBody(1);
+  const glm::dvec3 w = b.directionAt(46.5, 8.0);
+  const TileKey k = tileContaining(b.desc().tiles.projection, w, level);
+  for (auto _ : st) {
+    const HermiteTile t = b.bakeTile(k, bandLimited);
+    benchmark::DoNotOptimize(t.texels.data());
+  }
+}
+
+void BM_StreamSelection(benchmark::State& st, int threads) {
+  const Body& b = earthBody(1);
+  View v;
+  const double lat = 46.5, lon = 8.0;
+  v.position = b.geodeticToBody(lat, lon, 3000.0);
+  const glm::dmat3 enu = b.enuFrame(lat, lon);
+  v.forward = glm::normalize(enu[1] - 0.3 * enu[2]);
+  v.up = glm::normalize(glm::cross(glm::cross(v.forward, enu[2]), v.forward));
+  std::size_t tiles = 0;
+  for (auto _ : st) {
+    StreamSettings s;
+    s.wait = true;
+    s.threads = threads;
+    s.lod.maxTiles = 600;
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+      TileStreamer streamer(b, s);
+      tiles += streamer.update(v).tiles.size();
+    });
+  }
+  st.counters["tiles/s"] = benchmark::Counter(double(tiles), benchmark::Counter::kIsRate);
+}
+
+void registerStreamBenchmarks() {
+  for (int level : {2, 8, 14})
+    for (bool lim : {false, true})
+      benchmark::RegisterBenchmark(("BM_StreamTile65/earth/level:" + std::to_string(level) +
+                                    (lim ? "/band-limited" : "/full"))
+                                       .c_str(),
+                                   [level, lim](benchmark::State& st) { BM_StreamTile(st, level, lim); })
+          ->Unit(benchmark::kMillisecond);
+  for (int th : {1, 2})
+    benchmark::RegisterBenchmark(("BM_StreamSelection/earth/3km/threads:" + std::to_string(th)).c_str(),
+                                 [th](benchmark::State& st) { BM_StreamSelection(st, th); })
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime()
+        ->Iterations(2);
+}
+const Registrar streamRegistrar(registerStreamBenchmarks);
+
+}  // namespace

@@ -6,6 +6,7 @@ add_executable(gpu_tests
   test_render.cpp
   test_present.cpp
   test_report.cpp
+  test_streaming.cpp
   ${PROJECT_SOURCE_DIR}/tools/worldgen/report_cmd.cpp
 )
 target_include_directories(gpu_tests PRIVATE ${PROJECT_SOURCE_DIR}/tools/worldgen)
@@ -20,3 +21,18 @@ target_link_libraries(gpu_tests PRIVATE regolith::engine GTest::gtest_main Threa
   regolith_warnings)
 target_compile_options(gpu_tests PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wno-missing-field-initializers>)
 gtest_discover_tests(gpu_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS gpu)
+
+# The flythrough application end to end (tools/flythrough): runs the binaries under the X server.
+if(TARGET flythrough AND TARGET worldgen)
+  add_executable(flythrough_tests test_flythrough.cpp)
+  add_dependencies(flythrough_tests flythrough worldgen)
+  target_compile_definitions(flythrough_tests PRIVATE
+    REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    FLYTHROUGH_BIN="$<TARGET_FILE:flythrough>"
+    WORLDGEN_BIN="$<TARGET_FILE:worldgen>"
+    FLYTHROUGH_TEST_WORK_DIR="${CMAKE_CURRENT_BINARY_DIR}/flythrough_work"
+    FLYTHROUGH_SCREENSHOT_DIR="${PROJECT_BINARY_DIR}/screenshots")
+  target_link_libraries(flythrough_tests PRIVATE OpenImageIO::OpenImageIO GTest::gtest_main
+    regolith_warnings)
+  gtest_discover_tests(flythrough_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS gpu TIMEOUT 180)
+endif()

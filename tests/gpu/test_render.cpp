@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "noise_eval.comp.h"
+#include "gpu_test_context.hpp"
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
 #include "regolith/terrain/noise.hpp"
@@ -24,18 +25,6 @@ using namespace regolith::terrain;
 
 namespace {
 
-const Context& ctx() {
-  static std::unique_ptr<Context> c = [] {
-    if (!std::getenv("XDG_RUNTIME_DIR")) {
-      static std::string dir = "/tmp/regolith-gpu-test-xdg";
-      std::filesystem::create_directories(dir);
-      std::filesystem::permissions(dir, std::filesystem::perms::owner_all);
-      setenv("XDG_RUNTIME_DIR", dir.c_str(), 1);
-    }
-    return std::make_unique<Context>();
-  }();
-  return *c;
-}
 
 std::unique_ptr<Body> sphereBody(double R, int N = 33) {
   return std::make_unique<Body>(parseWorld("[shape]\ntype = \"sphere\"\nradius = " +

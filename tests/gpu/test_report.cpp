@@ -34,16 +34,28 @@ TEST(Report, QuickReportOnTwoWorlds) {
     double psnr, hRms, nMean;
   };
   std::map<std::string, R> rows;  // world/view/N/method
+  int fullRows = 0;
   while (std::getline(csv, line)) {
     std::stringstream ss(line);
     std::vector<std::string> f;
     for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
-    ASSERT_EQ(f.size(), 16u) << line;
+    ASSERT_EQ(f.size(), 17u) << line;
+    if (f[3] == "full-octaves") {
+      // Band limiting off: Hermite only, with its production time measured.
+      ASSERT_EQ(f[2], "hermite") << line;
+      EXPECT_GT(std::stod(f[16]), 0.0) << line;
+      ++fullRows;
+      continue;
+    }
     ASSERT_EQ(f[3], "standard");
+    if (f[2] != "reference") {
+      EXPECT_GT(std::stod(f[16]), 0.0) << line;
+    }
     rows[f[0] + "/" + f[1] + "/" + f[4] + "/" + f[2]] = {std::stod(f[5]), std::stod(f[6]), std::stod(f[8])};
   }
-  // 2 worlds x 2 views x 2 N x (reference + 5 methods).
+  // 2 worlds x 2 views x 2 N x (reference + 5 methods), and a full-octaves Hermite row each.
   EXPECT_EQ(rows.size(), 2u * 2 * 2 * 6);
+  EXPECT_EQ(fullRows, 2 * 2 * 2);
   for (const char* world : {"default", "rubble"})
     for (const char* view : {"mid", "low"})
       for (int N : {16, 32}) {

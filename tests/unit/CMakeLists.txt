@@ -7,8 +7,12 @@ add_executable(unit_tests
   test_noise_simd.cpp
   test_world.cpp
   test_body.cpp
+  test_streaming.cpp
+  test_tile_store.cpp
 )
 target_compile_definitions(unit_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(unit_tests PRIVATE regolith::terrain GTest::gtest_main regolith_warnings)
+# test_tile_store.cpp edits store files behind the store's back to test corruption.
+target_link_libraries(unit_tests PRIVATE SQLite::SQLite3)
 gtest_discover_tests(unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)

@@ -8,6 +8,14 @@ add_executable(worldgen main.cpp)
 target_include_directories(worldgen PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_compile_definitions(worldgen PRIVATE REGOLITH_WORLDS_DIR="${PROJECT_SOURCE_DIR}/worlds")
 target_link_libraries(worldgen PRIVATE regolith::terrain CLI11::CLI11 regolith_warnings)
+# bake / merge / verify (tile store) and export (OpenImageIO images, meshes, OpenVDB level sets).
+# OpenImageIO is found whenever tools are built (cmake/RegolithDependencies.cmake).
+target_sources(worldgen PRIVATE bake_cmd.cpp export_cmd.cpp)
+target_link_libraries(worldgen PRIVATE TBB::tbb OpenImageIO::OpenImageIO)
+if(REGOLITH_WITH_OPENVDB)
+  target_link_libraries(worldgen PRIVATE OpenVDB::openvdb)
+  target_compile_definitions(worldgen PRIVATE REGOLITH_HAS_OPENVDB=1)
+endif()
 if(REGOLITH_WITH_ENGINE)
   # Rendering lives in its own TU so shader or engine changes do not recompile the CLI11 TU.
   target_sources(worldgen PRIVATE render_cmd.cpp report_cmd.cpp)

@@ -13,7 +13,9 @@
 #include <CLI/CLI.hpp>
 #include <glm/geometric.hpp>
 
+#include "bake_cmd.hpp"
 #include "default_world.hpp"
+#include "export_cmd.hpp"
 #ifdef REGOLITH_HAS_ENGINE
 #include "render_cmd.hpp"
 #include "report_cmd.hpp"
@@ -23,6 +25,7 @@
 #include "regolith/terrain/mesh.hpp"
 #include "regolith/terrain/noise.hpp"
 #include "regolith/terrain/noise_simd.hpp"
+#include "regolith/terrain/tile_store.hpp"
 #include "regolith/terrain/world.hpp"
 
 using namespace regolith;
@@ -221,14 +224,20 @@ int main(int argc, char** argv) {
   render->add_option("--camera", camera, "lat,lon,alt[,heading,pitch] (degrees, metres)");
   render->add_option("--size", size, "WxH");
   render->add_option("--method", ra.method, "nearest|bilinear|bicubic|fastbicubic|hermite|reference");
-  render->add_option("--level", ra.level, "uniform tile level (default: tiles chosen around the camera)")
+  render->add_option("--level", ra.level, "uniform tile level (default: the streaming quadtree)")
       ->check(CLI::Range(0, 8));
   render->add_option("-o,--output", ra.output, "output image (.png, or .exr with --exr)");
   render->add_flag("--exr", ra.exr, "write an EXR with depth (Z) and normals (N.X, N.Y, N.Z)");
   render->add_flag("--stats", ra.stats, "print steps per pixel");
   render->add_option("--frames", ra.frames, "frames to time (median)")->check(CLI::Range(1, 100));
-  render->add_option("--max-tiles", ra.maxTiles, "tile budget for the camera-driven selection")
+  render->add_option("--max-tiles", ra.maxTiles, "tile budget of the streaming selection")
       ->check(CLI::Range(6, 20000));
+  render->add_option("--pixels-per-texel", ra.pixelsPerTexel,
+                     "streaming target: a tile splits while its texels cover more pixels than this")
+      ->check(CLI::Range(0.1, 64.0));
+  render->add_option("--relaxation", ra.relaxation,
+                     "over-relaxation of the safe step, [1, 1.99) (1: plain safe steps)")
+      ->check(CLI::Range(1.0, 1.99));
 
   auto* report = app.add_subcommand("report", "error against run time: every method, side by side");
   ReportArgs rep;
@@ -250,6 +259,52 @@ int main(int argc, char** argv) {
   mk->add_option("-o,--output", out, "OBJ file to write")->required();
   mk->add_option("--radius", radius, "half length, metres");
   mk->add_option("--subdiv", subdiv, "icosphere subdivisions")->check(CLI::Range(1, 7));
+
+  // Tile store and exports (bake_cmd.cpp, export_cmd.cpp; docs/bake.md).
+  auto* bake = app.add_subcommand("bake", "bake tiles into a crash-safe, resumable tile store");
+  bake->add_option("world", world, "world file, shipped world name, or empty for the default");
+  tools::BakeArgs ba;
+  bake->add_option("--max-level", ba.maxLevel, "deepest level (all levels 0..L are baked)")
+      ->required()->check(CLI::Range(0, kMaxTileLevel));
+  auto* bakeFaces = bake->add_option("--faces", ba.faces, "comma-separated cube faces 0..5 (default all)");
+  bake->add_option("--region", ba.region, "lat0,lon0,lat1,lon1 in degrees (lon0 > lon1 crosses the date line)")
+      ->excludes(bakeFaces);
+  bake->add_option("--shard", ba.shard, "i/n: bake the i-th of n deterministic slices of the keys");
+  bake->add_option("--threads", ba.threads, "bake threads (default: all cores)")->check(CLI::Range(1, 1024));
+  bake->add_option("--batch", ba.batch, "tiles per transaction (default: adaptive)")->check(CLI::Range(1, 100000));
+  bake->add_option("-o,--output", ba.output, "tile store (SQLite file); an existing one is resumed")->required();
+  bake->add_flag("--quiet", ba.quiet, "no progress output");
+
+  auto* merge = app.add_subcommand("merge", "merge shard stores of one world into one store");
+  tools::MergeArgs ma;
+  merge->add_option("output", ma.output, "store to create or extend")->required();
+  merge->add_option("inputs", ma.inputs, "shard stores")->required();
+
+  auto* verify = app.add_subcommand("verify", "check every tile's checksum in a store (exit 1 on corruption)");
+  tools::VerifyArgs va;
+  std::string verifyWorld;
+  verify->add_option("store", va.store, "tile store")->required();
+  verify->add_option("--world", verifyWorld, "also check the world hash against this world");
+  verify->add_option("--bench", va.bench, "time K reads against K fresh bakes and compare them (needs --world)")
+      ->check(CLI::Range(1, 1000000));
+
+  auto* exp = app.add_subcommand("export", "export heightmaps, Hermite tiles, meshes or OpenVDB level sets");
+  exp->add_option("world", world, "world file, shipped world name, or empty for the default");
+  tools::ExportArgs ea;
+  exp->add_option("--what", ea.what, "heightmap | hermite | mesh | vdb")->required();
+  exp->add_option("-o,--output", ea.output, "output file (hermite: prefix of PREFIX_face<k>.exr)")->required();
+  exp->add_option("--size", ea.size, "heightmap WxH (equirectangular)");
+  exp->add_option("--level", ea.level, "tile level")->check(CLI::Range(0, kMaxTileLevel));
+  exp->add_flag("--reference", ea.reference, "heightmap: direct evaluation instead of tiles");
+  exp->add_option("--region", ea.region, "mesh: lat0,lon0,lat1,lon1 in degrees");
+  exp->add_option("--mesh-n", ea.meshN, "mesh: vertices per tile edge")->check(CLI::Range(2, 257));
+  exp->add_option("--voxel", ea.voxel, "vdb: voxel size in metres");
+  // Streaming from a baked store instead of producing tiles (Body::attachStore).
+  std::string storePath;
+  for (auto* c : {query, sample, exp}) c->add_option("--store", storePath, "read tiles from this baked store (same world)");
+#ifdef REGOLITH_HAS_ENGINE
+  render->add_option("--store", storePath, "read tiles from this baked store (same world)");
+#endif
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -260,6 +315,9 @@ int main(int argc, char** argv) {
                   m.triangles.size());
       return 0;
     }
+    if (*merge) return tools::runMerge(ma);
+    if (*verify && verifyWorld.empty()) return tools::runVerify(nullptr, va);
+    if (*verify) world = verifyWorld;
 #ifdef REGOLITH_HAS_ENGINE
     if (*report) {
       auto split = [](const std::string& s) {
@@ -306,8 +364,13 @@ int main(int argc, char** argv) {
 #endif
     const WorldDesc w = openWorld(world);
     const auto t0 = Clock::now();
-    const Body body(w);
+    Body body(w);
     const double buildMs = msSince(t0);
+    if (*bake) return tools::runBake(body, ba);
+    if (*verify) return tools::runVerify(&body, va);
+    if (!storePath.empty())
+      body.attachStore(std::make_shared<const TileStore>(storePath, StoreMode::ReadOnly));
+    if (*exp) return tools::runExport(body, ea);
     if (*info) {
       printInfo(w, body, buildMs);
       return 0;

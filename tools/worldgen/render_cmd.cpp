@@ -4,6 +4,8 @@
 #include "image_io.hpp"
 
 #include <algorithm>
+#include <chrono>
+#include <memory>
 #include <cmath>
 #include <cstdio>
 #include <vector>
@@ -13,6 +15,7 @@
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
 #include "regolith/terrain/error.hpp"
+#include "regolith/terrain/streaming.hpp"
 
 using namespace regolith;
 using namespace regolith::engine;
@@ -61,14 +64,37 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   s.height = a.height;
   s.method = renderMethodFromString(a.method);
   s.aux = a.exr;
+  s.relaxation = a.relaxation;
   const Context ctx;
   Renderer r(ctx, body, s);
-  const auto keys = a.level >= 0 ? uniformTiles(a.level)
-                                 : tilesAroundCamera(body, cam, a.height, body.desc().maxLevel,
-                                                     std::size_t(a.maxTiles));
-  r.setTiles(keys);
+  // Tiles: a uniform level when asked, else the streaming quadtree, waited for (an offscreen
+  // render is deterministic: the same camera gives the same tiles and the same image).
+  std::unique_ptr<terrain::TileStreamer> streamer;
+  std::vector<terrain::TileKey> keys;
+  using clock = std::chrono::steady_clock;
+  const auto t0 = clock::now();
+  if (a.level >= 0) {
+    keys = uniformTiles(a.level);
+    r.setTiles(keys);
+  } else {
+    terrain::StreamSettings ss;
+    ss.lod.pixelsPerTexel = a.pixelsPerTexel;
+    ss.lod.maxTiles = std::size_t(a.maxTiles);
+    const auto& t = body.desc().tiles;
+    const std::size_t tileBytes = std::size_t(t.N + 2 * t.pad) * (t.N + 2 * t.pad) * 16;
+    ss.cpuBudgetBytes = std::max(ss.cpuBudgetBytes, tileBytes * (ss.lod.maxTiles + 64));
+    ss.wait = true;
+    streamer = std::make_unique<terrain::TileStreamer>(body, ss);
+    GpuStreamSettings g;
+    g.atlasLayers = std::uint32_t(a.maxTiles);
+    g.uploadsPerFrame = a.maxTiles;
+    g.fadeFrames = 0;
+    r.setStreamer(*streamer, g);
+  }
   RenderStats st;
-  RenderImage img = r.render(cam, &st);  // first frame: JIT warm-up on lavapipe, not counted
+  RenderImage img = r.render(cam, &st);  // first frame: tile production and JIT warm-up, not counted
+  const double firstMs = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+  if (streamer) keys = streamer->selection().tiles;
   std::vector<double> ms;
   for (int i = 0; i < std::max(a.frames, 1); ++i) {
     img = r.render(cam, &st);
@@ -87,8 +113,18 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
               toString(s.method), ctx.deviceName().c_str());
   std::printf("camera: lat %.6f lon %.6f alt %.1f m heading %.1f pitch %.1f\n", lat, lon, alt,
               heading, pitch);
-  std::printf("tiles: %zu (levels %d..%d), baked in %.0f ms, uploaded in %.0f ms\n", st.tiles,
-              levelMin, levelMax, st.bakeMs, st.uploadMs);
+  if (streamer) {
+    const auto& ss = st.stream;
+    std::printf("tiles: %zu streamed (levels %d..%d, %zu leaves, %zu culled%s), produced in %.0f ms "
+                "(%.2f ms per tile on one worker), CPU %.1f MiB, GPU atlas %.1f MiB\n",
+                ss.gpuResident, levelMin, levelMax, streamer->selection().leaves,
+                streamer->selection().culled, streamer->selection().truncated ? ", capped" : "",
+                firstMs, ss.cpu.produceMsMean, double(ss.cpu.cpuBytes) / (1 << 20),
+                double(ss.atlasBytes) / (1 << 20));
+  } else {
+    std::printf("tiles: %zu (uniform level %d), baked in %.0f ms, uploaded in %.0f ms\n", st.tiles,
+                a.level, st.bakeMs, st.uploadMs);
+  }
   std::printf("frame: %.2f ms GPU (median of %zu)\n", ms[ms.size() / 2], ms.size());
   if (a.stats)
     std::printf("steps per pixel: mean %.1f, p95 %.0f, max %.0f (safe-step Lambda %.4f)%s\n",

@@ -8,12 +8,14 @@ struct RenderArgs {
   std::optional<double> lat, lon, alt, heading, pitch;  // default: the world's start camera
   int width = 640, height = 360;
   std::string method = "hermite";
-  int level = -1;  // -1: tiles chosen around the camera
+  int level = -1;  // -1: the streaming quadtree chooses the tiles for the camera
   std::string output = "out.png";
   bool exr = false;
   bool stats = false;
   int frames = 5;
-  int maxTiles = 1200;
+  int maxTiles = 1536;
+  double pixelsPerTexel = 1.0;
+  double relaxation = 1.6;
 };
 
 // Renders the world with the Vulkan raymarcher and writes the image. Returns the exit code.

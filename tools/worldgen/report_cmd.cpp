@@ -105,6 +105,7 @@ struct Row {
   int reads;
   double bytesPerFace;
   double stepsMean;
+  double bakeMs = 0;  // wall ms per tile to produce this variant's tiles (0: not produced)
 };
 
 int texelReads(RenderMethod m) {  // per value + gradient (finite differences: 5 evaluations)
@@ -211,7 +212,16 @@ int runReport(const ReportArgs& a) {
   std::ofstream csv(a.outDir + "/results.csv");
   csv << "world,view,method,variant,N,psnr_db,height_rms_m,height_max_m,normal_mean_deg,"
          "normal_p95_deg,normal_max_deg,gpu_ms,cpu_ns_per_sample,texel_reads_per_sample,"
-         "bytes_per_face,steps_mean\n";
+         "bytes_per_face,steps_mean,bake_ms_per_tile\n";
+  // Rows go to the CSV as they are measured (flushed), so an interrupted report keeps them.
+  auto writeRow = [&](const Row& r) {
+    char b[512];
+    std::snprintf(b, sizeof b, "%s,%s,%s,%s,%d,%.3f,%.6g,%.6g,%.5g,%.5g,%.5g,%.4g,%.4g,%d,%.6g,%.2f,%.4g\n",
+                  r.world.c_str(), r.view.c_str(), r.method.c_str(), r.variant.c_str(), r.N, r.psnr,
+                  r.hRms, r.hMax, r.nMean, r.nP95, r.nMax, r.gpuMs, r.cpuNs, r.reads,
+                  r.bytesPerFace, r.stepsMean, r.bakeMs);
+    csv << b << std::flush;
+  };
   const auto start = Clock::now();
   std::size_t total = a.worlds.size(), done = 0;
   std::vector<std::string> skipped;
@@ -254,6 +264,9 @@ int runReport(const ReportArgs& a) {
           TwistMode twist;
         };
         std::vector<Variant> variants = {{"standard", N, TwistMode::FiniteDifference}};
+        // Band limiting off (every octave in every tile), when the world has it on: what
+        // leaving out the octaves below two texels saves in production time and costs in error.
+        if (base.bandLimit) variants.push_back({"full-octaves", N, TwistMode::FiniteDifference});
         if (!a.quick) {
           variants.push_back({"zero-twist", N, TwistMode::Zero});
           variants.push_back({"equal-storage-2N", 2 * N - 1, TwistMode::FiniteDifference});
@@ -315,14 +328,22 @@ int runReport(const ReportArgs& a) {
                 std::sqrt(hs / np), hmax, nsum / np * 180 / std::numbers::pi, nmax * 180 / std::numbers::pi,
                 nmax * 180 / std::numbers::pi, refMs[refMs.size() / 2], 0, 0, 0, rst.stepsMean};
           rows.push_back(r);
+          writeRow(r);
         }
         for (const auto& var : variants) {
           WorldDesc dv = base;
           dv.tiles.N = var.n;
           dv.tiles.twist = var.twist;
+          if (var.name == "full-octaves") dv.bandLimit = false;
           const Body bv(dv);
+          // Production time of this variant's tiles (wall, the bake's own row parallelism).
+          const auto b0 = Clock::now();
+          for (const auto& k : keys) bv.tile(k);
+          const double bakeMs =
+              std::chrono::duration<double, std::milli>(Clock::now() - b0).count() / double(keys.size());
           for (RenderMethod m : methods) {
-            if (var.name == "zero-twist" && m != RenderMethod::Hermite) continue;
+            if ((var.name == "zero-twist" || var.name == "full-octaves") && m != RenderMethod::Hermite)
+              continue;
             if (var.name == "equal-storage-2N" && m == RenderMethod::Hermite) continue;
             RenderSettings ms = rs;
             ms.method = m;
@@ -366,8 +387,9 @@ int runReport(const ReportArgs& a) {
                     nerr.empty() ? 0 : nerr[std::size_t(0.95 * double(nerr.size() - 1))],
                     nerr.empty() ? 0 : nerr.back(), t[t.size() / 2],
                     cpuNsPerSample(*t0, SampleMethod(int(m))), texelReads(m),
-                    bytesTile * double(keys.size()) / 6.0, st.stepsMean};
+                    bytesTile * double(keys.size()) / 6.0, st.stepsMean, bakeMs};
             rows.push_back(row);
+            writeRow(row);
           }
         }
         ++done;
@@ -376,14 +398,6 @@ int runReport(const ReportArgs& a) {
                      wname.c_str(), v.name.c_str(), N, el, el / double(done) * double(total - done));
       }
     }
-  }
-  for (const auto& r : rows) {
-    char b[512];
-    std::snprintf(b, sizeof b, "%s,%s,%s,%s,%d,%.3f,%.6g,%.6g,%.5g,%.5g,%.5g,%.4g,%.4g,%d,%.6g,%.2f\n",
-                  r.world.c_str(), r.view.c_str(), r.method.c_str(), r.variant.c_str(), r.N, r.psnr,
-                  r.hRms, r.hMax, r.nMean, r.nP95, r.nMax, r.gpuMs, r.cpuNs, r.reads,
-                  r.bytesPerFace, r.stepsMean);
-    csv << b;
   }
   csv.close();
   writePlots(a.outDir, rows);
@@ -438,10 +452,30 @@ int runReport(const ReportArgs& a) {
                 minGain, maxGain, normalWins, normalCases, normalRed.empty() ? 0.0 : normalRed.front(),
                 normalRed.empty() ? 0.0 : normalRed.back());
   md << b;
+  // Band limiting.
+  md << "\n## Band limiting\n\nHermite tiles with the octaves below two texels left out "
+        "(standard) against every octave in every tile (full-octaves): production time per tile "
+        "and the error against the full height graph.\n\n"
+        "| world | view | N | bake ms/tile limited | full | saved | height RMS m limited | full | "
+        "normal mean deg limited | full |\n|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& h : rows) {
+    if (h.method != "hermite" || h.variant != "standard") continue;
+    for (const auto& f : rows) {
+      if (f.world != h.world || f.view != h.view || f.N != h.N || f.method != "hermite" ||
+          f.variant != "full-octaves")
+        continue;
+      char bb[512];
+      std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.0f %% | %.4g | %.4g | %.3g | %.3g |\n",
+                    h.world.c_str(), h.view.c_str(), h.N, h.bakeMs, f.bakeMs,
+                    f.bakeMs > 0 ? 100.0 * (1.0 - h.bakeMs / f.bakeMs) : 0.0, h.hRms, f.hRms, h.nMean,
+                    f.nMean);
+      md << bb;
+    }
+  }
   for (const auto& sk : skipped) md << "\nSkipped " << sk << "\n";
   md << "\nPlots: `error_vs_time_<world>_<view>.png` (one point per method and N), "
-        "`psnr_vs_N_<world>_<view>.png`; raw rows in `results.csv` (variants: zero-twist Hermite, "
-        "equal storage: scalar methods at 2N - 1).\n";
+        "`psnr_vs_N_<world>_<view>.png`; raw rows in `results.csv` (variants: full-octaves "
+        "Hermite (band limiting off), zero-twist Hermite, equal storage: scalar methods at 2N - 1).\n";
   md.close();
   std::printf("report: %zu rows in %s/results.csv, summary in %s/report.md (%.0f s)\n", rows.size(),
               a.outDir.c_str(), a.outDir.c_str(),

@@ -159,6 +159,11 @@ Image createImage2DArray(const Context& ctx, uint32_t width, uint32_t height, ui
 void uploadImageLayer(const Context& ctx, Image& img, uint32_t layer, const void* data,
                       VkDeviceSize bytes);
 
+// Many layers in one submission: layer i of `layers` gets the bytes at staging offset i * layer
+// size (tightly packed rows); staging is host-visible with TRANSFER_SRC usage. Waits.
+void uploadImageLayers(const Context& ctx, Image& img, const Buffer& staging,
+                       const std::vector<uint32_t>& layers);
+
 struct ComputePipelineDesc {
   const uint32_t* spirv = nullptr;
   std::size_t words = 0;

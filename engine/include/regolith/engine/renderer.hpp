@@ -13,6 +13,7 @@
 
 #include "regolith/engine/context.hpp"
 #include "regolith/terrain/body.hpp"
+#include "regolith/terrain/streaming.hpp"
 
 namespace regolith::engine {
 
@@ -42,6 +43,27 @@ struct RenderSettings {
   bool aux = false;  // also return per-pixel normal and distance
   double hitFraction = 0.25;  // stop when the gap is below this fraction of a pixel footprint
   bool bgra = false;          // pack pixels as BGRA (for BGRA swapchains)
+  // Over-relaxed safe steps (omega in [1, 2); 1: plain safe steps). A relaxed step that may have
+  // jumped a crossing is taken back, so the surface found is the same.
+  double relaxation = 1.6;
+};
+
+// The GPU side of streaming: a fixed atlas pool sized at start-up.
+struct GpuStreamSettings {
+  std::uint32_t atlasLayers = 1024;  // tiles the GPU holds at once (the pool), >= 6
+  int uploadsPerFrame = 96;          // new tiles integrated per frame
+  int fadeFrames = 8;                // frames a new tile takes to fade in (0: at once)
+};
+
+struct GpuStreamStats {
+  std::size_t gpuResident = 0;   // tiles in the page table this frame
+  std::size_t uploaded = 0;      // this frame
+  std::size_t waiting = 0;       // selected and CPU-resident but not yet on the GPU
+  std::size_t fading = 0;        // tiles still fading in
+  std::size_t atlasLayers = 0, atlasBytes = 0;
+  double updateMs = 0;           // selection, collection, requests (CPU)
+  double integrateMs = 0;        // uploads and page table (CPU + copy)
+  terrain::StreamStats cpu;
 };
 
 struct RenderStats {
@@ -50,6 +72,8 @@ struct RenderStats {
   std::size_t tiles = 0;
   double bakeMs = 0, uploadMs = 0;
   double lambda = 1;  // the safe-step divisor used
+  bool streaming = false;
+  GpuStreamStats stream;
 };
 
 struct RenderImage {
@@ -75,16 +99,27 @@ class Renderer {
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;
 
-  // Bakes (through the body's tile cache) and uploads the tiles; builds the page table.
+  // Bakes (through the body's tile cache) and uploads the tiles; builds the page table. The
+  // surface is the deepest tile at each point (no level blend).
   void setTiles(const std::vector<terrain::TileKey>& keys);
+  // Streaming: from now on each render() updates the streamer for the camera, integrates the
+  // tiles it has produced (at most uploadsPerFrame per frame, coarse first, a tile only after
+  // its parent) into the atlas pool, and draws with the level blend. The streamer must outlive
+  // the renderer (or the next setTiles / setStreamer call).
+  void setStreamer(terrain::TileStreamer& streamer, const GpuStreamSettings& g = {});
   RenderImage render(const Camera& cam, RenderStats* stats = nullptr);
   const RenderSettings& settings() const { return settings_; }
+  // The tiles drawn in the last streamed frame, with their fade weights (for CPU queries of the
+  // same surface: terrain::ResidentSurface).
+  terrain::ResidentSurface residentSurface() const;
   // The GPU colour buffer of the last frame (packed 8-bit RGBA, or BGRA when bgra is set), for
   // presentation without a CPU round trip.
   const Buffer& colorBuffer() const;
 
  private:
   struct Impl;
+  void integrate(const Camera& cam, RenderStats* stats);
+  void bindAll();
   const Context& ctx_;
   const terrain::Body& body_;
   RenderSettings settings_;

@@ -15,6 +15,7 @@
 // the reference radius) so the same tiles serve a sphere, an ellipsoid and a shape model; the
 // tile height of a node minus r0 there is the terrain height. Queries and ray hits can use the
 // tiles at a level (the same tiles the renderer samples) or direct evaluation (the reference).
+#include <array>
 #include <cstddef>
 #include <memory>
 #include <optional>
@@ -30,6 +31,8 @@
 namespace regolith::terrain {
 
 // The reference shape r0(w).
+class TileStore;
+
 class BaseShape {
  public:
   virtual ~BaseShape() = default;
@@ -99,6 +102,12 @@ class Body {
   const WorldDesc& desc() const { return desc_; }
   const BaseShape& shape() const { return *shape_; }
   const HeightNode& tileFunction() const { return *tileFn_; }  // r(w) - R_ref
+  // What a level-L tile samples: the tile function band-limited to the level (the world's
+  // [tiles] band_limit, default on), or the full function when band limiting is off.
+  const HeightNode& tileFunction(int level) const;
+  // A bound of |tileFunction() - tileFunction(level)| in metres: what band limiting leaves out
+  // at the level (the difference of the layers' height bounds, +10 %; 0 when nothing is left out).
+  double detailBound(int level) const;
   double referenceRadius() const { return rRef_; }
   double minRadius() const;  // bounding shell of the whole surface
   double maxRadius() const;
@@ -139,9 +148,15 @@ class Body {
                     const Source& src, std::optional<RayHit>* out) const;
 
   // Tiles of the tile function; tile() caches within the byte budget (thread-safe).
-  HermiteTile bakeTile(const TileKey& key) const;
+  HermiteTile bakeTile(const TileKey& key) const;  // band-limited as the world says
+  HermiteTile bakeTile(const TileKey& key, bool bandLimited) const;
   std::shared_ptr<const HermiteTile> tile(const TileKey& key) const;
   std::size_t cachedBytes() const;
+  // Streaming from a baked store (tile_store.hpp): tile() reads a key from the store when it holds
+  // it and bakes otherwise. The store must come from this world (same world hash), else Error.
+  // A corrupted stored tile throws TileCorruptError from tile() (it is never drawn). Thread-safe;
+  // nullptr detaches.
+  void attachStore(std::shared_ptr<const TileStore> store);
 
  private:
   struct Impl;
@@ -152,6 +167,8 @@ class Body {
   BodyOptions opt_;
   std::unique_ptr<BaseShape> shape_;
   NodePtr tileFn_;
+  std::array<NodePtr, kMaxTileLevel + 1> levelFn_;
+  std::array<double, kMaxTileLevel + 1> detail_{};
   double rRef_ = 0;
   int queryLevel_ = 12;
   double slopeBound_ = 0;  // bound of |grad_S r| / r_min over the body

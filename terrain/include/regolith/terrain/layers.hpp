@@ -51,8 +51,18 @@ class HeightNode {
   virtual std::vector<const HeightNode*> children() const { return {}; }
   // The node's kind and parameters as plain data (for code generation, e.g. the GPU reference).
   virtual NodeSpec spec() const = 0;
+  // Band limiting (streaming issue): the same function without the detail finer than the
+  // lattice frequency maxK (cycles per unit x): noise octaves with k_i > maxK, and crater classes
+  // whose diameter is below 1 / maxK, are left out (the first octave / class always stays).
+  // Returns nullptr when nothing would change. Use bandLimit() below.
+  virtual std::shared_ptr<const HeightNode> withoutDetailAbove(double maxK) const;
 };
 using NodePtr = std::shared_ptr<const HeightNode>;
+
+// n without the detail above maxK (n itself when nothing changes).
+NodePtr bandLimit(const NodePtr& n, double maxK);
+// How many of a spec's octaves have k_i <= maxK (at least 1).
+int octavesBelow(const FbmSpec& s, double maxK);
 
 struct LayerContext {
   double radiusMeters = 1.0;  // reference radius the wavelengths are measured on

@@ -1,0 +1,139 @@
+#pragma once
+// A crash-safe, single-file tile store (docs/bake.md): SQLite with a rollback journal
+// (synchronous = FULL), one row per Hermite tile, each tile zstd-compressed and guarded by an
+// XXH64 checksum: checksum = XXH64(compressed blob, seed = XXH64(uncompressed bytes, seed = packed
+// key)). It covers every stored byte (also the few zstd header bits that do not change the
+// output), the decoded content, and the row (a blob copied under another key fails). A metadata table carries the format version, the world hash, the
+// tile layout (N, padding, projection, twist), the max level and the creator.
+//
+// Crash safety: every put() is one transaction; a process killed at any moment (kill -9) leaves
+// the store holding exactly the batches that committed. A failed write (disk full, I/O error,
+// file size limit) rolls the transaction back and throws regolith::Error; the store stays readable.
+//
+// Thread safety: a TileStore may be shared between threads (all members are const-callable from
+// any thread except put/merge, which may also run concurrently). One SQLite connection is
+// serialised by an internal mutex; decompression and checksum checks run outside the lock.
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/hermite_tile.hpp"
+#include "regolith/terrain/tile_key.hpp"
+
+namespace regolith::terrain {
+
+class Body;
+struct WorldDesc;
+
+// XXH64 (the xxHash 64-bit hash, spec-exact; tested against the reference library's values).
+std::uint64_t xxh64(const void* data, std::size_t n, std::uint64_t seed = 0);
+
+// The text the world hash is made of: everything that changes what body.bakeTile returns, in a
+// canonical form (the height graph's describeGraph, the base shape with the mesh file's bytes
+// hashed, every [tiles] key of the world file except max_level, and the tile layout).
+std::string worldCanonicalText(const Body& body);
+std::uint64_t worldHash(const Body& body);  // xxh64 of worldCanonicalText
+std::string hashHex(std::uint64_t h);       // 16 lowercase hex digits
+
+inline constexpr int kTileStoreFormatVersion = 1;
+
+struct TileStoreMeta {
+  int formatVersion = kTileStoreFormatVersion;
+  std::uint64_t worldHash = 0;
+  std::string worldName;
+  int N = 0;
+  int pad = 0;
+  Projection projection = Projection::EquiAngular;
+  TwistMode twist = TwistMode::FiniteDifference;
+  int maxLevel = 0;        // deepest level the bake that made the store asked for
+  std::string creator;     // e.g. "worldgen bake 0.1.0"
+  static TileStoreMeta forBody(const Body& body, int maxLevel, std::string creator);
+};
+
+// A corrupted tile: what() names the tile key and the store.
+class TileCorruptError : public Error {
+ public:
+  TileCorruptError(const std::string& what, TileKey key) : Error(what), key_(key) {}
+  TileKey key() const { return key_; }
+
+ private:
+  TileKey key_;
+};
+
+enum class StoreMode : std::uint8_t {
+  Create,    // a new store; refuses an existing file
+  Resume,    // create when absent, else open for writing; the metadata must match
+  ReadOnly,  // open an existing store for reading
+};
+
+class TileStore {
+ public:
+  // `expect` (required for Create and Resume, optional for ReadOnly) is checked against the
+  // store's metadata: a different format version or world hash (or tile layout) is refused with
+  // an Error naming both values. On Resume the stored maxLevel is raised to expect->maxLevel.
+  TileStore(const std::string& path, StoreMode mode, const TileStoreMeta* expect = nullptr);
+  ~TileStore();
+  TileStore(const TileStore&) = delete;
+  TileStore& operator=(const TileStore&) = delete;
+
+  const std::string& path() const { return path_; }
+  const TileStoreMeta& meta() const { return meta_; }
+
+  bool contains(const TileKey& key) const;
+  std::size_t count() const;
+  std::vector<std::uint64_t> keys() const;  // packed keys, ascending as unsigned
+
+  // The tile, or nullopt when absent. A checksum mismatch or a blob that does not decompress or
+  // parse throws TileCorruptError naming the key: never returns garbage.
+  std::optional<HermiteTile> get(const TileKey& key) const;
+
+  // Stores a batch in one transaction (replacing tiles with the same key). Throws Error (and
+  // rolls back) on any write failure, including a full disk.
+  void put(const std::vector<HermiteTile>& tiles);
+
+  // A stored tile as it is on disk: compressed blob + checksum (see the top of this file).
+  struct RawTile {
+    std::uint64_t key = 0;
+    std::uint32_t rawSize = 0;
+    std::uint64_t checksum = 0;
+    std::vector<std::uint8_t> blob;
+  };
+  std::optional<RawTile> getRaw(const TileKey& key) const;
+  void putRaw(const std::vector<RawTile>& tiles);  // one transaction; blobs are verified first
+
+  // Checks every tile (checksum, decompression, layout); returns the corrupted keys with reasons.
+  struct CheckResult {
+    std::size_t checked = 0;
+    std::vector<std::pair<TileKey, std::string>> bad;
+  };
+  CheckResult verify() const;
+
+  // Copies the tiles of `other` (same world hash and format required) that this store lacks,
+  // verifying each blob; returns the number copied. Tiles present in both must be identical.
+  std::size_t mergeFrom(const TileStore& other, std::size_t batch = 256);
+
+  // Rewrites the file compactly (SQLite VACUUM; transactional, so a kill leaves the old file).
+  void compact();
+
+  // Serialisation used by the store (exposed for tests): uncompressed tile bytes.
+  static std::vector<std::uint8_t> encode(const HermiteTile& t);
+  static HermiteTile decode(const std::uint8_t* data, std::size_t n, const TileKey& key);
+
+ private:
+  struct Impl;
+  std::string path_;
+  TileStoreMeta meta_;
+  std::unique_ptr<Impl> impl_;
+  HermiteTile unpack(const RawTile& raw) const;
+  void writeMeta(bool begin = true);  // begin: in its own transaction
+};
+
+// Every tile of `tiles` equal bit for bit (key, layout, header doubles, texels).
+bool identicalTiles(const HermiteTile& a, const HermiteTile& b);
+
+}  // namespace regolith::terrain

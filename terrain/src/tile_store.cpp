@@ -1,0 +1,752 @@
+// The tile store: SQLite + zstd + XXH64. See tile_store.hpp and docs/bake.md.
+#include "regolith/terrain/tile_store.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <mutex>
+#include <sstream>
+
+#include <sqlite3.h>
+#include <toml++/toml.h>
+#include <zstd.h>
+
+#include "regolith/terrain/body.hpp"
+#include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/world.hpp"
+
+static_assert(std::endian::native == std::endian::little,
+              "the tile store's blob layout is written for little-endian machines");
+
+namespace regolith::terrain {
+
+// ---------------------------------------------------------------------------------------------
+constexpr std::size_t kHeaderBytes = 4 + 8 + 4 + 4 + 4 + 4 * 8 + 4;  // tile record header
+
+// XXH64 (https://github.com/Cyan4973/xxHash/blob/dev/doc/xxhash_spec.md)
+namespace {
+constexpr std::uint64_t P1 = 11400714785074694791ULL, P2 = 14029467366897019727ULL,
+                        P3 = 1609587929392839161ULL, P4 = 9650029242287828579ULL,
+                        P5 = 2870177450012600261ULL;
+inline std::uint64_t rd64(const std::uint8_t* p) {
+  std::uint64_t v;
+  std::memcpy(&v, p, 8);
+  return v;
+}
+inline std::uint32_t rd32(const std::uint8_t* p) {
+  std::uint32_t v;
+  std::memcpy(&v, p, 4);
+  return v;
+}
+inline std::uint64_t xround(std::uint64_t acc, std::uint64_t in) {
+  acc += in * P2;
+  acc = std::rotl(acc, 31);
+  return acc * P1;
+}
+inline std::uint64_t xmerge(std::uint64_t acc, std::uint64_t v) {
+  acc ^= xround(0, v);
+  return acc * P1 + P4;
+}
+}  // namespace
+
+std::uint64_t xxh64(const void* data, std::size_t n, std::uint64_t seed) {
+  const auto* p = static_cast<const std::uint8_t*>(data);
+  const std::uint8_t* end = p + n;
+  std::uint64_t h;
+  if (n >= 32) {
+    std::uint64_t v1 = seed + P1 + P2, v2 = seed + P2, v3 = seed, v4 = seed - P1;
+    const std::uint8_t* limit = end - 32;
+    do {
+      v1 = xround(v1, rd64(p));
+      v2 = xround(v2, rd64(p + 8));
+      v3 = xround(v3, rd64(p + 16));
+      v4 = xround(v4, rd64(p + 24));
+      p += 32;
+    } while (p <= limit);
+    h = std::rotl(v1, 1) + std::rotl(v2, 7) + std::rotl(v3, 12) + std::rotl(v4, 18);
+    h = xmerge(h, v1);
+    h = xmerge(h, v2);
+    h = xmerge(h, v3);
+    h = xmerge(h, v4);
+  } else {
+    h = seed + P5;
+  }
+  h += static_cast<std::uint64_t>(n);
+  while (p + 8 <= end) {
+    h ^= xround(0, rd64(p));
+    h = std::rotl(h, 27) * P1 + P4;
+    p += 8;
+  }
+  if (p + 4 <= end) {
+    h ^= static_cast<std::uint64_t>(rd32(p)) * P1;
+    h = std::rotl(h, 23) * P2 + P3;
+    p += 4;
+  }
+  while (p < end) {
+    h ^= static_cast<std::uint64_t>(*p) * P5;
+    h = std::rotl(h, 11) * P1;
+    ++p;
+  }
+  h ^= h >> 33;
+  h *= P2;
+  h ^= h >> 29;
+  h *= P3;
+  h ^= h >> 32;
+  return h;
+}
+
+std::string hashHex(std::uint64_t h) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+// ---------------------------------------------------------------------------------------------
+// World hash
+namespace {
+std::string fileHash(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return "unreadable:" + path;
+  const std::string bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  return hashHex(xxh64(bytes.data(), bytes.size())) + " (" + std::to_string(bytes.size()) + " bytes)";
+}
+std::string showD(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+}  // namespace
+
+std::string worldCanonicalText(const Body& body) {
+  const WorldDesc& w = body.desc();
+  std::ostringstream os;
+  os << "regolith world hash v1\n";
+  os << "shape " << toString(w.shape.kind) << " radius " << showD(w.shape.radiusMeters) << " a "
+     << showD(w.shape.equatorialMeters) << " f " << showD(w.shape.flattening) << "\n";
+  if (w.shape.kind == ShapeKind::Mesh)
+    os << "mesh " << fileHash(w.shape.meshPath) << " scale " << showD(w.shape.meshScale)
+       << " voxel " << showD(w.shape.meshVoxelMeters) << "\n";
+  os << "tiles N " << w.tiles.N << " pad " << w.tiles.pad << " projection "
+     << toString(w.tiles.projection) << " twist " << toString(w.tiles.twist) << "\n";
+  // Every [tiles] key of the world file (toml++ tables iterate in key order), so settings this
+  // code does not know by name (band limiting, future options) still change the hash. max_level
+  // only says how deep to go; it does not change any tile, so it is left out.
+  std::error_code ec;
+  if (!w.file.empty() && std::filesystem::is_regular_file(w.file, ec)) {
+    try {
+      const toml::table top = toml::parse_file(w.file);
+      if (const toml::table* t = top["tiles"].as_table()) {
+        for (const auto& [k, v] : *t) {
+          if (k.str() == "max_level") continue;
+          std::ostringstream vs;
+          v.visit([&](const auto& node) { vs << node; });
+          os << "tiles." << k.str() << " = " << vs.str() << "\n";
+        }
+      }
+    } catch (const std::exception&) {
+      os << "tiles table: unparsable\n";
+    }
+  } else {
+    os << "tiles table: not from a file (known fields only)\n";
+  }
+  os << "graph\n" << describeGraph(body.tileFunction()) << "\n";
+  return os.str();
+}
+
+std::uint64_t worldHash(const Body& body) {
+  const std::string s = worldCanonicalText(body);
+  return xxh64(s.data(), s.size());
+}
+
+TileStoreMeta TileStoreMeta::forBody(const Body& body, int maxLevel, std::string creator) {
+  TileStoreMeta m;
+  m.worldHash = terrain::worldHash(body);
+  m.worldName = body.desc().name;
+  m.N = body.desc().tiles.N;
+  m.pad = body.desc().tiles.pad;
+  m.projection = body.desc().tiles.projection;
+  m.twist = body.desc().tiles.twist;
+  m.maxLevel = maxLevel;
+  m.creator = std::move(creator);
+  return m;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tile encoding. Little-endian:
+//   "RGT1" | u64 key | i32 N | i32 pad | u8 projection | u8 twist | u16 0 |
+//   f64 heightRef minHeight maxHeight maxSlopeRad | u32 texel count | texels (4 x f32 each)
+namespace {
+template <class T>
+void putLE(std::vector<std::uint8_t>& b, const T& v) {
+  const auto* p = reinterpret_cast<const std::uint8_t*>(&v);
+  b.insert(b.end(), p, p + sizeof(T));
+}
+template <class T>
+T take(const std::uint8_t*& p) {
+  T v;
+  std::memcpy(&v, p, sizeof(T));
+  p += sizeof(T);
+  return v;
+}
+// Before compression the texels are rearranged (lossless): channel planes (all H, all S, ...),
+// each plane as the wrapping difference of consecutive float bit patterns (smooth fields give
+// small differences), then byte planes (all low bytes, ..., all high bytes) so zstd sees long runs
+// of near-zero high bytes. The header bytes are left in place.
+void shuffle(const std::uint8_t* in, std::uint8_t* out, std::size_t n, bool forward) {
+  if (n < kHeaderBytes || (n - kHeaderBytes) % 16 != 0) {
+    std::memcpy(out, in, n);
+    return;
+  }
+  std::memcpy(out, in, kHeaderBytes);
+  const std::size_t count = (n - kHeaderBytes) / 16, m = 4 * count;
+  const std::uint8_t* a = in + kHeaderBytes;
+  std::uint8_t* b = out + kHeaderBytes;
+  std::vector<std::uint32_t> w(m);
+  if (forward) {
+    for (int c = 0; c < 4; ++c) {
+      std::uint32_t prev = 0;
+      for (std::size_t k = 0; k < count; ++k) {
+        const std::uint32_t v = rd32(a + 16 * k + 4 * c);
+        w[c * count + k] = v - prev;
+        prev = v;
+      }
+    }
+    for (std::size_t i = 0; i < m; ++i)
+      for (std::size_t k = 0; k < 4; ++k) b[k * m + i] = static_cast<std::uint8_t>(w[i] >> (8 * k));
+  } else {
+    for (std::size_t i = 0; i < m; ++i) {
+      std::uint32_t v = 0;
+      for (std::size_t k = 0; k < 4; ++k) v |= std::uint32_t(a[k * m + i]) << (8 * k);
+      w[i] = v;
+    }
+    for (int c = 0; c < 4; ++c) {
+      std::uint32_t prev = 0;
+      for (std::size_t k = 0; k < count; ++k) {
+        prev += w[c * count + k];
+        std::memcpy(b + 16 * k + 4 * c, &prev, 4);
+      }
+    }
+  }
+}
+constexpr int kZstdLevel = 9;
+}  // namespace
+
+std::vector<std::uint8_t> TileStore::encode(const HermiteTile& t) {
+  std::vector<std::uint8_t> b;
+  b.reserve(kHeaderBytes + t.texels.size() * 16);
+  b.insert(b.end(), {'R', 'G', 'T', '1'});
+  putLE(b, t.key.pack());
+  putLE(b, std::int32_t(t.N));
+  putLE(b, std::int32_t(t.pad));
+  putLE(b, std::uint8_t(t.projection));
+  putLE(b, std::uint8_t(t.twist));
+  putLE(b, std::uint16_t(0));
+  putLE(b, t.heightRef);
+  putLE(b, t.minHeight);
+  putLE(b, t.maxHeight);
+  putLE(b, t.maxSlopeRad);
+  putLE(b, std::uint32_t(t.texels.size()));
+  for (const auto& v : t.texels)
+    for (int c = 0; c < 4; ++c) putLE(b, float(v[c]));
+  return b;
+}
+
+HermiteTile TileStore::decode(const std::uint8_t* data, std::size_t n, const TileKey& key) {
+  auto bad = [&](const std::string& why) {
+    return TileCorruptError("tile " + key.toString() + ": " + why, key);
+  };
+  if (n < kHeaderBytes || std::memcmp(data, "RGT1", 4) != 0) throw bad("not a tile record");
+  const std::uint8_t* p = data + 4;
+  HermiteTile t;
+  const auto packed = take<std::uint64_t>(p);
+  if (packed != key.pack()) throw bad("record holds key " + hashHex(packed));
+  t.key = key;
+  t.N = take<std::int32_t>(p);
+  t.pad = take<std::int32_t>(p);
+  const auto proj = take<std::uint8_t>(p), twist = take<std::uint8_t>(p);
+  (void)take<std::uint16_t>(p);
+  if (t.N < kMinTileN || t.N > kMaxTileN || t.pad < 0 || t.pad > kMaxTilePad || proj > 1 || twist > 1)
+    throw bad("bad layout");
+  t.projection = static_cast<Projection>(proj);
+  t.twist = static_cast<TwistMode>(twist);
+  t.heightRef = take<double>(p);
+  t.minHeight = take<double>(p);
+  t.maxHeight = take<double>(p);
+  t.maxSlopeRad = take<double>(p);
+  const auto count = take<std::uint32_t>(p);
+  const std::size_t s = std::size_t(t.N + 2 * t.pad);
+  if (count != s * s || n != kHeaderBytes + std::size_t(count) * 16) throw bad("bad texel count");
+  t.texels.resize(count);
+  for (auto& v : t.texels)
+    for (int c = 0; c < 4; ++c) v[c] = take<float>(p);
+  return t;
+}
+
+bool identicalTiles(const HermiteTile& a, const HermiteTile& b) {
+  return TileStore::encode(a) == TileStore::encode(b);
+}
+
+// ---------------------------------------------------------------------------------------------
+// SQLite
+namespace {
+struct Stmt {
+  sqlite3_stmt* s = nullptr;
+  ~Stmt() { sqlite3_finalize(s); }
+};
+
+const char* codeName(int rc) {
+  switch (rc & 0xff) {
+    case SQLITE_FULL: return "SQLITE_FULL: the disk is full";
+    case SQLITE_IOERR: return "SQLITE_IOERR: a write or read failed (disk full, file size limit or device error)";
+    case SQLITE_READONLY: return "SQLITE_READONLY";
+    case SQLITE_BUSY: return "SQLITE_BUSY: another process holds the store";
+    case SQLITE_CORRUPT: return "SQLITE_CORRUPT: the file is damaged";
+    case SQLITE_NOTADB: return "SQLITE_NOTADB: not an SQLite file";
+    case SQLITE_CANTOPEN: return "SQLITE_CANTOPEN";
+    default: return sqlite3_errstr(rc);
+  }
+}
+}  // namespace
+
+struct TileStore::Impl {
+  sqlite3* db = nullptr;
+  mutable std::mutex mu;
+  Stmt get, has, ins;
+  std::string path;
+  bool readOnly = false;
+
+  [[noreturn]] void fail(const std::string& what, int rc) const {
+    std::string msg = "tile store " + path + ": " + what + ": " + codeName(rc);
+    if (db) msg += std::string(" (") + sqlite3_errmsg(db) + ")";
+    throw Error(msg);
+  }
+  void exec(const char* sql, const char* what) {
+    char* err = nullptr;
+    const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err);
+    if (err) sqlite3_free(err);
+    if (rc != SQLITE_OK) fail(what, rc);
+  }
+  void prepare(Stmt& s, const char* sql) {
+    const int rc = sqlite3_prepare_v2(db, sql, -1, &s.s, nullptr);
+    if (rc != SQLITE_OK) fail(std::string("preparing ") + sql, rc);
+  }
+  ~Impl() {
+    sqlite3_finalize(get.s);
+    get.s = nullptr;
+    sqlite3_finalize(has.s);
+    has.s = nullptr;
+    sqlite3_finalize(ins.s);
+    ins.s = nullptr;
+    if (db) sqlite3_close(db);
+  }
+  // Rolls back an open transaction after a failure (the store keeps what committed before) and
+  // throws, with SQLite's message for the failure (taken before the rollback replaces it).
+  [[noreturn]] void failAndRollBack(const std::string& what, int rc) {
+    std::string msg = db ? sqlite3_errmsg(db) : "";
+    if (db && sqlite3_system_errno(db) != 0) msg += std::string("; system: ") + std::strerror(sqlite3_system_errno(db));
+    if (db && !sqlite3_get_autocommit(db)) sqlite3_exec(db, "ROLLBACK", nullptr, nullptr, nullptr);
+    throw Error("tile store " + path + ": " + what + ": " + codeName(rc) + " (" + msg + ")");
+  }
+};
+
+namespace {
+// A metadata value; found = false when the row or the table is absent. Other failures (a locked
+// or damaged file) throw.
+std::string metaValue(sqlite3* db, const std::string& path, const std::string& key, bool& found) {
+  sqlite3_stmt* s = nullptr;
+  found = false;
+  std::string v;
+  int rc = sqlite3_prepare_v2(db, "SELECT value FROM meta WHERE key = ?", -1, &s, nullptr);
+  if (rc != SQLITE_OK) {
+    const std::string msg = sqlite3_errmsg(db);
+    sqlite3_finalize(s);
+    if (msg.find("no such table") != std::string::npos) return v;
+    throw Error("tile store " + path + ": cannot read the metadata: " + codeName(rc) + " (" + msg + ")");
+  }
+  sqlite3_bind_text(s, 1, key.c_str(), -1, SQLITE_TRANSIENT);
+  rc = sqlite3_step(s);
+  if (rc == SQLITE_ROW) {
+    found = true;
+    v = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+  } else if (rc != SQLITE_DONE) {
+    const std::string msg = sqlite3_errmsg(db);
+    sqlite3_finalize(s);
+    throw Error("tile store " + path + ": cannot read the metadata: " + codeName(rc) + " (" + msg + ")");
+  }
+  sqlite3_finalize(s);
+  return v;
+}
+
+// A writer killed mid-transaction leaves a hot journal that only a read-write connection can roll
+// back. Before a read-only open, let one do that (it restores the last committed state; when the
+// file is not writable the read-only open reports the problem).
+void rollBackHotJournal(const std::string& path) {
+  std::error_code ec;
+  const auto j = path + "-journal";
+  if (!std::filesystem::exists(j, ec) || std::filesystem::file_size(j, ec) == 0) return;
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE, nullptr) == SQLITE_OK) {
+    sqlite3_busy_timeout(db, 30000);
+    sqlite3_exec(db, "SELECT COUNT(*) FROM sqlite_master", nullptr, nullptr, nullptr);
+  }
+  sqlite3_close(db);
+}
+}  // namespace
+
+TileStore::TileStore(const std::string& path, StoreMode mode, const TileStoreMeta* expect)
+    : path_(path), impl_(std::make_unique<Impl>()) {
+  impl_->path = path;
+  std::error_code ec;
+  const bool exists = std::filesystem::exists(path, ec);
+  if (mode == StoreMode::Create && exists)
+    throw Error("tile store " + path + ": already exists (use resume, or remove it)");
+  if (mode == StoreMode::ReadOnly && !exists) throw Error("tile store " + path + ": no such file");
+  if (mode != StoreMode::ReadOnly && !expect)
+    throw Error("tile store " + path + ": creating or resuming needs the world's metadata");
+  bool fresh = !exists;
+  impl_->readOnly = mode == StoreMode::ReadOnly;
+  if (impl_->readOnly) rollBackHotJournal(path);
+  const int flags = (impl_->readOnly ? SQLITE_OPEN_READONLY : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
+                    SQLITE_OPEN_FULLMUTEX;
+  const int rc = sqlite3_open_v2(path.c_str(), &impl_->db, flags, nullptr);
+  if (rc != SQLITE_OK) impl_->fail("cannot open", rc);
+  sqlite3_busy_timeout(impl_->db, 30000);
+  sqlite3_extended_result_codes(impl_->db, 1);
+  if (!impl_->readOnly) {
+    // Rollback journal (the store stays one file at rest) and a full sync at every commit.
+    impl_->exec("PRAGMA journal_mode = DELETE", "setting the journal mode");
+    impl_->exec("PRAGMA synchronous = FULL", "setting synchronous");
+  }
+  // Page size, set before the first table is created: small tiles (a quarter page or less) pack
+  // several to a 64 kB page; larger ones spill into overflow pages, where 4 kB pages waste the
+  // least (under 4 kB per tile).
+  // An existing file without any table (0 bytes, or a bare SQLite file) is a fresh store for a
+  // writer: nothing can have been committed into it.
+  if (!fresh && !impl_->readOnly) {
+    Stmt q;
+    impl_->prepare(q, "SELECT COUNT(*) FROM sqlite_master");
+    if (sqlite3_step(q.s) == SQLITE_ROW && sqlite3_column_int64(q.s, 0) == 0) fresh = true;
+  }
+  if (fresh) {
+    const std::size_t s = std::size_t(expect->N + 2 * expect->pad), raw = kHeaderBytes + s * s * 16;
+    impl_->exec(raw * 4 <= 65536 ? "PRAGMA page_size = 65536" : "PRAGMA page_size = 4096",
+                "setting the page size");
+  }
+  if (fresh) {
+    // Tables and metadata in one transaction: a store killed while being created is either
+    // absent or complete.
+    impl_->exec(
+        "BEGIN IMMEDIATE;"
+        "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);"
+        "CREATE TABLE tiles (key INTEGER PRIMARY KEY, face INTEGER NOT NULL, level INTEGER NOT NULL,"
+        " x INTEGER NOT NULL, y INTEGER NOT NULL, raw_size INTEGER NOT NULL,"
+        " checksum INTEGER NOT NULL, data BLOB NOT NULL);",
+        "creating the tables");
+    meta_ = *expect;
+    writeMeta(false);
+  } else {
+    bool found = false;
+    const std::string fv = metaValue(impl_->db, path, "format_version", found);
+    if (!found) {
+      Stmt q;
+      impl_->prepare(q, "SELECT COUNT(*) FROM sqlite_master");
+      if (sqlite3_step(q.s) == SQLITE_ROW && sqlite3_column_int64(q.s, 0) == 0)
+        throw Error("tile store " + path + ": empty: the bake that made it was stopped before its "
+                    "first commit; rerun the bake (it starts afresh)");
+      throw Error("tile store " + path + ": not a Regolith tile store (no format_version in a meta table)");
+    }
+    TileStoreMeta m;
+    m.formatVersion = std::stoi(fv);
+    if (m.formatVersion != kTileStoreFormatVersion)
+      throw Error("tile store " + path + ": format version " + fv + ", this build reads version " +
+                  std::to_string(kTileStoreFormatVersion) + "; rebake the store");
+    auto get = [&](const char* k) {
+      bool f = false;
+      std::string v = metaValue(impl_->db, path, k, f);
+      if (!f) throw Error("tile store " + path + ": metadata lacks '" + k + "'");
+      return v;
+    };
+    m.worldHash = std::stoull(get("world_hash"), nullptr, 16);
+    m.worldName = get("world_name");
+    m.N = std::stoi(get("N"));
+    m.pad = std::stoi(get("pad"));
+    m.projection = get("projection") == toString(Projection::Gnomonic) ? Projection::Gnomonic
+                                                                      : Projection::EquiAngular;
+    m.twist = get("twist") == toString(TwistMode::Zero) ? TwistMode::Zero : TwistMode::FiniteDifference;
+    m.maxLevel = std::stoi(get("max_level"));
+    m.creator = get("creator");
+    meta_ = m;
+    if (expect) {
+      if (expect->worldHash != m.worldHash)
+        throw Error("tile store " + path + ": made from another world: the store's world hash is " +
+                    hashHex(m.worldHash) + " ('" + m.worldName + "'), this world's is " +
+                    hashHex(expect->worldHash) + " ('" + expect->worldName +
+                    "'); use a new store, or the world that made it");
+      if (expect->N != m.N || expect->pad != m.pad || expect->projection != m.projection ||
+          expect->twist != m.twist)
+        throw Error("tile store " + path + ": tile layout differs (store N=" + std::to_string(m.N) +
+                    " pad=" + std::to_string(m.pad) + ", world N=" + std::to_string(expect->N) +
+                    " pad=" + std::to_string(expect->pad) + ")");
+      if (!impl_->readOnly && expect->maxLevel > m.maxLevel) {
+        meta_.maxLevel = expect->maxLevel;
+        writeMeta();
+      }
+    }
+  }
+  impl_->prepare(impl_->get, "SELECT raw_size, checksum, data FROM tiles WHERE key = ?");
+  impl_->prepare(impl_->has, "SELECT 1 FROM tiles WHERE key = ?");
+  if (!impl_->readOnly)
+    impl_->prepare(impl_->ins,
+                   "INSERT OR REPLACE INTO tiles (key, face, level, x, y, raw_size, checksum, data)"
+                   " VALUES (?, ?, ?, ?, ?, ?, ?, ?)");
+}
+
+TileStore::~TileStore() = default;
+
+void TileStore::writeMeta(bool begin) {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  const std::pair<const char*, std::string> rows[] = {
+      {"format_version", std::to_string(meta_.formatVersion)},
+      {"world_hash", hashHex(meta_.worldHash)},
+      {"world_name", meta_.worldName},
+      {"N", std::to_string(meta_.N)},
+      {"pad", std::to_string(meta_.pad)},
+      {"projection", toString(meta_.projection)},
+      {"twist", toString(meta_.twist)},
+      {"max_level", std::to_string(meta_.maxLevel)},
+      {"creator", meta_.creator},
+  };
+  Stmt s;
+  impl_->prepare(s, "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)");
+  if (begin) impl_->exec("BEGIN IMMEDIATE", "starting the metadata transaction");
+  for (const auto& [k, v] : rows) {
+    sqlite3_reset(s.s);
+    sqlite3_bind_text(s.s, 1, k, -1, SQLITE_STATIC);
+    sqlite3_bind_text(s.s, 2, v.c_str(), -1, SQLITE_TRANSIENT);
+    const int rc = sqlite3_step(s.s);
+    if (rc != SQLITE_DONE) {
+      impl_->failAndRollBack("writing the metadata", rc);
+    }
+  }
+  const int rc = sqlite3_exec(impl_->db, "COMMIT", nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK) {
+    impl_->failAndRollBack("committing the metadata", rc);
+  }
+}
+
+bool TileStore::contains(const TileKey& key) const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  sqlite3_stmt* s = impl_->has.s;
+  sqlite3_reset(s);
+  sqlite3_bind_int64(s, 1, static_cast<sqlite3_int64>(key.pack()));
+  const int rc = sqlite3_step(s);
+  sqlite3_reset(s);
+  if (rc == SQLITE_ROW) return true;
+  if (rc == SQLITE_DONE) return false;
+  impl_->fail("looking up tile " + key.toString(), rc);
+}
+
+std::size_t TileStore::count() const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  Stmt s;
+  impl_->prepare(s, "SELECT COUNT(*) FROM tiles");
+  const int rc = sqlite3_step(s.s);
+  if (rc != SQLITE_ROW) impl_->fail("counting tiles", rc);
+  return static_cast<std::size_t>(sqlite3_column_int64(s.s, 0));
+}
+
+std::vector<std::uint64_t> TileStore::keys() const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  Stmt s;
+  impl_->prepare(s, "SELECT key FROM tiles");
+  std::vector<std::uint64_t> out;
+  int rc;
+  while ((rc = sqlite3_step(s.s)) == SQLITE_ROW)
+    out.push_back(static_cast<std::uint64_t>(sqlite3_column_int64(s.s, 0)));
+  if (rc != SQLITE_DONE) impl_->fail("listing tiles", rc);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+std::optional<TileStore::RawTile> TileStore::getRaw(const TileKey& key) const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  sqlite3_stmt* s = impl_->get.s;
+  sqlite3_reset(s);
+  sqlite3_bind_int64(s, 1, static_cast<sqlite3_int64>(key.pack()));
+  const int rc = sqlite3_step(s);
+  if (rc == SQLITE_DONE) {
+    sqlite3_reset(s);
+    return std::nullopt;
+  }
+  if (rc != SQLITE_ROW) {
+    sqlite3_reset(s);
+    impl_->fail("reading tile " + key.toString(), rc);
+  }
+  RawTile r;
+  r.key = key.pack();
+  r.rawSize = static_cast<std::uint32_t>(sqlite3_column_int64(s, 0));
+  r.checksum = static_cast<std::uint64_t>(sqlite3_column_int64(s, 1));
+  const auto* p = static_cast<const std::uint8_t*>(sqlite3_column_blob(s, 2));
+  const int n = sqlite3_column_bytes(s, 2);
+  r.blob.assign(p, p + n);
+  sqlite3_reset(s);
+  return r;
+}
+
+HermiteTile TileStore::unpack(const RawTile& raw) const {
+  const TileKey key = TileKey::unpack(raw.key);
+  auto bad = [&](const std::string& why) {
+    return TileCorruptError("tile store " + path_ + ": tile " + key.toString() +
+                                " is corrupted (" + why + "); it is not used. Delete the row or "
+                                "rebake: `worldgen bake` resumes and fills it in",
+                            key);
+  };
+  const unsigned long long frame = ZSTD_getFrameContentSize(raw.blob.data(), raw.blob.size());
+  if (frame == ZSTD_CONTENTSIZE_ERROR || frame == ZSTD_CONTENTSIZE_UNKNOWN || frame != raw.rawSize)
+    throw bad("the compressed blob is damaged");
+  std::vector<std::uint8_t> shuffled(raw.rawSize), bytes(raw.rawSize);
+  const std::size_t got = ZSTD_decompress(shuffled.data(), shuffled.size(), raw.blob.data(), raw.blob.size());
+  if (ZSTD_isError(got) || got != raw.rawSize)
+    throw bad(std::string("decompression failed: ") + (ZSTD_isError(got) ? ZSTD_getErrorName(got) : "short"));
+  shuffle(shuffled.data(), bytes.data(), bytes.size(), false);
+  const std::uint64_t sum = xxh64(raw.blob.data(), raw.blob.size(), xxh64(bytes.data(), bytes.size(), raw.key));
+  if (sum != raw.checksum)
+    throw bad("checksum mismatch: stored " + hashHex(raw.checksum) + ", computed " + hashHex(sum));
+  try {
+    return decode(bytes.data(), bytes.size(), key);
+  } catch (const TileCorruptError& e) {
+    throw bad(e.what());
+  }
+}
+
+std::optional<HermiteTile> TileStore::get(const TileKey& key) const {
+  auto raw = getRaw(key);
+  if (!raw) return std::nullopt;
+  return unpack(*raw);  // outside the lock
+}
+
+void TileStore::putRaw(const std::vector<RawTile>& tiles) {
+  if (impl_->readOnly) throw Error("tile store " + path_ + ": opened read-only");
+  for (const auto& r : tiles) (void)unpack(r);  // never write a bad blob
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  int rc = sqlite3_exec(impl_->db, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK) impl_->fail("starting a transaction", rc);
+  sqlite3_stmt* s = impl_->ins.s;
+  for (const auto& r : tiles) {
+    const TileKey k = TileKey::unpack(r.key);
+    sqlite3_reset(s);
+    sqlite3_bind_int64(s, 1, static_cast<sqlite3_int64>(r.key));
+    sqlite3_bind_int(s, 2, k.face);
+    sqlite3_bind_int(s, 3, k.level);
+    sqlite3_bind_int64(s, 4, k.x);
+    sqlite3_bind_int64(s, 5, k.y);
+    sqlite3_bind_int64(s, 6, r.rawSize);
+    sqlite3_bind_int64(s, 7, static_cast<sqlite3_int64>(r.checksum));
+    sqlite3_bind_blob(s, 8, r.blob.data(), static_cast<int>(r.blob.size()), SQLITE_STATIC);
+    rc = sqlite3_step(s);
+    sqlite3_reset(s);
+    if (rc != SQLITE_DONE) {
+      impl_->failAndRollBack("writing " + std::to_string(tiles.size()) + " tiles (tile " + k.toString() +
+                      ") failed, the batch was rolled back and the store keeps what was committed "
+                      "before",
+                  rc);
+    }
+  }
+  rc = sqlite3_exec(impl_->db, "COMMIT", nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK) {
+    impl_->failAndRollBack("committing " + std::to_string(tiles.size()) +
+                    " tiles failed, the batch was rolled back and the store keeps what was "
+                    "committed before",
+                rc);
+  }
+}
+
+void TileStore::put(const std::vector<HermiteTile>& tiles) {
+  std::vector<RawTile> raw;
+  raw.reserve(tiles.size());
+  for (const auto& t : tiles) {
+    if (t.N != meta_.N || t.pad != meta_.pad || t.projection != meta_.projection || t.twist != meta_.twist)
+      throw Error("tile store " + path_ + ": tile " + t.key.toString() +
+                  " has another layout than the store (N=" + std::to_string(t.N) + ", store N=" +
+                  std::to_string(meta_.N) + ")");
+    const auto bytes = encode(t);
+    std::vector<std::uint8_t> shuffled(bytes.size());
+    shuffle(bytes.data(), shuffled.data(), bytes.size(), true);
+    RawTile r;
+    r.key = t.key.pack();
+    r.rawSize = static_cast<std::uint32_t>(bytes.size());
+    const std::uint64_t content = xxh64(bytes.data(), bytes.size(), r.key);
+    r.blob.resize(ZSTD_compressBound(shuffled.size()));
+    const std::size_t n = ZSTD_compress(r.blob.data(), r.blob.size(), shuffled.data(), shuffled.size(), kZstdLevel);
+    if (ZSTD_isError(n)) throw Error(std::string("zstd: ") + ZSTD_getErrorName(n));
+    r.blob.resize(n);
+    r.checksum = xxh64(r.blob.data(), r.blob.size(), content);
+    raw.push_back(std::move(r));
+  }
+  putRaw(raw);
+}
+
+void TileStore::compact() {
+  if (impl_->readOnly) throw Error("tile store " + path_ + ": opened read-only");
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  const int rc = sqlite3_exec(impl_->db, "VACUUM", nullptr, nullptr, nullptr);
+  if (rc != SQLITE_OK) impl_->fail("compacting (VACUUM) failed; the store is unchanged", rc);
+}
+
+TileStore::CheckResult TileStore::verify() const {
+  CheckResult res;
+  for (const std::uint64_t k : keys()) {
+    const TileKey key = TileKey::unpack(k);
+    ++res.checked;
+    try {
+      auto raw = getRaw(key);
+      if (raw) (void)unpack(*raw);
+    } catch (const TileCorruptError& e) {
+      res.bad.emplace_back(key, e.what());
+    }
+  }
+  return res;
+}
+
+std::size_t TileStore::mergeFrom(const TileStore& other, std::size_t batch) {
+  const TileStoreMeta& o = other.meta();
+  if (o.formatVersion != meta_.formatVersion || o.worldHash != meta_.worldHash)
+    throw Error("merge: " + other.path() + " has world hash " + hashHex(o.worldHash) + " (format " +
+                std::to_string(o.formatVersion) + "), " + path_ + " has " + hashHex(meta_.worldHash) +
+                " (format " + std::to_string(meta_.formatVersion) + "): shards of different worlds");
+  std::size_t copied = 0;
+  std::vector<RawTile> pending;
+  for (const std::uint64_t k : other.keys()) {
+    const TileKey key = TileKey::unpack(k);
+    auto raw = other.getRaw(key);
+    if (!raw) continue;
+    if (auto mine = getRaw(key)) {
+      // Equal checksums mean equal blobs; otherwise (another zstd version) compare the content.
+      if (mine->checksum != raw->checksum && !identicalTiles(unpack(*mine), unpack(*raw)))
+        throw Error("merge: tile " + key.toString() + " differs between " + path_ + " and " +
+                    other.path());
+      continue;
+    }
+    pending.push_back(std::move(*raw));
+    if (pending.size() >= batch) {
+      putRaw(pending);
+      copied += pending.size();
+      pending.clear();
+    }
+  }
+  if (!pending.empty()) {
+    putRaw(pending);
+    copied += pending.size();
+  }
+  if (o.maxLevel > meta_.maxLevel) {
+    meta_.maxLevel = o.maxLevel;
+    writeMeta();
+  }
+  return copied;
+}
+
+}  // namespace regolith::terrain

@@ -1,0 +1,21 @@
+# Tools tier: worldgen end to end (bake/merge/verify/export; docs/bake.md). CPU only, label `tools`.
+add_executable(tools_tests test_export.cpp)
+target_compile_definitions(tools_tests PRIVATE REGOLITH_WORLDGEN="$<TARGET_FILE:worldgen>")
+target_link_libraries(tools_tests PRIVATE regolith::terrain OpenImageIO::OpenImageIO GTest::gtest_main
+                      regolith_warnings)
+if(REGOLITH_WITH_OPENVDB)
+  target_link_libraries(tools_tests PRIVATE OpenVDB::openvdb)
+  target_compile_definitions(tools_tests PRIVATE REGOLITH_HAS_OPENVDB=1)
+endif()
+add_dependencies(tools_tests worldgen)
+gtest_discover_tests(tools_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS tools TIMEOUT 120)
+
+# Kill -9 / resume, shards + merge, corruption and another world's store (needs the sqlite3 CLI).
+find_program(REGOLITH_SQLITE3_CLI sqlite3)
+if(REGOLITH_SQLITE3_CLI)
+  add_test(NAME tools.bake_kill_resume
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_bake.sh $<TARGET_FILE:worldgen> 7)
+  set_tests_properties(tools.bake_kill_resume PROPERTIES LABELS tools TIMEOUT 300)
+else()
+  message(STATUS "sqlite3 CLI not found: tools.bake_kill_resume is not registered (apt-get install sqlite3)")
+endif()

@@ -1,0 +1,324 @@
+// worldgen bake / merge / verify (docs/bake.md).
+#include "bake_cmd.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <csignal>
+#include <cstdlib>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <future>
+#include <sstream>
+#include <unordered_set>
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include "regolith/terrain/cube_sphere.hpp"
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/tile_store.hpp"
+
+namespace regolith::tools {
+
+using namespace regolith::terrain;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double secondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+std::vector<double> parseNumbers(const std::string& s, const char* what) {
+  std::vector<double> v;
+  std::stringstream ss(s);
+  for (std::string tok; std::getline(ss, tok, ',');) {
+    try {
+      std::size_t used = 0;
+      v.push_back(std::stod(tok, &used));
+      if (used != tok.size()) throw std::invalid_argument(tok);
+    } catch (const std::exception&) {
+      throw Error(std::string(what) + ": '" + tok + "' is not a number");
+    }
+  }
+  return v;
+}
+
+struct Region {
+  double lat0, lon0, lat1, lon1;
+  bool containsLon(double lon) const {
+    if (lon0 <= lon1) return lon >= lon0 && lon <= lon1;
+    return lon >= lon0 || lon <= lon1;  // across the date line
+  }
+  bool contains(double lat, double lon) const { return lat >= lat0 && lat <= lat1 && containsLon(lon); }
+};
+
+// Whether a tile and the region overlap: a 9 x 9 grid of the tile's points inside the region, or
+// a 9 x 9 grid of the region's points inside the tile (catches regions smaller than the tile).
+bool tileTouches(const Body& body, const TileKey& k, const Region& r) {
+  const Projection p = body.desc().tiles.projection;
+  const double R = body.referenceRadius();
+  for (int j = 0; j <= 8; ++j)
+    for (int i = 0; i <= 8; ++i) {
+      const glm::dvec3 w = directionFromFace(p, k.face, k.projectionCoord({i / 8.0, j / 8.0}));
+      double lat, lon, h;
+      body.bodyToGeodetic(w * R, lat, lon, h);
+      if (r.contains(lat, lon)) return true;
+    }
+  const double span = r.lon0 <= r.lon1 ? r.lon1 - r.lon0 : r.lon1 + 360.0 - r.lon0;
+  for (int j = 0; j <= 8; ++j)
+    for (int i = 0; i <= 8; ++i) {
+      double lon = r.lon0 + span * i / 8.0;
+      if (lon >= 180.0) lon -= 360.0;
+      const glm::dvec3 w = body.directionAt(r.lat0 + (r.lat1 - r.lat0) * j / 8.0, lon);
+      if (tileContaining(p, w, k.level) == k) return true;
+    }
+  return false;
+}
+
+void bar(std::FILE* f, bool tty, std::size_t done, std::size_t total, double secs, bool final) {
+  const double rate = secs > 0 ? done / secs : 0.0;
+  const double eta = rate > 0 ? (total - done) / rate : 0.0;
+  const double pct = total ? 100.0 * done / total : 100.0;
+  const int e = static_cast<int>(eta + 0.5);
+  if (tty) {
+    constexpr int W = 30;
+    const int fill = total ? static_cast<int>(W * double(done) / total) : W;
+    std::string b(fill, '#');
+    b.resize(W, '.');
+    std::fprintf(f, "\r[%s] %zu/%zu %5.1f%% %8.1f tiles/s ETA %d:%02d:%02d%s", b.c_str(), done,
+                 total, pct, rate, e / 3600, e / 60 % 60, e % 60, final ? "\n" : "");
+  } else {
+    std::fprintf(f, "bake: %zu/%zu tiles (%.1f%%), %.1f tiles/s, ETA %d s\n", done, total, pct, rate, e);
+  }
+  std::fflush(f);
+}
+
+}  // namespace
+
+std::vector<TileKey> selectKeys(const Body& body, int maxLevel, const std::string& faces,
+                                const std::string& region) {
+  requireRange("--max-level", maxLevel, 0, kMaxTileLevel);
+  bool face[6] = {true, true, true, true, true, true};
+  if (!faces.empty()) {
+    std::fill(face, face + 6, false);
+    for (double f : parseNumbers(faces, "--faces")) {
+      if (f != std::floor(f) || f < 0 || f > 5)
+        throw Error("--faces: face indices must be integers in [0, 5], got " + detail::show(f));
+      face[static_cast<int>(f)] = true;
+    }
+  }
+  std::optional<Region> reg;
+  if (!region.empty()) {
+    const auto v = parseNumbers(region, "--region");
+    if (v.size() != 4) throw Error("--region expects lat0,lon0,lat1,lon1 (degrees)");
+    requireRange("--region lat0", v[0], -90.0, 90.0);
+    requireRange("--region lat1", v[2], v[0], 90.0);
+    requireRange("--region lon0", v[1], -180.0, 180.0);
+    requireRange("--region lon1", v[3], -180.0, 180.0);
+    reg = Region{v[0], v[1], v[2], v[3]};
+  }
+  std::vector<TileKey> out, level;
+  for (int f = 0; f < 6; ++f)
+    if (face[f]) level.push_back(TileKey::make(f, 0, 0, 0));
+  for (int L = 0; L <= maxLevel; ++L) {
+    std::vector<TileKey> kept;
+    for (const TileKey& k : level)
+      if (!reg || tileTouches(body, k, *reg)) kept.push_back(k);
+    std::sort(kept.begin(), kept.end(), [](const TileKey& a, const TileKey& b) {
+      return std::tie(a.face, a.y, a.x) < std::tie(b.face, b.y, b.x);
+    });
+    out.insert(out.end(), kept.begin(), kept.end());
+    if (L == maxLevel) break;
+    level.clear();
+    for (const TileKey& k : kept)
+      for (int q = 0; q < 4; ++q) level.push_back(k.child(q));
+  }
+  return out;
+}
+
+int runBake(const Body& body, const BakeArgs& a) {
+  if (a.output.empty()) throw Error("bake: -o STORE is required");
+  const auto t0 = Clock::now();
+  std::vector<TileKey> keys = selectKeys(body, a.maxLevel, a.faces, a.region);
+  const std::size_t selected = keys.size();
+  if (!a.shard.empty()) {
+    int i = -1, n = -1;
+    char slash = 0;
+    std::istringstream ss(a.shard);
+    if (!(ss >> i >> slash >> n) || slash != '/' || !ss.eof() || n < 1 || i < 0 || i >= n)
+      throw Error("--shard expects i/n with 0 <= i < n, got '" + a.shard + "'");
+    std::vector<TileKey> mine;
+    for (std::size_t k = 0; k < keys.size(); ++k)
+      if (k % static_cast<std::size_t>(n) == static_cast<std::size_t>(i)) mine.push_back(keys[k]);
+    keys.swap(mine);
+  }
+  const TileStoreMeta meta = TileStoreMeta::forBody(body, a.maxLevel, a.creator);
+  TileStore store(a.output, StoreMode::Resume, &meta);
+  std::vector<TileKey> pending;
+  {
+    const auto have = store.keys();
+    const std::unordered_set<std::uint64_t> present(have.begin(), have.end());
+    for (const TileKey& k : keys)
+      if (!present.count(k.pack())) pending.push_back(k);
+  }
+  const std::size_t skipped = keys.size() - pending.size();
+  std::printf("bake: %s -> %s: %zu tiles selected (levels 0..%d)%s, %zu already in the store, %zu to bake\n",
+              body.desc().name.c_str(), a.output.c_str(), selected, a.maxLevel,
+              a.shard.empty() ? "" : (", shard " + a.shard + ": " + std::to_string(keys.size())).c_str(),
+              skipped, pending.size());
+  std::printf("bake: world hash %s\n", hashHex(meta.worldHash).c_str());
+  std::fflush(stdout);
+
+  const int threads = a.threads > 0 ? a.threads : tbb::this_task_arena::max_concurrency();
+  tbb::task_arena arena(threads);
+  const bool tty = isatty(fileno(stderr)) == 1;
+  std::size_t batch = a.batch > 0 ? static_cast<std::size_t>(a.batch) : std::size_t(4 * threads);
+  std::size_t killAfter = 0;
+  if (const char* k = std::getenv("REGOLITH_BAKE_TEST_KILL_AFTER")) killAfter = std::strtoull(k, nullptr, 10);
+  std::size_t baked = 0, done = 0;  // baked: handed to a commit; done: committed
+  double bakeSecs = 0, waitSecs = 0;
+  const auto tb = Clock::now();
+  auto lastReport = Clock::now();
+  // The commit of one batch (its own thread: one transaction, fsync) overlaps the bake of the next.
+  std::future<double> commit;
+  std::size_t inFlight = 0;
+  auto finishCommit = [&] {
+    if (!commit.valid()) return 0.0;
+    const auto tw = Clock::now();
+    const double cs = commit.get();  // rethrows a failed write
+    waitSecs += secondsSince(tw);
+    done += inFlight;
+    inFlight = 0;
+    return cs;
+  };
+  while (baked < pending.size()) {
+    const std::size_t n = std::min(batch, pending.size() - baked);
+    std::vector<HermiteTile> tiles(n);
+    const auto t1 = Clock::now();
+    arena.execute([&] {
+      tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { tiles[i] = body.bakeTile(pending[baked + i]); });
+    });
+    const double bs = secondsSince(t1);
+    bakeSecs += bs;
+    baked += n;
+    const double cs = finishCommit();
+    inFlight = n;
+    commit = std::async(std::launch::async, [&store, t = std::move(tiles)] {
+      const auto t2 = Clock::now();
+      store.put(t);  // one transaction
+      return secondsSince(t2);
+    });
+    // Fault injection for tests/tools/test_bake.sh: die by SIGKILL once this many tiles of this
+    // run have been handed to a commit (which is then in flight: the kill lands mid-transaction).
+    if (killAfter > 0 && baked >= killAfter) std::raise(SIGKILL);
+    // Aim for about a quarter second per batch: fewer fsyncs, still little lost to a kill.
+    if (a.batch <= 0 && std::max(bs, cs) < 0.25 && batch < 4096) batch *= 2;
+    const double since = std::chrono::duration<double>(Clock::now() - lastReport).count();
+    if (!a.quiet && since >= (tty ? 0.2 : 2.0)) {
+      bar(stderr, tty, done, pending.size(), secondsSince(tb), false);
+      lastReport = Clock::now();
+    }
+  }
+  finishCommit();
+  if (!a.quiet && !pending.empty()) bar(stderr, tty, done, pending.size(), secondsSince(tb), true);
+  const double secs = secondsSince(tb);
+  // Tiles arrive out of key order, which leaves B-tree pages part empty; a finished bake is
+  // rewritten compactly (shards and resumed bakes too: VACUUM is one transaction).
+  double vacuumSecs = 0;
+  if (done > 0) {
+    const auto tv = Clock::now();
+    try {
+      store.compact();  // needs free space about the store's size
+    } catch (const Error& e) {
+      std::fprintf(stderr, "bake: warning: every tile is committed, but compaction failed: %s\n", e.what());
+    }
+    vacuumSecs = secondsSince(tv);
+  }
+  std::error_code ec;
+  const auto fileBytes = std::filesystem::file_size(a.output, ec);
+  const std::size_t stored = store.count();
+  std::printf("bake: baked %zu tiles in %.2f s on %d threads: %.1f tiles/s (baking %.2f s, waiting for "
+              "commits %.2f s)\n",
+              done, secs, threads, secs > 0 ? done / secs : 0.0, bakeSecs, waitSecs);
+  std::printf("bake: store %s: %zu tiles, %llu bytes, %.0f bytes per tile (raw %zu bytes per tile)\n",
+              a.output.c_str(), stored, static_cast<unsigned long long>(fileBytes),
+              stored ? double(fileBytes) / stored : 0.0,
+              TileStore::encode(body.bakeTile(TileKey{})).size());
+  std::printf("bake: total %.2f s (compaction %.2f s)\n", secondsSince(t0), vacuumSecs);
+  return 0;
+}
+
+int runMerge(const MergeArgs& a) {
+  if (a.inputs.empty()) throw Error("merge: no input stores");
+  std::unique_ptr<TileStore> out;
+  std::size_t copied = 0;
+  for (const auto& in : a.inputs) {
+    TileStore src(in, StoreMode::ReadOnly);
+    if (!out) {
+      TileStoreMeta m = src.meta();
+      m.creator = "worldgen merge";
+      out = std::make_unique<TileStore>(a.output, StoreMode::Resume, &m);
+    }
+    const std::size_t c = out->mergeFrom(src);
+    std::printf("merge: %s: %zu tiles, %zu new\n", in.c_str(), src.count(), c);
+    copied += c;
+  }
+  std::printf("merge: %s now holds %zu tiles (%zu copied)\n", a.output.c_str(), out->count(), copied);
+  return 0;
+}
+
+int runVerify(const Body* body, const VerifyArgs& a) {
+  TileStore store(a.store, StoreMode::ReadOnly);
+  const TileStoreMeta& m = store.meta();
+  std::printf("store %s: format %d, world '%s' hash %s, N=%d pad=%d %s twist=%s, max level %d, "
+              "creator '%s'\n",
+              a.store.c_str(), m.formatVersion, m.worldName.c_str(), hashHex(m.worldHash).c_str(),
+              m.N, m.pad, toString(m.projection), toString(m.twist), m.maxLevel, m.creator.c_str());
+  int rc = 0;
+  if (body) {
+    const std::uint64_t h = worldHash(*body);
+    if (h != m.worldHash) {
+      std::printf("world hash MISMATCH: this world's is %s\n", hashHex(h).c_str());
+      rc = 1;
+    } else {
+      std::printf("world hash matches\n");
+    }
+  }
+  const auto t0 = Clock::now();
+  const auto res = store.verify();
+  const double s = secondsSince(t0);
+  for (const auto& [k, why] : res.bad) std::printf("CORRUPT %s: %s\n", k.toString().c_str(), why.c_str());
+  std::printf("checked %zu tiles in %.2f s: %zu corrupted\n", res.checked, s, res.bad.size());
+  if (!res.bad.empty()) rc = 1;
+  if (a.bench > 0 && body && rc == 0) {
+    const auto keys = store.keys();
+    const std::size_t n = std::min<std::size_t>(a.bench, keys.size());
+    double readS = 0, bakeS = 0;
+    std::size_t same = 0;
+    tbb::task_arena one(1);  // production time on one thread
+    for (std::size_t i = 0; i < n; ++i) {
+      const TileKey k = TileKey::unpack(keys[i * keys.size() / n]);
+      const auto r0 = Clock::now();
+      const auto t = store.get(k);
+      readS += secondsSince(r0);
+      HermiteTile b;
+      one.execute([&] {
+        const auto b0 = Clock::now();
+        b = body->bakeTile(k);
+        bakeS += secondsSince(b0);
+      });
+      if (t && identicalTiles(*t, b)) ++same;
+    }
+    std::printf("bench: %zu tiles: read %.3f ms/tile (SQLite + zstd + checksum), produce %.3f ms/tile "
+                "(bakeTile, 1 thread); speed-up %.1fx; identical to a fresh bake: %zu/%zu\n",
+                n, 1e3 * readS / n, 1e3 * bakeS / n, readS > 0 ? bakeS / readS : 0.0, same, n);
+    if (same != n) rc = 1;
+  }
+  return rc;
+}
+
+}  // namespace regolith::tools
