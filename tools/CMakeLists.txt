@@ -1,1 +1,4 @@
 add_subdirectory(worldgen)
+if(REGOLITH_WITH_ENGINE)
+  add_subdirectory(flythrough)
+endif()

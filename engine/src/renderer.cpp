@@ -494,6 +494,8 @@ void Renderer::integrate(const Camera& cam, RenderStats* stats) {
   }
 }
 
+const GpuStreamStats& Renderer::streamStats() const { return impl_->last; }
+
 terrain::ResidentSurface Renderer::residentSurface() const {
   terrain::ResidentSurface rs(body_, impl_->bias, impl_->streamer ? impl_->streamer->settings().lod.blendStart : 0.5);
   const double fadeFrames = impl_->gs.fadeFrames;
@@ -567,12 +569,13 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   if (stats) {
     stats->gpuMs = impl_->timer->milliseconds(0);
     std::vector<std::uint32_t> s = img.steps;
-    std::sort(s.begin(), s.end());
     double sum = 0;
     for (auto v : s) sum += v;
     stats->stepsMean = sum / double(n);
-    stats->stepsP95 = s[std::min(n - 1, std::size_t(0.95 * double(n)))];
-    stats->stepsMax = s.back();
+    stats->stepsMax = *std::max_element(s.begin(), s.end());
+    auto p95 = s.begin() + std::ptrdiff_t(std::min(n - 1, std::size_t(0.95 * double(n))));
+    std::nth_element(s.begin(), p95, s.end());  // linear, not a full sort
+    stats->stepsP95 = *p95;
     stats->tiles = impl_->tileCount;
     stats->bakeMs = impl_->bakeMs;
     stats->uploadMs = impl_->uploadMs;

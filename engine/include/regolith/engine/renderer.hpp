@@ -112,6 +112,8 @@ class Renderer {
   // The tiles drawn in the last streamed frame, with their fade weights (for CPU queries of the
   // same surface: terrain::ResidentSurface).
   terrain::ResidentSurface residentSurface() const;
+  // Streaming figures of the last frame (also without a RenderStats).
+  const GpuStreamStats& streamStats() const;
   // The GPU colour buffer of the last frame (packed 8-bit RGBA, or BGRA when bgra is set), for
   // presentation without a CPU round trip.
   const Buffer& colorBuffer() const;

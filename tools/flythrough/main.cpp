@@ -1,0 +1,103 @@
+// flythrough: fly any world from orbit to the ground, live. See docs/flythrough.md.
+//   flythrough [WORLD] [--size WxH] [--present fifo|mailbox|immediate] [--camera lat,lon,alt,h,p]
+//   flythrough WORLD --path FILE --frames N --screenshot out.png     (unattended, exits)
+//   flythrough [WORLD] --benchmark                                    (offscreen, no window)
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include <CLI/CLI.hpp>
+
+#include "benchmark.hpp"
+#include "fly_app.hpp"
+#include "regolith/terrain/error.hpp"
+
+using namespace regolith;
+
+namespace {
+
+std::array<double, 5> parseCamera(const std::string& text) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  for (std::string tok; std::getline(ss, tok, ',');) {
+    try {
+      v.push_back(std::stod(tok));
+    } catch (...) {
+      throw Error("--camera: '" + tok + "' is not a number (expected lat,lon,alt[,heading,pitch])");
+    }
+  }
+  if (v.size() != 3 && v.size() != 5)
+    throw Error("--camera expects lat,lon,alt or lat,lon,alt,heading,pitch; got " +
+                std::to_string(v.size()) + " numbers");
+  if (v.size() == 3) {  // heading and pitch: the world's start camera (as worldgen render)
+    v.push_back(std::nan(""));
+    v.push_back(std::nan(""));
+  }
+  return {v[0], v[1], v[2], v[3], v[4]};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Regolith flythrough: fly a world from orbit to the ground"};
+  fly::FlyOptions o;
+  std::string size = "1280x720", present = "fifo", camera;
+  bool benchmark = false, dynres = false, noDynres = false;
+  fly::BenchOptions bo;
+  app.add_option("world", o.world, "world file, shipped world name, or empty for the default");
+  app.add_option("--size", size, "window size WxH");
+  app.add_option("--present", present, "present mode: fifo|mailbox|immediate (falls back to fifo)");
+  app.add_option("--camera", camera, "start camera lat,lon,alt[,heading,pitch] (degrees, metres)");
+  app.add_option("--method", o.method, "nearest|bilinear|bicubic|fastbicubic|hermite|reference");
+  app.add_option("--path", o.pathFile, "camera path to replay (docs/flythrough.md)");
+  app.add_option("--frames", o.frames, "run unattended for N frames, then exit")
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--screenshot", o.screenshot, "unattended: write the last frame here (PNG)");
+  app.add_option("--record", o.record, "record the camera path to this file");
+  app.add_option("--screenshot-dir", o.screenshotDir, "folder for F12 screenshots and paths");
+  app.add_flag("--dynres", dynres, "dynamic resolution on (default when interactive)");
+  app.add_flag("--no-dynres", noDynres, "dynamic resolution off (default when unattended)");
+  app.add_option("--target-ms", o.targetMs, "GPU frame-time target of the dynamic resolution")
+      ->check(CLI::Range(1.0, 1000.0));
+  app.add_option("--max-tiles", o.maxTiles, "resident tile budget")->check(CLI::Range(6, 2000));
+  app.add_option("--level", o.level, "uniform tiles at this level instead of the camera-driven choice")
+      ->check(CLI::Range(0, 12));
+  app.add_flag("--warm-all", o.warmAll, "create a renderer per method at load (no hitch on switch)");
+  app.add_flag("--benchmark", benchmark, "offscreen: GPU ms per method at 640x360 and 1280x720");
+  app.add_option("--bench-frames", bo.frames, "benchmark: timed frames per case")
+      ->check(CLI::Range(1, 100));
+  app.add_option("--bench-methods", bo.methods, "benchmark: all, or a comma-separated list");
+  app.add_flag("--overlay", o.overlay, "start with the tile/level overlay on");
+  CLI11_PARSE(app, argc, argv);
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress lines appear at once when piped
+  try {
+    if (!camera.empty()) o.camera = parseCamera(camera);
+    const auto x = size.find('x');
+    if (x == std::string::npos) throw Error("--size expects WxH, got '" + size + "'");
+    try {
+      o.width = std::stoi(size.substr(0, x));
+      o.height = std::stoi(size.substr(x + 1));
+    } catch (...) {
+      throw Error("--size expects WxH, got '" + size + "'");
+    }
+    requireRange("--size width", o.width, 16, 8192);
+    requireRange("--size height", o.height, 16, 8192);
+    if (present == "fifo") o.presentMode = VK_PRESENT_MODE_FIFO_KHR;
+    else if (present == "mailbox") o.presentMode = VK_PRESENT_MODE_MAILBOX_KHR;
+    else if (present == "immediate") o.presentMode = VK_PRESENT_MODE_IMMEDIATE_KHR;
+    else throw Error("--present: '" + present + "' (expected fifo, mailbox or immediate)");
+    if (dynres) o.dynres = true;
+    if (noDynres) o.dynres = false;
+    if (benchmark) {
+      bo.world = o.world;
+      bo.camera = o.camera;
+      bo.maxTiles = o.maxTiles;
+      bo.targetMs = o.targetMs;
+      return fly::runBenchmark(bo);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "flythrough: error: %s\n", e.what());
+    return 2;
+  }
+  return fly::runFly(o);
+}
