@@ -24,13 +24,42 @@ int faceOf(dvec3 d) {
   return d.z < 0.0 ? 5 : 4;
 }
 
+const double kPiD = 3.14159265358979323846lf;
+
+// atan in double (GLSL has no double transcendentals) for the face ratio |x| <= 1 (a little
+// beyond is fine): reduce by pi/4 and by pi/16 to |x| <= 0.2, then 12 terms of the series
+// (the next term is below 2e-19). A float atan would put the tile-local address of a level-24
+// tile off by half a tile (its ulp, 6e-8 of the face, is 0.4 m on the Earth).
+double atan64(double x) {
+  double sgn = x < 0.0 ? -1.0 : 1.0;
+  x = abs(x);
+  double base = 0.0;
+  if (x > 0.41421356237309504880lf) {  // tan(pi/8)
+    x = (x - 1.0) / (x + 1.0);          // in (-0.415, 0.415]
+    base = 0.25 * kPiD;
+  }
+  double s2 = x < 0.0 ? -1.0 : 1.0;
+  double xs = abs(x), add = 0.0;
+  const double c16 = 0.19891236737965800691lf;  // tan(pi/16)
+  if (xs > c16) {
+    xs = (xs - c16) / (1.0 + xs * c16);
+    add = kPiD / 16.0;
+  }
+  double x2 = xs * xs, term = xs, sum = xs;
+  for (int k = 1; k <= 11; ++k) {
+    term *= -x2;
+    sum += term / double(2 * k + 1);
+  }
+  return sgn * (base + s2 * (add + sum));
+}
+
 // Projection coordinates (U, V) of direction d on face f (d . e_m > 0), in double.
 dvec2 projectOntoFace(int f, dvec3 d, int projection) {
   double m = dot(d, dvec3(faceMajor(f)));
   double sc = dot(d, dvec3(faceS(f))), tc = dot(d, dvec3(faceT(f)));
   if (projection == 0) return dvec2(sc / m, tc / m);
-  // Equi-angular: U = (4/pi) atan2(sc, m); atan in float on the ratio is enough below level ~16.
-  return dvec2(double(atan(float(sc), float(m))), double(atan(float(tc), float(m)))) * (4.0 / kPi);
+  // Equi-angular: U = (4/pi) atan(sc / m) (m > 0 on the face), in double.
+  return dvec2(atan64(sc / m), atan64(tc / m)) * (4.0 / kPiD);
 }
 
 // Gnomonic plane coordinate u from U, and c(u) = du/dU.

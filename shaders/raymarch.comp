@@ -26,6 +26,16 @@ layout(std430, binding = 6) writeonly buffer Steps { uint steps[]; };
 #include "cube_sphere.glsl"
 #include "samplers.glsl"
 
+// |X| and X / |X| to double precision: one Newton step on the square root, so a device whose
+// double sqrt is only float-accurate (llvmpipe: 1e-7 relative, 0.3 m at the Earth's radius)
+// still gives the radius to the double ulp.
+double len64(dvec3 X) {
+  double q = dot(X, X);
+  double r = sqrt(q);
+  return r > 0.0 ? 0.5 * (r + q / r) : 0.0;
+}
+dvec3 unit64(dvec3 X) { return X / len64(X); }
+
 struct Lookup {
   int layer;
   int face;
@@ -82,7 +92,7 @@ struct Blend {
   int upperLevel;
   float a;           // weight of the upper level
   int face;
-  vec2 UV;
+  dvec2 UV;          // double: a float UV has an ulp of 6e-8, half a tile at level 24
 };
 int gUpper = -1, gLower = -1, gNode = -1;
 
@@ -96,7 +106,7 @@ Blend findBlend(dvec3 w, double dist) {
   Blend B;
   B.face = faceOf(w);
   dvec2 UV = clamp(projectOntoFace(B.face, w, kProjection), dvec2(-1.0), dvec2(1.0));
-  B.UV = vec2(UV);
+  B.UV = UV;
   float lambda = frame.lod.y - log2(max(float(dist), 1e-3));
   int target = clamp(int(ceil(lambda)), 0, 28);
   dvec2 local;
@@ -135,9 +145,10 @@ Blend findBlend(dvec3 w, double dist) {
   return B;
 }
 
-vec2 stIn(int layer, vec2 UV) {
+// Tile-local (s, t) of face coordinates, formed in double (tile-local addressing).
+vec2 stIn(int layer, dvec2 UV) {
   ivec4 k = tiles[layer].key;
-  dvec2 local = (dvec2(UV) + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
+  dvec2 local = (UV + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
   return vec2(clamp(local, dvec2(0.0), dvec2(1.0)));
 }
 
@@ -183,7 +194,7 @@ vec3 surfaceGradient(dvec3 wHit, double dist) {
       vec3 gl = tileValueGrad(kMethod, B.lower, stIn(B.lower, B.UV));
       hUV = mix(gl.yz * (float(1 << (B.upperLevel - 1)) * 0.5), hUV, B.a);
     }
-    return sphereGradientFromFace(B.face, B.UV, hUV.x, hUV.y, kProjection);
+    return sphereGradientFromFace(B.face, vec2(B.UV), hUV.x, hUV.y, kProjection);
   }
   Lookup Lk = findTile(wHit);
   vec3 hg = tileValueGrad(kMethod, Lk.layer, Lk.st);
@@ -246,7 +257,7 @@ void main() {
       double tPrev = t, rPrev = 0.0, step = 0.0;
       for (int i = 0; i < maxSteps; ++i) {
         dvec3 X = C + t * dd;
-        double rho = length(X);
+        double rho = len64(X);
         dvec3 w = rho > 0.0 ? X / rho : dd;  // at the exact centre, any direction will do
         double r = radiusAt(w, t);
         double g = rho - r;
@@ -276,7 +287,7 @@ void main() {
             tb = t;
           } else if (g > 0.0) {
             dvec3 Xb = C + tb * dd;
-            double gb = length(Xb) - radiusAt(normalize(Xb), tb);
+            double gb = len64(Xb) - radiusAt(unit64(Xb), tb);
             ++n;
             bracketed = gb < 0.0;
           }
@@ -284,13 +295,13 @@ void main() {
             for (int k = 0; k < (g < 0.0 ? 10 : 6); ++k) {
               double tm = 0.5 * (ta + tb);
               dvec3 Xm = C + tm * dd;
-              double gm = length(Xm) - radiusAt(normalize(Xm), tm);
+              double gm = len64(Xm) - radiusAt(unit64(Xm), tm);
               ++n;
               if (gm >= 0.0) ta = tm; else tb = tm;
             }
             t = ta;
             dvec3 Xa = C + t * dd;
-            wHit = normalize(Xa);
+            wHit = unit64(Xa);
             rHit = radiusAt(wHit, t);
           }
           break;
@@ -305,7 +316,7 @@ void main() {
           // budget. Draw the surface under the last point rather than a hole of sky.
           hit = true;
           t = tPrev;
-          wHit = normalize(C + t * dd);
+          wHit = unit64(C + t * dd);
           rHit = radiusAt(wHit, t);
         }
       }

@@ -6,6 +6,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstddef>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <atomic>
 #include <filesystem>
@@ -169,6 +171,14 @@ std::vector<std::uint32_t> compileReference(const terrain::Body& body) {
 
 // Page table: nodes 0..5 are the face roots; walks the key's path, adding nodes as needed, and
 // puts the atlas layer on the key's node.
+// The float nearest each coordinate. Through memory on purpose: GCC 12 at -O3 was seen to keep
+// glm::vec3(dvec3) in double registers here, which made the remainder 0 (and the GPU camera
+// off by up to half a float ulp of the radius: 0.25 m on the Earth).
+static glm::vec3 splitHigh(const glm::dvec3& p) {
+  volatile float x = static_cast<float>(p.x), y = static_cast<float>(p.y), z = static_cast<float>(p.z);
+  return {x, y, z};
+}
+
 static void insertPageNode(std::vector<gpu::PageNode>& nodes, const TileKey& k, int layer) {
   int node = k.face;
   for (int l = 1; l <= k.level; ++l) {
@@ -517,7 +527,8 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   if (impl_->streamer) integrate(cam, stats);
   const auto& w = body_.desc();
   gpu::FrameParams f{};
-  const glm::vec3 hi = glm::vec3(cam.position);
+  // Camera = hi + lo exactly: hi the float nearest each coordinate, lo the (float) remainder.
+  const glm::vec3 hi = splitHigh(cam.position);
   const glm::dvec3 lo = cam.position - glm::dvec3(hi);
   const glm::dvec3 fw = glm::normalize(cam.forward);
   const glm::dvec3 right = glm::normalize(glm::cross(fw, cam.up));

@@ -111,7 +111,7 @@ Selection selectOnce(const Body& body, const View& v, const LodSettings& s,
                                 glm::normalize(ty * fw + up), glm::normalize(ty * fw - up)};
   const double horizonCam = rho > r0 ? std::acos(r0 / rho) : std::numbers::pi;
   const double horizonTop = std::acos(std::clamp(r0 / r1, -1.0, 1.0));
-  auto visible = [&](const TileKey& k, const TileCone& c) {
+  auto visible = [&](const TileCone& c) {
     if (!s.cull) return true;
     // Horizon: the nearest point of the cap at the top of the shell must see over the
     // minimum-radius sphere.
@@ -142,7 +142,7 @@ Selection selectOnce(const Body& body, const View& v, const LodSettings& s,
     all.push_back(k);
     if (k.level >= maxLevel) return;
     const TileCone c = coneOf(pr, k);
-    if (!visible(k, c)) {
+    if (!visible(c)) {
       ++sel.culled;
       return;
     }

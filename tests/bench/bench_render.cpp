@@ -118,7 +118,7 @@ int main(int argc, char** argv) {
   const Context ctx;
   std::printf("device: %s\n\n", ctx.deviceName().c_str());
   if (descent) {
-    runDescent(ctx, worlds, 60);
+    runDescent(ctx, worlds, 30);
     return 0;
   }
 

@@ -7,11 +7,13 @@ add_executable(gpu_tests
   test_present.cpp
   test_report.cpp
   test_streaming.cpp
+  test_stability_gpu.cpp
   ${PROJECT_SOURCE_DIR}/tools/worldgen/report_cmd.cpp
 )
 target_include_directories(gpu_tests PRIVATE ${PROJECT_SOURCE_DIR}/tools/worldgen)
 regolith_add_shaders(TARGET gpu_tests
   SOURCES shaders/scale.comp shaders/texel_fetch.comp shaders/sample_tiles.comp shaders/noise_eval.comp
+          shaders/project_face.comp
   INCLUDE_DIRS shaders ${PROJECT_SOURCE_DIR}/shaders)
 target_compile_definitions(gpu_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(gpu_tests PRIVATE OpenImageIO::OpenImageIO glfw)

@@ -17,6 +17,7 @@
 #include "regolith/terrain/noise.hpp"
 #include "regolith/terrain/samplers.hpp"
 #include "regolith/terrain/world.hpp"
+#include "project_face.comp.h"
 #include "sample_tiles.comp.h"
 
 using namespace regolith;
@@ -346,5 +347,45 @@ TEST(Render, GoldenImageOfTheDefaultWorld) {
   std::printf("golden: mean |diff| %.3f, %zu channel values differ by more than 24\n", mean, big);
   EXPECT_LE(mean, 1.0);
   EXPECT_LE(double(big), 0.005 * double(rgb.size()));
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Render, GpuFaceProjectionMatchesTheCppInDouble) {
+  // The shader's cube_sphere.glsl (faceOf, projectOntoFace, with its own double atan) against
+  // terrain's cube_sphere.cpp at random directions, both projections. Tile-local addressing at
+  // level 24 needs the face coordinate to ~1e-9; double gives 1e-16, stated as 1e-14.
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> nd;
+  const std::uint32_t n = 4096;
+  std::vector<glm::dvec4> dirs(n);
+  for (auto& d : dirs) d = glm::dvec4(glm::normalize(glm::dvec3(nd(rng), nd(rng), nd(rng))), 6.371e6 + nd(rng));
+  Buffer in = createBuffer(ctx(), n * 32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  Buffer out = createBuffer(ctx(), n * 32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  uploadBuffer(ctx(), in, dirs.data(), n * 32);
+  for (Projection pr : {Projection::Gnomonic, Projection::EquiAngular}) {
+    ComputePipelineDesc d;
+    d.spirv = project_face_comp_spv;
+    d.words = sizeof(project_face_comp_spv) / 4;
+    d.bindings = {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+    d.pushConstantBytes = 4;
+    d.specialization = {pr == Projection::Gnomonic ? 0u : 1u};
+    ComputePipeline p(ctx(), d);
+    p.bindBuffer(0, in);
+    p.bindBuffer(1, out);
+    ctx().submitAndWait([&](VkCommandBuffer cb) { p.dispatch(cb, (n + 63) / 64, 1, 1, &n); });
+    std::vector<glm::dvec4> res(n);
+    downloadBuffer(ctx(), out, res.data(), n * 32);
+    double worst = 0, worstLen = 0;
+    for (std::uint32_t i = 0; i < n; ++i) {
+      const FaceCoord fc = faceFromDirection(pr, glm::dvec3(dirs[i]));
+      ASSERT_EQ(int(res[i].x), fc.face) << i;
+      worst = std::max({worst, std::abs(res[i].y - fc.uv.x), std::abs(res[i].z - fc.uv.y)});
+      const double len = glm::length(glm::dvec3(dirs[i]) * dirs[i].w);
+      worstLen = std::max(worstLen, std::abs(res[i].w - len) / len);
+    }
+    std::printf("%s projection GPU vs CPU: worst |dUV| %.3g; double length() relative %.3g\n",
+                toString(pr), worst, worstLen);
+    EXPECT_LT(worst, 1e-14) << toString(pr);
+  }
   EXPECT_EQ(ctx().messageCount(), 0u);
 }

@@ -34,39 +34,6 @@ const Body& world(const std::string& name) {
   return *b;
 }
 
-// The shader's ray through pixel (x, y).
-glm::dvec3 pixelRay(const Camera& c, int W, int H, int x, int y) {
-  const glm::dvec3 fw = glm::normalize(c.forward), right = glm::normalize(glm::cross(fw, c.up));
-  const glm::dvec3 up = glm::cross(right, fw);
-  const double ty = std::tan(0.5 * c.fovYDeg * std::numbers::pi / 180.0), tx = ty * W / H;
-  const double nx = (x + 0.5) / W * 2 - 1, ny = (y + 0.5) / H * 2 - 1;
-  return glm::normalize(glm::dvec3(glm::vec3(fw + nx * tx * right - ny * ty * up)));
-}
-
-// Pixels whose ray meets the body's minimum-radius sphere must show terrain (or sea): the
-// surface lies outside that sphere, so such a ray hits it first. Sky there is a hole.
-int holes(const Body& b, const Camera& c, const RenderImage& img) {
-  const double r0 = b.minRadius();
-  int n = 0;
-  for (int y = 0; y < img.height; ++y)
-    for (int x = 0; x < img.width; ++x) {
-      const glm::dvec3 d = pixelRay(c, img.width, img.height, x, y);
-      const double bq = glm::dot(c.position, d), cq = glm::dot(c.position, c.position) - r0 * r0;
-      const double disc = bq * bq - cq;
-      // Rays tangent to within 1e-6 of the sphere are left out (float ray directions).
-      if (disc <= 1e-6 * r0 * r0 || -bq - std::sqrt(disc) <= 0) continue;
-      if (img.aux[std::size_t(y) * img.width + x].w < 0) ++n;
-    }
-  return n;
-}
-
-int nonFinite(const RenderImage& img) {
-  int n = 0;
-  for (const auto& a : img.aux)
-    n += !(std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z) && std::isfinite(a.w));
-  return n;
-}
-
 }  // namespace
 
 TEST(Streaming, DescentFromOrbitToOneMetreOnTheEarth) {

@@ -187,3 +187,73 @@ TEST(Stability, DirectionsAtFaceEdgesCornersPolesAndTheDateLine) {
   EXPECT_TRUE(finite(b.surfaceAtLatLon(90.0, 0.0, Source::tiles(16))));
   EXPECT_TRUE(finite(b.surfaceAtLatLon(-90.0, 123.0, Source::tiles(16))));
 }
+
+TEST(Stability, CliffsWithSlopeAThousand) {
+  // 400 m of relief at 1 m wavelength on a 10 km body: slopes of order 1e3 (the layer's own
+  // bound says so). Heights, normals and ray hits stay finite, hits lie on the surface, and the
+  // normals are unit vectors.
+  const Body b(parseWorld(R"(
+[shape]
+type = "sphere"
+radius = 1.0e4
+[[layers]]
+type = "fbm"
+octaves = 3
+wavelength = 1.0
+amplitude = 400.0
+seed = 21
+[tiles]
+N = 33
+)"));
+  const double slope = b.tileFunction().maxGradient() / b.referenceRadius();
+  std::printf("cliffs: analytic slope bound %.3g\n", slope);
+  EXPECT_GT(slope, 1e3);
+  std::mt19937_64 rng(8);
+  int hits = 0;
+  for (int i = 0; i < 40; ++i) {
+    const glm::dvec3 w = randomUnit(rng);
+    const SurfacePoint p = b.surfaceAt(w, Source::direct());
+    ASSERT_TRUE(finite(p));
+    EXPECT_NEAR(glm::length(p.normal), 1.0, 1e-12);
+    const glm::dvec3 o = 1.5 * b.maxRadius() * randomUnit(rng);
+    const glm::dvec3 d = glm::normalize(-o + 0.2 * b.minRadius() * randomUnit(rng));
+    const auto hit = b.raycast(o, d, Source::direct());
+    ASSERT_TRUE(hit.has_value()) << "a ray at the centre must hit";
+    ASSERT_TRUE(finite(hit->surface));
+    const SurfacePoint q = b.surfaceAt(hit->surface.position, Source::direct());
+    EXPECT_NEAR(glm::length(hit->surface.position), q.radiusMeters, 1e-4);
+    ++hits;
+  }
+  EXPECT_EQ(hits, 40);
+}
+
+TEST(Stability, GrazingRaysAlongTheHorizon) {
+  // From 2 m above the Earth-sized ground, rays from 0.001 to 3 degrees below the horizon: every
+  // hit is finite and on the surface, and no sample of the ray before the hit lies below the
+  // surface (no tunnelling through the crests a grazing ray passes over).
+  const Body& b = earthCm();
+  const double lat = 12.0, lon = 34.0;
+  const double ground = b.surfaceAtLatLon(lat, lon, Source::direct()).heightMeters;
+  const glm::dvec3 o = b.geodeticToBody(lat, lon, ground + 2.0);
+  const glm::dmat3 enu = b.enuFrame(lat, lon);
+  int hits = 0;
+  for (double below : {0.001, 0.01, 0.1, 0.5, 1.0, 3.0})
+    for (double az : {0.0, 77.0, 190.0}) {
+      const double k = std::acos(-1.0) / 180.0;
+      const glm::dvec3 horiz = std::sin(az * k) * enu[0] + std::cos(az * k) * enu[1];
+      const glm::dvec3 d = glm::normalize(std::cos(below * k) * horiz - std::sin(below * k) * enu[2]);
+      const auto hit = b.raycast(o, d, Source::tiles(18), 2.0e5);
+      if (!hit) continue;  // over a downhill horizon a grazing ray may leave within 200 km
+      ASSERT_TRUE(finite(hit->surface)) << below << " deg";
+      const SurfacePoint q = b.surfaceAt(hit->surface.position, Source::tiles(18));
+      EXPECT_NEAR(glm::length(hit->surface.position), q.radiusMeters, 1e-3) << below << " deg";
+      for (int s = 1; s < 400; ++s) {
+        const glm::dvec3 x = o + (hit->distance * s / 400.0) * d;
+        const double r = b.surfaceAt(glm::normalize(x), Source::tiles(18)).radiusMeters;
+        ASSERT_GE(glm::length(x) - r, -1e-3) << below << " deg, sample " << s;
+      }
+      ++hits;
+    }
+  std::printf("grazing: %d of 18 rays hit within 200 km\n", hits);
+  EXPECT_GE(hits, 12);  // at 0.5 degrees and more below the horizon every ray hits
+}

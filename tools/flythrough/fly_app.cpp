@@ -28,6 +28,7 @@
 #include "regolith/terrain/body.hpp"
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/streaming.hpp"
+#include "regolith/terrain/tile_store.hpp"
 #include "regolith/terrain/tile_key.hpp"
 
 namespace regolith::fly {
@@ -276,6 +277,9 @@ bool FlyApp::openWorldNamed(const std::string& arg, bool firstLoad) {
   std::unique_ptr<terrain::Body> body;
   try {
     body = std::make_unique<terrain::Body>(openWorld(arg));
+    // Tiles from a baked store (the same world: another is refused, naming both hashes).
+    if (!opt_.store.empty())
+      body->attachStore(std::make_shared<const terrain::TileStore>(opt_.store, terrain::StoreMode::ReadOnly));
   } catch (const std::exception& e) {
     worldError_ = e.what();
     std::fprintf(stderr, "flythrough: error: %s\n", e.what());

@@ -29,6 +29,7 @@ struct FlyOptions {
   bool overlay = false;         // start with the tile/level overlay on
   bool warmAll = false;        // create a renderer for every method at load
   std::string screenshotDir = ".";
+  std::string store;           // read tiles from this baked store (worldgen bake)
   bool unattended() const { return frames > 0; }
 };
 

@@ -59,6 +59,7 @@ int main(int argc, char** argv) {
   app.add_flag("--no-dynres", noDynres, "dynamic resolution off (default when unattended)");
   app.add_option("--target-ms", o.targetMs, "GPU frame-time target of the dynamic resolution")
       ->check(CLI::Range(1.0, 1000.0));
+  app.add_option("--store", o.store, "read tiles from this baked store of the same world (worldgen bake)");
   app.add_option("--max-tiles", o.maxTiles, "resident tile budget")->check(CLI::Range(6, 2000));
   app.add_option("--level", o.level, "uniform tiles at this level instead of the camera-driven choice")
       ->check(CLI::Range(0, 12));
