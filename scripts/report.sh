@@ -10,6 +10,7 @@ export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d /tmp/regolith-xdg.XXXXXX)
 chmod 700 "$XDG_RUNTIME_DIR"
 rm -rf docs/report.new
 ./build/bin/worldgen report default rubble moon earth -o docs/report.new "$@"
-rm -f docs/report.new/*.dat docs/report.new/*_N*_*.png docs/report.new/gnuplot.log
+# Per-comparison images (WORLD_VIEW_N<digits>_METHOD.png) stay out; the plots stay in.
+rm -f docs/report.new/*.dat docs/report.new/*_N[0-9]*_*.png docs/report.new/gnuplot.log
 rm -rf docs/report && mv docs/report.new docs/report
 echo "docs/report regenerated"
