@@ -141,7 +141,6 @@ class FlyApp {
   std::vector<terrain::TileKey> tiles_;
   std::unordered_set<std::uint64_t> tileSet_;
   std::uint64_t tileGen_ = 0;
-  glm::dvec3 tilesAt_{0};
   int levelMin_ = 0, levelMax_ = 0, reselections_ = 0;
   double selectMs_ = 0, uploadMs_ = 0;
 
@@ -344,34 +343,14 @@ bool FlyApp::openWorldNamed(const std::string& arg, bool firstLoad) {
 
 void FlyApp::updateTiles(bool force) {
   // Streaming: each render() selects, requests and integrates (engine::Renderer::setStreamer);
-  // here only the HUD's view of what the last frame drew. With --level: the uniform set, once.
+  // here only the HUD's and the overlay's view of what the last frame selected. Without a
+  // streamer (--level) the uniform set, chosen once (again when forced).
   if (!body_) return;
-  if (streamer_) {
-    const auto& sel = streamer_->selection();
-    if (sel.tiles.empty() || (!force && sel.tiles == tiles_)) return;
-    tiles_ = sel.tiles;
-    tileSet_.clear();
-    levelMin_ = 99;
-    levelMax_ = 0;
-    for (const auto& k : tiles_) {
-      tileSet_.insert(k.pack());
-      levelMin_ = std::min(levelMin_, k.level);
-      levelMax_ = std::max(levelMax_, k.level);
-    }
-    ++tileGen_;
-    ++reselections_;
-    return;
-  }
-  const double h = std::max(heightAboveGround(cam_.position), 1.0);
-  if (!force && !tiles_.empty() && (opt_.level >= 0 || glm::length(cam_.position - tilesAt_) < 0.2 * h))
-    return;
-  const auto t0 = Clock::now();
-  const int imageHeight = presenter_ ? int(presenter_->height()) : opt_.height;
-  tiles_ = opt_.level >= 0 ? engine::uniformTiles(opt_.level)
-                           : engine::tilesAroundCamera(*body_, cam_, imageHeight,
-                                                       body_->desc().maxLevel,
-                                                       std::size_t(opt_.maxTiles));
-  tilesAt_ = cam_.position;
+  if (!streamer_ && !force && !tiles_.empty()) return;
+  std::vector<terrain::TileKey> next =
+      streamer_ ? streamer_->selection().tiles : engine::uniformTiles(opt_.level);
+  if (next.empty() || (!force && next == tiles_)) return;
+  tiles_ = std::move(next);
   tileSet_.clear();
   levelMin_ = 99;
   levelMax_ = 0;
@@ -382,7 +361,6 @@ void FlyApp::updateTiles(bool force) {
   }
   ++tileGen_;
   ++reselections_;
-  selectMs_ = msBetween(t0, Clock::now());
 }
 
 engine::Renderer* FlyApp::activeRenderer(int w, int h) {
