@@ -38,6 +38,7 @@ endif()
 # cube_sphere.glsl, samplers.glsl, noise.glsl) are also read at run time for the generated
 # `reference` variant.
 regolith_add_shaders(TARGET regolith_engine SOURCES ${PROJECT_SOURCE_DIR}/shaders/raymarch.comp
+  ${PROJECT_SOURCE_DIR}/shaders/raymarch64.comp
   INCLUDE_DIRS ${PROJECT_SOURCE_DIR}/shaders)
 target_include_directories(regolith_engine PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
 target_compile_definitions(regolith_engine PRIVATE REGOLITH_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")

@@ -17,6 +17,15 @@ vec3 faceT(int f) {
   return f == 2 ? vec3(0, 0, 1) : f == 3 ? vec3(0, 0, -1) : vec3(0, -1, 0);
 }
 
+// Float twin of faceOf (the same tie rule), for the camera-relative fp32 march.
+int faceOfF(vec3 d) {
+  vec3 a = abs(d);
+  if (a.x >= a.y && a.x >= a.z) return d.x < 0.0 ? 1 : 0;
+  if (a.y >= a.z) return d.y < 0.0 ? 3 : 2;
+  return d.z < 0.0 ? 5 : 4;
+}
+
+#ifndef REGOLITH_FP32_ONLY
 int faceOf(dvec3 d) {
   dvec3 a = abs(d);
   if (a.x >= a.y && a.x >= a.z) return d.x < 0.0 ? 1 : 0;
@@ -61,6 +70,8 @@ dvec2 projectOntoFace(int f, dvec3 d, int projection) {
   // Equi-angular: U = (4/pi) atan(sc / m) (m > 0 on the face), in double.
   return dvec2(atan64(sc / m), atan64(tc / m)) * (4.0 / kPiD);
 }
+
+#endif  // REGOLITH_FP32_ONLY
 
 // Gnomonic plane coordinate u from U, and c(u) = du/dU.
 float planeFromProjection(float U, int projection) {

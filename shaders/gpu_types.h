@@ -34,13 +34,23 @@ REGOLITH_STRUCT(FrameParams) {
   vec4 lod;            // x: 1 = streamed tiles with the level blend (terrain/streaming.hpp), 0 = deepest tile only;
                        // y: lod bias (lambda = bias - log2(distance)), z: blend start,
                        // w: over-relaxation omega of the march (1: plain safe steps)
+  // Camera-relative constants of the fp32 march (raymarch.glsl), formed in double on the CPU.
+  vec4 camDir;         // xyz: C / |C| (unit), w: |C|
+  vec4 camAlt;         // x: |C|^2 - R_c^2 with R_c = R_ref + y, y: hc = float(|C| - R_ref),
+                       // z: |C|^2 - rmax^2, w: |Cs|^2 - sa^2 (sea, scaled frame)
+  vec4 seaDir;         // xyz: Cs / |Cs| (Cs = C scaled by (1, 1, a / c)), w: |Cs|
+  ivec4 levels;        // x: deepest level in the page table, y: 1 = fp64 march, zw: unused
+  // Per face f (MATH.md 2, the tile-local inverse, with the camera's own face point as origin):
+  // [5f] a_s.xyz, A_s = a_s . C;  [5f+1] a_t.xyz, A_t;  [5f+2] e_m.xyz, A_m = e_m . C;
+  // [5f+3] u0, v0 (gnomonic, of the reference point), f0 hi (s, t);  [5f+4] f0 lo (s, t), unused.
+  vec4 faces[30];
 };
 
 // One resident tile (binding 2, storage buffer), indexed by atlas layer.
 REGOLITH_STRUCT(TileInfo) {
   ivec4 key;           // x: face, y: level, z: tile x, w: tile y
   vec4 heights;        // x: heightRef (r - R_ref, metres), y: min, z: max, w: max slope (|grad_S r| / R)
-  vec4 extra;          // x: fade-in weight (0..1; streaming), yzw: unused
+  vec4 extra;          // x: fade-in weight (0..1; streaming), y: heightRef - float(heightRef), zw: unused
 };
 
 // Quadtree page table node (binding 3, storage buffer): nodes 0..5 are the face roots.

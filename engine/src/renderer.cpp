@@ -23,6 +23,8 @@
 
 #include "gpu_types.h"
 #include "raymarch.comp.h"
+#include "raymarch64.comp.h"
+#include "regolith/terrain/cube_sphere.hpp"
 #include "regolith/engine/glsl.hpp"
 #include "regolith/engine/reference_glsl.hpp"
 #include "regolith/terrain/error.hpp"
@@ -32,7 +34,10 @@ namespace regolith::engine {
 using terrain::TileKey;
 
 // One definition for both sides: check the C++ view of the shader structs.
-static_assert(sizeof(gpu::FrameParams) == 12 * 16);
+static_assert(sizeof(gpu::FrameParams) == 46 * 16);
+static_assert(offsetof(gpu::FrameParams, camDir) == 12 * 16);
+static_assert(offsetof(gpu::FrameParams, levels) == 15 * 16);
+static_assert(offsetof(gpu::FrameParams, faces) == 16 * 16);
 static_assert(offsetof(gpu::FrameParams, lod) == 11 * 16);
 static_assert(offsetof(gpu::FrameParams, march) == 7 * 16);
 static_assert(offsetof(gpu::FrameParams, size) == 10 * 16);
@@ -51,6 +56,14 @@ const char* toString(RenderMethod m) {
     case RenderMethod::Reference: return "reference";
   }
   return "?";
+}
+
+const char* toString(MarchPrecision p) { return p == MarchPrecision::Float64 ? "fp64" : "fp32"; }
+
+MarchPrecision marchPrecisionFromString(const std::string& s) {
+  if (s == "fp32") return MarchPrecision::Float32;
+  if (s == "fp64") return MarchPrecision::Float64;
+  throw Error("unknown march precision \"" + s + "\": expected fp32 or fp64");
 }
 
 RenderMethod renderMethodFromString(const std::string& s) {
@@ -139,8 +152,9 @@ namespace {
 std::vector<std::uint32_t> compileReference(const terrain::Body& body) {
   namespace fs = std::filesystem;
   const std::string graph = generateReferenceGlsl(body);
-  std::ifstream in(std::string(REGOLITH_SHADER_DIR) + "/raymarch.comp");
-  if (!in) throw Error(std::string("cannot read ") + REGOLITH_SHADER_DIR + "/raymarch.comp");
+  // The double march (raymarch64.comp) with the graph in place of the tiles.
+  std::ifstream in(std::string(REGOLITH_SHADER_DIR) + "/raymarch64.comp");
+  if (!in) throw Error(std::string("cannot read ") + REGOLITH_SHADER_DIR + "/raymarch64.comp");
   std::ostringstream ss;
   ss << in.rdbuf();
   std::string src = ss.str();
@@ -174,6 +188,10 @@ std::vector<std::uint32_t> compileReference(const terrain::Body& body) {
 // The float nearest each coordinate. Through memory on purpose: GCC 12 at -O3 was seen to keep
 // glm::vec3(dvec3) in double registers here, which made the remainder 0 (and the GPU camera
 // off by up to half a float ulp of the radius: 0.25 m on the Earth).
+static float nearestFloat(double x) {
+  volatile float f = static_cast<float>(x);
+  return f;
+}
 static glm::vec3 splitHigh(const glm::dvec3& p) {
   volatile float x = static_cast<float>(p.x), y = static_cast<float>(p.y), z = static_cast<float>(p.z);
   return {x, y, z};
@@ -202,6 +220,7 @@ struct Renderer::Impl {
   std::unique_ptr<GpuTimer> timer;
   std::size_t tileCount = 0;
   double lambda = 1, rmin = 0, rmax = 0, bakeMs = 0, uploadMs = 0;
+  int maxLevel = 0;  // deepest level in the page table
   int width = 0, height = 0;
   bool warmed = false;
   // Streaming.
@@ -241,10 +260,18 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
     generated = compileReference(body);
     d.spirv = generated.data();
     d.words = generated.size();
+  } else if (s.precision == MarchPrecision::Float64) {
+    d.spirv = raymarch64_comp_spv;
+    d.words = sizeof(raymarch64_comp_spv) / sizeof(std::uint32_t);
   } else {
     d.spirv = raymarch_comp_spv;
     d.words = sizeof(raymarch_comp_spv) / sizeof(std::uint32_t);
   }
+  if ((s.method == RenderMethod::Reference || s.precision == MarchPrecision::Float64) &&
+      !ctx.supportsFloat64())
+    throw Error(std::string("this Vulkan device (") + ctx.deviceName() + ") has no shaderFloat64: " +
+                (s.method == RenderMethod::Reference ? "the reference method" : "the fp64 march") +
+                " needs it (the fp32 march does not)");
   d.bindings = {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
@@ -295,9 +322,11 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
     const auto& t = *baked[i];
     info[i].key = {k.face, k.level, std::int32_t(k.x), std::int32_t(k.y)};
     info[i].heights = {float(t.heightRef), float(t.minHeight), float(t.maxHeight), float(t.maxSlopeRad)};
+    info[i].extra = {1.0f, float(t.heightRef - double(nearestFloat(t.heightRef))), 0, 0};
     maxSlope = std::max(maxSlope, t.maxSlopeRad);
     lo = std::min(lo, t.minHeight);
     hi = std::max(hi, t.maxHeight);
+    impl_->maxLevel = std::max(impl_->maxLevel, k.level);
     insertPageNode(nodes, k, int(i));
   }
   for (int f = 0; f < 6; ++f) {
@@ -460,6 +489,7 @@ void Renderer::integrate(const Camera& cam, RenderStats* stats) {
   for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, 0, 0, 0}};
   auto* info = static_cast<gpu::TileInfo*>(I.tiles.mapped);
   double maxSlope = 0, lo = 1e300, hi = -1e300;
+  int maxLevel = 0;
   std::size_t fading = 0;
   const double fadeFrames = I.gs.fadeFrames;
   for (std::uint64_t id : order) {
@@ -472,12 +502,14 @@ void Renderer::integrate(const Camera& cam, RenderStats* stats) {
     gpu::TileInfo& ti = info[g.layer];
     ti.key = {k.face, k.level, std::int32_t(k.x), std::int32_t(k.y)};
     ti.heights = {float(t.heightRef), float(t.minHeight), float(t.maxHeight), float(t.maxSlopeRad)};
-    ti.extra = {fade, 0, 0, 0};
+    ti.extra = {fade, float(t.heightRef - double(nearestFloat(t.heightRef))), 0, 0};
     maxSlope = std::max(maxSlope, t.maxSlopeRad);
     lo = std::min(lo, t.minHeight);
     hi = std::max(hi, t.maxHeight);
+    maxLevel = std::max(maxLevel, k.level);
     insertPageNode(nodes, k, int(g.layer));
   }
+  I.maxLevel = maxLevel;
   for (int f = 0; f < 6; ++f)
     if (nodes[f].tile.x < 0) throw Error("streaming: the root tile of face " + std::to_string(f) + " is not resident");
   std::memcpy(I.pages.mapped, nodes.data(), nodes.size() * sizeof(gpu::PageNode));
@@ -558,6 +590,43 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   if (impl_->streamer)
     f.lod = {1.0f, float(impl_->bias), float(impl_->streamer->settings().lod.blendStart),
              float(settings_.relaxation)};
+  // Camera-relative constants of the fp32 march, in double here and rounded once.
+  {
+    const glm::dvec3 C = cam.position;
+    const double Cn = glm::length(C);
+    const glm::dvec3 cd = Cn > 0 ? C / Cn : glm::dvec3(0, 0, 1);
+    f.camDir = {float(cd.x), float(cd.y), float(cd.z), float(Cn)};
+    const double sa = w.seaLevelMeters ? ea + *w.seaLevelMeters : ea;
+    const double sc = w.seaLevelMeters ? ec + *w.seaLevelMeters : ec;
+    const glm::dvec3 Cs = C * glm::dvec3(1.0, 1.0, sa / sc);
+    const double Csn = glm::length(Cs);
+    const glm::dvec3 csd = Csn > 0 ? Cs / Csn : glm::dvec3(0, 0, 1);
+    const float hc = nearestFloat(Cn - R);
+    const double Rc = R + double(hc);
+    f.camAlt = {float((Cn - Rc) * (Cn + Rc)), hc, float((Cn - impl_->rmax) * (Cn + impl_->rmax)),
+                float((Csn - sa) * (Csn + sa))};
+    f.seaDir = {float(csd.x), float(csd.y), float(csd.z), float(Csn)};
+    f.levels = {std::min(impl_->maxLevel, 28), settings_.precision == MarchPrecision::Float64 ? 1 : 0, 0, 0};
+    const terrain::Projection pr = w.tiles.projection;
+    for (int face = 0; face < 6; ++face) {
+      const terrain::FaceFrame& F = terrain::faceFrame(face);
+      const double m = glm::dot(C, F.major);
+      // The reference point: the camera's own projection on this face's plane (clamped to the
+      // face), so A_s = A_t = 0 there; the face centre for faces the camera is behind.
+      const double u0 = m > 0 ? std::clamp(glm::dot(C, F.s) / m, -1.0, 1.0) : 0.0;
+      const double v0 = m > 0 ? std::clamp(glm::dot(C, F.t) / m, -1.0, 1.0) : 0.0;
+      const glm::dvec3 as = F.s - u0 * F.major, at = F.t - v0 * F.major;
+      const double f0s = 0.5 * (terrain::projectionFromPlane(pr, u0) + 1.0);
+      const double f0t = 0.5 * (terrain::projectionFromPlane(pr, v0) + 1.0);
+      const float hs = nearestFloat(f0s), ht = nearestFloat(f0t);
+      gpu::vec4* q = &f.faces[5 * face];
+      q[0] = {float(as.x), float(as.y), float(as.z), float(glm::dot(as, C))};
+      q[1] = {float(at.x), float(at.y), float(at.z), float(glm::dot(at, C))};
+      q[2] = {float(F.major.x), float(F.major.y), float(F.major.z), float(m)};
+      q[3] = {float(u0), float(v0), hs, ht};
+      q[4] = {float(f0s - double(hs)), float(f0t - double(ht)), 0, 0};
+    }
+  }
   uploadBuffer(ctx_, impl_->frame, &f, sizeof f);
   const std::uint32_t gx = std::uint32_t((impl_->width + 7) / 8), gy = std::uint32_t((impl_->height + 7) / 8);
   ctx_.submitAndWait([&](VkCommandBuffer cb) {

@@ -111,7 +111,13 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) quick = true;
     else if (std::strcmp(argv[i], "--descent") == 0) descent = true;
-    else outDir = argv[i];
+    else if (argv[i][0] == '-') {
+      std::printf("usage: bench_render [OUT_DIR] [--quick] [--descent]\n"
+                  "  prints GPU ms per method on one 640x360 view, the ratios, and renders of each\n"
+                  "  shipped world into OUT_DIR (default bench_render_out); --descent: the streamed\n"
+                  "  Earth descent instead\n");
+      return std::strcmp(argv[i], "--help") == 0 ? 0 : 2;
+    } else outDir = argv[i];
   }
   std::filesystem::create_directories(outDir);
   const std::string worlds = REGOLITH_SOURCE_DIR "/worlds";
@@ -132,12 +138,12 @@ int main(int argc, char** argv) {
   std::printf("%-12s %10s %10s %8s %8s %8s\n", "method", "GPU ms", "px/s (M)", "steps", "p95", "max");
   std::map<RenderMethod, double> ms;
   std::vector<std::vector<std::uint32_t>> strip;
-  for (RenderMethod m : {RenderMethod::Reference, RenderMethod::Nearest, RenderMethod::Bilinear,
-                         RenderMethod::Bicubic, RenderMethod::FastBicubic, RenderMethod::Hermite}) {
+  auto measure = [&](RenderMethod m, MarchPrecision pr, const char* label) {
     RenderSettings s;
     s.width = W;
     s.height = H;
     s.method = m;
+    s.precision = pr;
     Renderer r(ctx, def, s);
     r.setTiles(keys);
     RenderStats st;
@@ -147,18 +153,28 @@ int main(int argc, char** argv) {
       img = r.render(cam, &st);
       t.push_back(st.gpuMs);
     }
-    ms[m] = median(t);
-    std::printf("%-12s %10.2f %10.2f %8.1f %8.0f %8.0f\n", toString(m), ms[m],
-                W * H / ms[m] * 1e-3, st.stepsMean, st.stepsP95, st.stepsMax);
+    const double med = median(t);
+    std::printf("%-12s %10.2f %10.2f %8.1f %8.0f %8.0f\n", label, med, W * H / med * 1e-3,
+                st.stepsMean, st.stepsP95, st.stepsMax);
+    return std::make_pair(med, img);
+  };
+  for (RenderMethod m : {RenderMethod::Reference, RenderMethod::Nearest, RenderMethod::Bilinear,
+                         RenderMethod::Bicubic, RenderMethod::FastBicubic, RenderMethod::Hermite}) {
+    auto [med, img] = measure(m, MarchPrecision::Float32, toString(m));
+    ms[m] = med;
     savePng(outDir + "/method_" + toString(m) + ".png", W, H, img.rgba);
     strip.push_back(img.rgba);
   }
+  // The same Hermite view with the march in double (the fp32 march's comparison).
+  double hermite64 = 0;
+  if (ctx.supportsFloat64()) hermite64 = measure(RenderMethod::Hermite, MarchPrecision::Float64, "hermite fp64").first;
   std::printf("\nratios (same run): hermite/bicubic %.3f, hermite/bilinear %.3f, "
-              "hermite/fastbicubic %.3f, hermite/reference %.3f\n",
+              "hermite/fastbicubic %.3f, hermite/reference %.3f, hermite fp32/fp64 march %.3f\n",
               ms[RenderMethod::Hermite] / ms[RenderMethod::Bicubic],
               ms[RenderMethod::Hermite] / ms[RenderMethod::Bilinear],
               ms[RenderMethod::Hermite] / ms[RenderMethod::FastBicubic],
-              ms[RenderMethod::Hermite] / ms[RenderMethod::Reference]);
+              ms[RenderMethod::Hermite] / ms[RenderMethod::Reference],
+              hermite64 > 0 ? ms[RenderMethod::Hermite] / hermite64 : 0.0);
   // Comparison strip: the middle third of each image side by side, reference first.
   {
     const int cw = W / 3, n = int(strip.size());

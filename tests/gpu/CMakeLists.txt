@@ -18,7 +18,8 @@ regolith_add_shaders(TARGET gpu_tests
 target_compile_definitions(gpu_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(gpu_tests PRIVATE OpenImageIO::OpenImageIO glfw)
 target_compile_definitions(gpu_tests PRIVATE
-  REGOLITH_GPU_SHADER_DIR="${CMAKE_CURRENT_SOURCE_DIR}/shaders")
+  REGOLITH_GPU_SHADER_DIR="${CMAKE_CURRENT_SOURCE_DIR}/shaders"
+  REGOLITH_ENGINE_SPV_DIR="${PROJECT_BINARY_DIR}/engine/shaders")
 target_link_libraries(gpu_tests PRIVATE regolith::engine GTest::gtest_main Threads::Threads
   regolith_warnings)
 target_compile_options(gpu_tests PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wno-missing-field-initializers>)

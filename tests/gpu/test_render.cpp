@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <set>
 #include <memory>
 #include <numbers>
 #include <random>
@@ -297,10 +299,11 @@ TEST(Render, BadCamerasGiveDefinedImages) {
   far.up = {0, 0, 1};
   far.fovYDeg = 0.01;
   cams.push_back(far);
-  for (const Camera& c : cams) {
-    const RenderImage img = r.render(c);
+  for (std::size_t ci = 0; ci < cams.size(); ++ci) {
+    const RenderImage img = r.render(cams[ci]);
     for (const auto& a : img.aux)
-      ASSERT_TRUE(std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z) && std::isfinite(a.w));
+      ASSERT_TRUE(std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z) && std::isfinite(a.w))
+          << "camera " << ci;
   }
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
@@ -386,6 +389,80 @@ TEST(Render, GpuFaceProjectionMatchesTheCppInDouble) {
     std::printf("%s projection GPU vs CPU: worst |dUV| %.3g; double length() relative %.3g\n",
                 toString(pr), worst, worstLen);
     EXPECT_LT(worst, 1e-14) << toString(pr);
+  }
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+// The default march is camera-relative fp32: its SPIR-V declares no 64-bit capability, so it
+// runs on devices without shaderFloat64 (the fp64 march and the reference do declare Float64).
+TEST(Render, Fp32MarchDeclaresNo64BitCapability) {
+  auto capabilities = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    EXPECT_TRUE(in) << path;
+    std::vector<std::uint32_t> w;
+    for (std::uint32_t x; in.read(reinterpret_cast<char*>(&x), 4);) w.push_back(x);
+    std::set<std::uint32_t> caps;
+    for (std::size_t i = 5; i < w.size();) {  // after the 5-word header: (count << 16) | opcode
+      const std::uint32_t op = w[i] & 0xffffu, n = w[i] >> 16;
+      if (n == 0) break;
+      if (op == 17 && i + 1 < w.size()) caps.insert(w[i + 1]);  // OpCapability
+      i += n;
+    }
+    return caps;
+  };
+  constexpr std::uint32_t kFloat64 = 10, kInt64 = 11;
+  const auto c32 = capabilities(std::string(REGOLITH_ENGINE_SPV_DIR) + "/raymarch.comp.spv");
+  const auto c64 = capabilities(std::string(REGOLITH_ENGINE_SPV_DIR) + "/raymarch64.comp.spv");
+  EXPECT_FALSE(c32.empty());
+  EXPECT_EQ(c32.count(kFloat64), 0u);
+  EXPECT_EQ(c32.count(kInt64), 0u);
+  EXPECT_EQ(c64.count(kFloat64), 1u);  // the scan sees capabilities at all
+}
+
+// The fp32 and fp64 marches draw the same image: from orbit, mid altitude, low and grazing on the
+// default world, and 5 m above the Earth. They differ only where a hit or a level blend lands on
+// the other side of a rounding.
+TEST(Render, Fp32MarchMatchesTheFp64March) {
+  const Body earth(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  struct V {
+    const Body* b;
+    double lat, lon, alt, heading, pitch;
+  };
+  const V views[] = {{&defaultBody(), 10, 20, 2e6, 0, -90},  {&defaultBody(), 10, 20, 2e5, 30, -40},
+                     {&defaultBody(), 10, 20, 3000, 60, -8}, {&defaultBody(), 10, 20, 600, 90, -2},
+                     {&earth, 27.0, -81.0, 5.0, 45, -5}};
+  for (const V& v : views) {
+    const double ground = v.b->surfaceAtLatLon(v.lat, v.lon, Source::direct()).heightMeters;
+    const Camera cam = cameraFromGeodetic(*v.b, v.lat, v.lon, std::max(ground, 0.0) + v.alt, v.heading, v.pitch);
+    const auto keys = tilesAroundCamera(*v.b, cam, 90, v.b->desc().maxLevel, 300);
+    RenderImage img[2];
+    for (int p = 0; p < 2; ++p) {
+      RenderSettings s;
+      s.width = 160;
+      s.height = 90;
+      s.precision = p == 0 ? MarchPrecision::Float32 : MarchPrecision::Float64;
+      Renderer r(ctx(), *v.b, s);
+      r.setTiles(keys);
+      img[p] = r.render(cam);
+    }
+    double sum = 0;
+    std::size_t off = 0;
+    for (std::size_t i = 0; i < img[0].rgba.size(); ++i) {
+      int worst = 0;
+      for (int k = 0; k < 3; ++k) {
+        const int d = std::abs(int((img[0].rgba[i] >> (8 * k)) & 255u) - int((img[1].rgba[i] >> (8 * k)) & 255u));
+        sum += d;
+        worst = std::max(worst, d);
+      }
+      off += worst > 8;
+    }
+    const double mean = sum / (3.0 * double(img[0].rgba.size()));
+    const double frac = double(off) / double(img[0].rgba.size());
+    std::printf("alt %.0f pitch %.0f: mean |diff| %.4f levels, %.3f %% of pixels off by > 8\n", v.alt, v.pitch,
+                mean, 100 * frac);
+    // 0.1 levels mean and 0.5 % of pixels: a 1-degree heading error gives a mean near 1.
+    EXPECT_LT(mean, 0.1) << v.alt;
+    EXPECT_LT(frac, 0.005) << v.alt;
   }
   EXPECT_EQ(ctx().messageCount(), 0u);
 }

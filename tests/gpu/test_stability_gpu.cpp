@@ -29,8 +29,10 @@ struct Frame {
   RenderImage img;
   std::unique_ptr<ResidentSurface> surface;
 };
-Frame renderStreamed(const Body& b, const Camera& c, int w, int h) {
+Frame renderStreamed(const Body& b, const Camera& c, int w, int h,
+                     MarchPrecision precision = MarchPrecision::Float32) {
   RenderSettings rs;
+  rs.precision = precision;
   rs.width = w;
   rs.height = h;
   rs.aux = true;
@@ -54,8 +56,9 @@ Frame renderStreamed(const Body& b, const Camera& c, int w, int h) {
 }  // namespace
 
 // 24 octaves from 1000 km down to 12 cm on R = 6.371e6 m, camera 1 m above the ground looking
-// straight down, moved east by 1 mm per frame. A float32 camera would move in steps of the
-// radius's ulp (0.5 m); the centre pixel's hit point must move by the camera's 1 mm.
+// straight down, moved east by 1 mm per frame, with both marches: camera-relative fp32 and fp64.
+// A float32 body-frame camera would move in steps of the radius's ulp (0.5 m); the centre pixel's
+// hit point must move by the camera's 1 mm.
 TEST(StabilityGpu, EarthRadiusOneMetreUpMovingOneMillimetrePerFrame) {
   const auto b = sphereWorld(6.371e6,
                              "[[layers]]\nname = \"t\"\ntype = \"fbm\"\noctaves = 24\n"
@@ -65,11 +68,13 @@ TEST(StabilityGpu, EarthRadiusOneMetreUpMovingOneMillimetrePerFrame) {
   const glm::dmat3 enu = b->enuFrame(lat, lon);
   const Camera c0 = cameraFromGeodetic(*b, lat, lon, ground + 1.0, 0.0, -90.0, 40.0);
   const int W = 33, H = 33, cx = 16, cy = 16;  // odd: the centre pixel's ray is the view axis
+  for (MarchPrecision pr : {MarchPrecision::Float32, MarchPrecision::Float64}) {
+  std::printf("%s march\n", toString(pr));
   double prevT = 0, prevH = 0;
   for (int f = 0; f < 4; ++f) {
     Camera c = c0;
     c.position += double(f) * 1e-3 * enu[0];
-    const Frame fr = renderStreamed(*b, c, W, H);
+    const Frame fr = renderStreamed(*b, c, W, H, pr);
     const glm::vec4 a = fr.img.aux[std::size_t(cy) * W + cx];
     ASSERT_GT(a.w, 0.0f) << "frame " << f << ": the centre pixel must hit the ground";
     const glm::dvec3 d = pixelRay(c, W, H, cx, cy);
@@ -87,13 +92,17 @@ TEST(StabilityGpu, EarthRadiusOneMetreUpMovingOneMillimetrePerFrame) {
       // minus the change of the surface height under it (13 um per frame here). A float32
       // camera would not move at all (its ulp at this radius is 0.5 m) or jump by that ulp.
       const double dt = double(a.w) - prevT, dh = bs.height - prevH;
+
       std::printf("frame %d: hit distance changed by %+.4f mm, surface by %+.4f mm; gap %.3g mm\n", f,
                   dt * 1e3, dh * 1e3, gap * 1e3);
-      EXPECT_NEAR(dt, -dh, 5e-5) << "frame " << f;  // 50 um: the march's bisection, 4g / 2^6
+      // 2 um, a sixth of the per-frame change: a hit frozen by rounding (as a float camera, or a
+      // lost lo part, gives) is off by the whole 13 um and fails. Measured: 0.2 um (fp32), 0.05 um (fp64).
+      EXPECT_NEAR(dt, -dh, 2e-6) << toString(pr) << " frame " << f;
     }
     prevT = double(a.w);
     prevH = bs.height;
     for (const auto& v : fr.img.aux) ASSERT_TRUE(std::isfinite(v.x) && std::isfinite(v.w));
+  }
   }
   EXPECT_EQ(ctx().messageCount(), 0u);
 }

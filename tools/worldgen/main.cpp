@@ -235,6 +235,9 @@ int main(int argc, char** argv) {
   render->add_option("--pixels-per-texel", ra.pixelsPerTexel,
                      "streaming target: a tile splits while its texels cover more pixels than this")
       ->check(CLI::Range(0.1, 64.0));
+  render->add_option("--precision", ra.precision,
+                     "march precision: fp32 (camera-relative floats, any device) or fp64 (needs shaderFloat64)")
+      ->check(CLI::IsMember({"fp32", "fp64"}));
   render->add_option("--relaxation", ra.relaxation,
                      "over-relaxation of the safe step, [1, 1.99) (1: plain safe steps)")
       ->check(CLI::Range(1.0, 1.99));

@@ -65,6 +65,7 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   s.method = renderMethodFromString(a.method);
   s.aux = a.exr;
   s.relaxation = a.relaxation;
+  s.precision = marchPrecisionFromString(a.precision);
   const Context ctx;
   Renderer r(ctx, body, s);
   // Tiles: a uniform level when asked, else the streaming quadtree, waited for (an offscreen

@@ -16,6 +16,7 @@ struct RenderArgs {
   int maxTiles = 1536;
   double pixelsPerTexel = 1.0;
   double relaxation = 1.6;
+  std::string precision = "fp32";
 };
 
 // Renders the world with the Vulkan raymarcher and writes the image. Returns the exit code.

@@ -199,6 +199,9 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
 
 int runReport(const ReportArgs& a) {
   fs::create_directories(a.outDir);
+  // Where the report's own time goes (printed at the end and written to report.md).
+  std::map<std::string, double> phase;
+  auto since = [](Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); };
   const Context ctx;
   std::vector<RenderMethod> methods;
   if (a.methods.empty() || a.methods[0] == "all") {
@@ -257,6 +260,52 @@ int runReport(const ReportArgs& a) {
         keySet.insert(k.pack());
         maxL = std::max(maxL, k.level);
       }
+      // Reference render, once per view: the height graph does not depend on N. Its shell and
+      // step bound come from the finest tiles of the run.
+      WorldDesc dn = base;
+      dn.tiles.N = *std::max_element(a.Ns.begin(), a.Ns.end());
+      const Body bn(dn);
+      RenderSettings rs;
+      rs.width = a.width;
+      rs.height = a.height;
+      rs.aux = true;
+      rs.method = RenderMethod::Reference;
+      auto tp = Clock::now();
+      Renderer ref(ctx, bn, rs);
+      phase["pipelines"] += since(tp);
+      tp = Clock::now();
+      ref.setTiles(keys);
+      phase["tiles (bake + upload)"] += since(tp);
+      tp = Clock::now();
+      RenderStats rst;
+      const RenderImage refFirst = ref.render(cam, &rst);
+      RenderImage refImg = refFirst;
+      std::vector<double> refMs;
+      for (int f = 0; f < a.frames; ++f) {
+        refImg = ref.render(cam, &rst);
+        refMs.push_back(rst.gpuMs);
+      }
+      phase["reference renders"] += since(tp);
+      tp = Clock::now();
+      std::sort(refMs.begin(), refMs.end());
+      savePng(a.outDir + "/" + wname + "_" + v.name + "_reference.png", a.width, a.height, refImg.rgba);
+      // Visible surface points and the reference surface there (direct evaluation).
+      std::vector<glm::dvec3> dirs;
+      const glm::dvec3 fw = glm::normalize(cam.forward), right = glm::normalize(glm::cross(fw, cam.up)),
+                       up = glm::cross(right, fw);
+      const double tanY = std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180.0);
+      for (int y = 0; y < a.height; y += (a.quick ? 2 : 1))
+        for (int x = 0; x < a.width; x += (a.quick ? 2 : 1)) {
+          const glm::vec4 aux = refImg.aux[std::size_t(y) * a.width + x];
+          if (aux.w <= 0) continue;
+          const double nx = ((x + 0.5) / a.width * 2 - 1) * tanY * a.width / a.height;
+          const double ny = ((y + 0.5) / a.height * 2 - 1) * tanY;
+          const glm::dvec3 dd = glm::normalize(fw + nx * right - ny * up);
+          dirs.push_back(glm::normalize(cam.position + double(aux.w) * dd));
+        }
+      std::vector<SurfacePoint> refPts(dirs.size());
+      bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), refPts.data());
+      phase["direct evaluation"] += since(tp);
       for (int N : a.Ns) {
         struct Variant {
           std::string name;
@@ -270,45 +319,8 @@ int runReport(const ReportArgs& a) {
         if (!a.quick) {
           variants.push_back({"zero-twist", N, TwistMode::Zero});
           variants.push_back({"equal-storage-2N", 2 * N - 1, TwistMode::FiniteDifference});
+          variants.push_back({"fp64-march", N, TwistMode::FiniteDifference});
         }
-        // Reference render (once per N: its shell and step bound come from the tiles).
-        WorldDesc dn = base;
-        dn.tiles.N = N;
-        const Body bn(dn);
-        RenderSettings rs;
-        rs.width = a.width;
-        rs.height = a.height;
-        rs.aux = true;
-        rs.method = RenderMethod::Reference;
-        Renderer ref(ctx, bn, rs);
-        ref.setTiles(keys);
-        RenderStats rst;
-        const RenderImage refFirst = ref.render(cam, &rst);
-        RenderImage refImg = refFirst;
-        std::vector<double> refMs;
-        for (int f = 0; f < a.frames; ++f) {
-          refImg = ref.render(cam, &rst);
-          refMs.push_back(rst.gpuMs);
-        }
-        std::sort(refMs.begin(), refMs.end());
-        savePng(a.outDir + "/" + wname + "_" + v.name + "_N" + std::to_string(N) + "_reference.png",
-                a.width, a.height, refImg.rgba);
-        // Visible surface points and the reference surface there (direct evaluation).
-        std::vector<glm::dvec3> dirs;
-        const glm::dvec3 fw = glm::normalize(cam.forward), right = glm::normalize(glm::cross(fw, cam.up)),
-                         up = glm::cross(right, fw);
-        const double tanY = std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180.0);
-        for (int y = 0; y < a.height; y += (a.quick ? 2 : 1))
-          for (int x = 0; x < a.width; x += (a.quick ? 2 : 1)) {
-            const glm::vec4 aux = refImg.aux[std::size_t(y) * a.width + x];
-            if (aux.w <= 0) continue;
-            const double nx = ((x + 0.5) / a.width * 2 - 1) * tanY * a.width / a.height;
-            const double ny = ((y + 0.5) / a.height * 2 - 1) * tanY;
-            const glm::dvec3 dd = glm::normalize(fw + nx * right - ny * up);
-            dirs.push_back(glm::normalize(cam.position + double(aux.w) * dd));
-          }
-        std::vector<SurfacePoint> refPts(dirs.size());
-        bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), refPts.data());
         {
           // The reference against itself, measured the same way as every method (a determinism
           // check: another frame, and direct evaluation again at the same points).
@@ -341,15 +353,26 @@ int runReport(const ReportArgs& a) {
           for (const auto& k : keys) bv.tile(k);
           const double bakeMs =
               std::chrono::duration<double, std::milli>(Clock::now() - b0).count() / double(keys.size());
+          phase["tiles (bake + upload)"] += since(b0);
           for (RenderMethod m : methods) {
-            if ((var.name == "zero-twist" || var.name == "full-octaves") && m != RenderMethod::Hermite)
+            if ((var.name == "zero-twist" || var.name == "full-octaves" || var.name == "fp64-march") &&
+                m != RenderMethod::Hermite)
               continue;
             if (var.name == "equal-storage-2N" && m == RenderMethod::Hermite) continue;
             RenderSettings ms = rs;
             ms.method = m;
             ms.aux = false;
+            if (var.name == "fp64-march") {
+              if (!ctx.supportsFloat64()) continue;
+              ms.precision = MarchPrecision::Float64;
+            }
+            auto tq = Clock::now();
             Renderer r(ctx, bv, ms);
+            phase["pipelines"] += since(tq);
+            tq = Clock::now();
             r.setTiles(keys);
+            phase["tiles (bake + upload)"] += since(tq);
+            tq = Clock::now();
             RenderStats st;
             RenderImage img = r.render(cam, &st);
             std::vector<double> t;
@@ -357,6 +380,8 @@ int runReport(const ReportArgs& a) {
               img = r.render(cam, &st);
               t.push_back(st.gpuMs);
             }
+            phase["method renders"] += since(tq);
+            tq = Clock::now();
             std::sort(t.begin(), t.end());
             if (var.name == "standard")
               savePng(a.outDir + "/" + wname + "_" + v.name + "_N" + std::to_string(N) + "_" +
@@ -380,13 +405,17 @@ int runReport(const ReportArgs& a) {
             double nsum = 0;
             for (double e : nerr) nsum += e;
             const std::size_t np = std::max<std::size_t>(nerr.size(), 1);
+            phase["sampled errors"] += since(tq);
+            tq = Clock::now();
             const auto t0 = bv.tile(keys.front());
+            const double cpuNs = cpuNsPerSample(*t0, SampleMethod(int(m)));
+            phase["CPU sampling bench"] += since(tq);
             const double bytesTile = double(t0->bytes()) / (m == RenderMethod::Hermite ? 1.0 : 4.0);
             Row row{wname, v.name, toString(m), var.name, var.n, psnr(img.rgba, refImg.rgba),
                     std::sqrt(hs / double(np)), hmax, nsum / double(np),
                     nerr.empty() ? 0 : nerr[std::size_t(0.95 * double(nerr.size() - 1))],
                     nerr.empty() ? 0 : nerr.back(), t[t.size() / 2],
-                    cpuNsPerSample(*t0, SampleMethod(int(m))), texelReads(m),
+                    cpuNs, texelReads(m),
                     bytesTile * double(keys.size()) / 6.0, st.stepsMean, bakeMs};
             rows.push_back(row);
             writeRow(row);
@@ -472,10 +501,41 @@ int runReport(const ReportArgs& a) {
       md << bb;
     }
   }
+  // March precision.
+  {
+    std::ostringstream t;
+    for (const auto& h : rows) {
+      if (h.method != "hermite" || h.variant != "standard") continue;
+      for (const auto& f : rows) {
+        if (f.world != h.world || f.view != h.view || f.N != h.N || f.method != "hermite" ||
+            f.variant != "fp64-march")
+          continue;
+        char bb[512];
+        std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.4g | %.4g |\n",
+                      h.world.c_str(), h.view.c_str(), h.N, h.gpuMs, f.gpuMs,
+                      f.gpuMs > 0 ? h.gpuMs / f.gpuMs : 0.0, h.psnr, f.psnr, h.nMean, f.nMean);
+        t << bb;
+      }
+    }
+    if (!t.str().empty())
+      md << "\n## March precision\n\nHermite with the camera-relative fp32 march (standard, any "
+            "device) against the march in double (fp64-march, needs shaderFloat64).\n\n"
+            "| world | view | N | GPU ms fp32 | fp64 | ratio | PSNR dB fp32 | fp64 | normal mean deg fp32 | fp64 |\n"
+            "|---|---|---|---|---|---|---|---|---|---|\n"
+         << t.str();
+  }
+  md << "\n## Where the report's time went\n\n| phase | s |\n|---|---|\n";
+  for (const auto& [k, v] : phase) {
+    char pb[160];
+    std::snprintf(pb, sizeof pb, "| %s | %.1f |\n", k.c_str(), v);
+    md << pb;
+    std::fprintf(stderr, "report: %-24s %7.1f s\n", k.c_str(), v);
+  }
   for (const auto& sk : skipped) md << "\nSkipped " << sk << "\n";
   md << "\nPlots: `error_vs_time_<world>_<view>.png` (one point per method and N), "
         "`psnr_vs_N_<world>_<view>.png`; raw rows in `results.csv` (variants: full-octaves "
-        "Hermite (band limiting off), zero-twist Hermite, equal storage: scalar methods at 2N - 1).\n";
+        "Hermite (band limiting off), zero-twist Hermite, fp64-march Hermite (the march in double), equal storage: scalar methods at "
+        "2N - 1).\n";
   md.close();
   std::printf("report: %zu rows in %s/results.csv, summary in %s/report.md (%.0f s)\n", rows.size(),
               a.outDir.c_str(), a.outDir.c_str(),

@@ -36,6 +36,13 @@ Camera cameraFromGeodetic(const terrain::Body& body, double latDeg, double lonDe
                           double altitudeMeters, double headingDeg, double pitchDeg,
                           double fovYDeg = 60.0);
 
+// How the GPU marches (raymarch.glsl): camera-relative fp32 with per-face camera constants (any
+// device; the default), or the point in double (needs shaderFloat64; the precision comparison).
+// The reference method always evaluates the height graph in double.
+enum class MarchPrecision : std::uint8_t { Float32 = 0, Float64 = 1 };
+const char* toString(MarchPrecision p);
+MarchPrecision marchPrecisionFromString(const std::string& s);  // "fp32" / "fp64"
+
 struct RenderSettings {
   int width = 640, height = 360;
   RenderMethod method = RenderMethod::Hermite;
@@ -46,6 +53,7 @@ struct RenderSettings {
   // Over-relaxed safe steps (omega in [1, 2); 1: plain safe steps). A relaxed step that may have
   // jumped a crossing is taken back, so the surface found is the same.
   double relaxation = 1.6;
+  MarchPrecision precision = MarchPrecision::Float32;
 };
 
 // The GPU side of streaming: a fixed atlas pool sized at start-up.

@@ -1,0 +1,599 @@
+// The raymarcher: one invocation per pixel, included by raymarch.comp (fp32) and raymarch64.comp
+// (REGOLITH_MARCH64), and by the generated reference (REGOLITH_REFERENCE).
+//
+// The surface is reconstructed from the tile atlas with the method chosen at pipeline creation
+// (specialization constant), and the safe step is g / Lambda (MATH.md 7) with Lambda from the
+// resident tiles' slope bound. The camera is double in the body frame; how the GPU sees it:
+// - fp32 (the default, no shaderFloat64 needed): every sample is a camera-relative float p = t d.
+//   The altitude rho - R_ref comes from |C|^2 - R^2 (formed in double on the CPU) without
+//   cancellation, and the tile address from per-face constants relative to the camera
+//   (MATH.md 2, the tile-local inverse): the face offset f - f0 is formed from p alone and added
+//   to the camera's own face coordinate f0 = hi + lo, split so the integer tile index and the
+//   tile-local (s, t) are exact to float rounding of quantities that are small near the camera.
+// - fp64 (REGOLITH_MARCH64, and the reference): the point C + t d, its direction and its face
+//   coordinates in double (the stability comparison; see docs/precision.md).
+
+layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
+
+layout(constant_id = 0) const int kMethod = 4;
+layout(constant_id = 1) const int kN = 65;
+layout(constant_id = 2) const int kPad = 2;
+layout(constant_id = 3) const int kProjection = 1;
+
+#include "gpu_types.h"
+
+layout(std140, binding = 0) uniform Frame { FrameParams frame; };
+layout(binding = 1) uniform sampler2DArray atlas;
+layout(std430, binding = 2) readonly buffer Tiles { TileInfo tiles[]; };
+layout(std430, binding = 3) readonly buffer Pages { PageNode nodes[]; };
+layout(std430, binding = 4) writeonly buffer Color { uint color[]; };
+layout(std430, binding = 5) writeonly buffer Aux { vec4 aux[]; };   // normal.xyz, distance
+layout(std430, binding = 6) writeonly buffer Steps { uint steps[]; };
+
+#include "cube_sphere.glsl"
+#include "samplers.glsl"
+
+#if defined(REGOLITH_MARCH64) || defined(REGOLITH_REFERENCE)
+#define REGOLITH_DOUBLE 1
+#define mreal double
+#else
+#define mreal float
+#endif
+
+#ifdef REGOLITH_DOUBLE
+// |X| and X / |X| to double precision: one Newton step on the square root, so a device whose
+// double sqrt is only float-accurate (llvmpipe: 1e-7 relative, 0.3 m at the Earth's radius)
+// still gives the radius to the double ulp.
+double len64(dvec3 X) {
+  double q = dot(X, X);
+  double r = sqrt(q);
+  return r > 0.0 ? 0.5 * (r + q / r) : 0.0;
+}
+dvec3 unit64(dvec3 X) { return X / len64(X); }
+
+struct Lookup {
+  int layer;
+  int face;
+  vec2 UV;
+  vec2 st;
+  int level;
+};
+
+// Walk the face's quadtree to the deepest resident tile containing w.
+// The last tile found by this invocation: consecutive march steps mostly stay in one tile, and
+// the resident set is a quadtree cut (one tile covers each point), so a hit skips the walk.
+int gLastLayer = -1;
+
+Lookup findTile(dvec3 w) {
+  Lookup L;
+  L.face = faceOf(w);
+  dvec2 UV = clamp(projectOntoFace(L.face, w, kProjection), dvec2(-1.0), dvec2(1.0));
+  L.UV = vec2(UV);
+  if (gLastLayer >= 0) {
+    ivec4 k = tiles[gLastLayer].key;
+    if (k.x == L.face) {
+      dvec2 local = (UV + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
+      if (all(greaterThanEqual(local, dvec2(0.0))) && all(lessThanEqual(local, dvec2(1.0)))) {
+        L.layer = gLastLayer;
+        L.level = k.y;
+        L.st = vec2(local);
+        return L;
+      }
+    }
+  }
+  int node = L.face;
+  L.layer = nodes[node].tile.x;
+  dvec2 f = (UV + 1.0) * 0.5;  // [0, 1] across the face
+  for (int level = 0; level < 28; ++level) {
+    dvec2 g = f * double(1 << (level + 1));
+    ivec2 q = ivec2(min(g, dvec2(double((1 << (level + 1)) - 1)))) & 1;
+    int c = nodes[node].child[q.x + 2 * q.y];
+    if (c < 0) break;
+    node = c;
+    if (nodes[c].tile.x >= 0) L.layer = nodes[c].tile.x;
+  }
+  ivec4 key = tiles[L.layer].key;
+  L.level = key.y;
+  dvec2 local = f * double(1 << key.y) - dvec2(key.zw);
+  L.st = vec2(clamp(local, dvec2(0.0), dvec2(1.0)));
+  gLastLayer = L.layer;
+  return L;
+}
+
+// Streamed tiles: the level blend of terrain/streaming.hpp (ResidentSurface::sample is the CPU
+// twin). Every page-table node holds a tile (the selection is ancestor-closed).
+struct Blend {
+  int upper, lower;  // atlas layers of levels Lr and Lr - 1 (lower = -1 when a = 1)
+  int upperLevel;
+  float a;           // weight of the upper level
+  int face;
+  dvec2 UV;          // double: a float UV has an ulp of 6e-8, half a tile at level 24
+};
+int gUpper = -1, gLower = -1, gNode = -1;
+
+bool insideTile(int layer, dvec2 UV, out dvec2 local) {
+  ivec4 k = tiles[layer].key;
+  local = (UV + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
+  return all(greaterThanEqual(local, dvec2(0.0))) && all(lessThanEqual(local, dvec2(1.0)));
+}
+
+Blend findBlend(dvec3 w, double dist) {
+  Blend B;
+  B.face = faceOf(w);
+  dvec2 UV = clamp(projectOntoFace(B.face, w, kProjection), dvec2(-1.0), dvec2(1.0));
+  B.UV = UV;
+  float lambda = frame.lod.y - log2(max(float(dist), 1e-3));
+  int target = clamp(int(ceil(lambda)), 0, 28);
+  dvec2 local;
+  bool cached = false;
+  if (gUpper >= 0 && tiles[gUpper].key.x == B.face && insideTile(gUpper, UV, local)) {
+    int lv = tiles[gUpper].key.y;
+    ivec4 c = nodes[gNode].child;
+    cached = lv == target || (lv < target && c.x < 0 && c.y < 0 && c.z < 0 && c.w < 0);
+  }
+  if (!cached) {
+    int node = B.face;
+    gUpper = nodes[node].tile.x;
+    gLower = -1;
+    dvec2 f = (UV + 1.0) * 0.5;
+    for (int level = 0; level < target; ++level) {
+      dvec2 g = f * double(1 << (level + 1));
+      ivec2 q = ivec2(min(g, dvec2(double((1 << (level + 1)) - 1)))) & 1;
+      int c = nodes[node].child[q.x + 2 * q.y];
+      if (c < 0 || nodes[c].tile.x < 0) break;
+      node = c;
+      gLower = gUpper;
+      gUpper = nodes[c].tile.x;
+    }
+    gNode = node;
+  }
+  int Lr = tiles[gUpper].key.y;
+  float fade = Lr == 0 ? 1.0 : tiles[gUpper].extra.x;
+  float l = min(lambda, float(Lr - 1) + fade);
+  float u = clamp(l - float(Lr - 1), 0.0, 1.0);
+  float b = frame.lod.z;
+  float x = clamp((u - b) / (1.0 - b), 0.0, 1.0);
+  B.a = Lr == 0 ? 1.0 : x * x * (3.0 - 2.0 * x);
+  B.upper = gUpper;
+  B.lower = B.a < 1.0 ? gLower : -1;
+  B.upperLevel = Lr;
+  return B;
+}
+
+// Tile-local (s, t) of face coordinates, formed in double (tile-local addressing).
+vec2 stIn(int layer, dvec2 UV) {
+  ivec4 k = tiles[layer].key;
+  dvec2 local = (UV + 1.0) * 0.5 * double(1 << k.y) - dvec2(k.zw);
+  return vec2(clamp(local, dvec2(0.0), dvec2(1.0)));
+}
+
+#ifdef REGOLITH_REFERENCE
+// The reference: the height graph evaluated directly (generated GLSL, reference_glsl.cpp).
+#include "noise.glsl"
+#include "reference_graph.glsl"
+double radiusAt(dvec3 w, double dist) {
+  vec3 g;
+  return baseRadius(w, g) + double(heightGraph(w).x);
+}
+#else
+// r(w) from the tiles: R_ref + heightRef + H (blended across levels when streaming).
+double radiusAt(dvec3 w, double dist) {
+  if (frame.lod.x > 0.5) {
+    Blend B = findBlend(w, dist);
+    double r = double(frame.body.x);
+    double hu = double(tiles[B.upper].heights.x) + double(tileValue(kMethod, B.upper, stIn(B.upper, B.UV)));
+    if (B.lower < 0) return r + hu;
+    double hl = double(tiles[B.lower].heights.x) + double(tileValue(kMethod, B.lower, stIn(B.lower, B.UV)));
+    return r + mix(hl, hu, double(B.a));
+  }
+  Lookup L = findTile(w);
+  return double(frame.body.x) + double(tiles[L.layer].heights.x) +
+         double(tileValue(kMethod, L.layer, L.st));
+}
+#endif
+
+// grad_S r at the hit, from the same surface the march used.
+vec3 surfaceGradient(dvec3 wHit, double dist) {
+#ifdef REGOLITH_REFERENCE
+  vec3 g0;
+  baseRadius(wHit, g0);
+  vec4 hg = heightGraph(wHit);
+  vec3 w = vec3(wHit);
+  return hg.yzw - dot(hg.yzw, w) * w + g0;
+#else
+  if (frame.lod.x > 0.5) {
+    Blend B = findBlend(wHit, dist);
+    vec3 gu = tileValueGrad(kMethod, B.upper, stIn(B.upper, B.UV));
+    vec2 hUV = gu.yz * (float(1 << B.upperLevel) * 0.5);
+    if (B.lower >= 0) {
+      vec3 gl = tileValueGrad(kMethod, B.lower, stIn(B.lower, B.UV));
+      hUV = mix(gl.yz * (float(1 << (B.upperLevel - 1)) * 0.5), hUV, B.a);
+    }
+    return sphereGradientFromFace(B.face, vec2(B.UV), hUV.x, hUV.y, kProjection);
+  }
+  Lookup Lk = findTile(wHit);
+  vec3 hg = tileValueGrad(kMethod, Lk.layer, Lk.st);
+  float dsdU = float(1 << Lk.level) * 0.5;  // h_U = h_s ds/dU
+  return sphereGradientFromFace(Lk.face, Lk.UV, hg.y * dsdU, hg.z * dsdU, kProjection);
+#endif
+}
+
+
+dvec3 gC, gD;  // camera and ray direction in double
+
+// rho - r at C + t d: the altitude above the surface, the march's g.
+mreal gap(mreal t) {
+  dvec3 X = gC + t * gD;
+  return len64(X) - radiusAt(unit64(X), t);
+}
+
+// The surface under C + t d: direction, r - R_ref and grad_S r, for shading.
+void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS) {
+  dvec3 wd = unit64(gC + t * gD);
+  hRel = float(radiusAt(wd, t) - double(frame.body.x));
+  gradS = surfaceGradient(wd, t);
+  w = vec3(wd);
+}
+
+#else  // camera-relative fp32
+
+vec3 gD;  // ray direction
+
+// Offset of the face coordinate f = (U + 1) / 2 of camera-relative point p on face `face` from
+// the camera's reference f0 (MATH.md 2): u - u0 = (A_s + a_s . p) / (A_m + e_m . p), with
+// A = a . C formed in double on the CPU, so both terms are small near the camera.
+vec2 faceOffset(int face, vec3 p) {
+  vec4 A = frame.faces[5 * face], B = frame.faces[5 * face + 1], M = frame.faces[5 * face + 2];
+  // The point is in front of the face (e_m . X > 0) when the face is its own; at the body's very
+  // centre (X = 0) any face will do. Beyond |u| = 1e6 the point is on another face anyway.
+  float den = max(M.w + dot(M.xyz, p), 1e-30);
+  vec2 du = clamp(vec2(A.w + dot(A.xyz, p), B.w + dot(B.xyz, p)) / den, vec2(-1e6), vec2(1e6));
+  if (kProjection == 1) {
+    // U - U0 = (4/pi)(atan u - atan u0) = (4/pi) atan(du / (1 + u0 u)) where 1 + u0 u > 0 (every
+    // point of the face but the far corners when the camera is at the opposite edge); there the
+    // plain difference, whose float rounding is far below those points' footprint.
+    vec2 u0 = frame.faces[5 * face + 3].xy;
+    vec2 q = 1.0 + u0 * (u0 + du);
+    vec2 dU = vec2(q.x > 1e-3 ? atan(du.x / q.x) : atan(u0.x + du.x) - atan(u0.x),
+                   q.y > 1e-3 ? atan(du.y / q.y) : atan(u0.y + du.y) - atan(u0.y));
+    du = dU * (4.0 / kPi);
+  }
+  return 0.5 * du;
+}
+
+// The face holding p, and p's offset on it. The first guess (the major axis of the coarse
+// float point) can be wrong by the float rounding of C, 0.5 m on the Earth, which is a whole
+// tile at level 24; the offset says exactly which side of the edge p lies, so move across.
+int faceAndOffset(vec3 p, out vec2 dF) {
+  int f = faceOfF(frame.camDir.xyz * frame.camDir.w + p);
+  for (int k = 0; k < 3; ++k) {
+    dF = faceOffset(f, p);
+    vec2 fh = frame.faces[5 * f + 3].zw, fl = frame.faces[5 * f + 4].xy;
+    vec2 below = -(fh + (fl + dF)), above = (fh - 1.0) + (fl + dF);  // > 0: beyond that edge
+    vec2 over = max(below, above);
+    if (k == 2 || max(over.x, over.y) <= 0.0) break;
+    bool sAxis = over.x >= over.y;
+    float sgn = (sAxis ? above.x >= below.x : above.y >= below.y) ? 1.0 : -1.0;
+    f = faceOfF(sgn * (sAxis ? faceS(f) : faceT(f)));
+  }
+  return f;
+}
+
+// A tile address at level L: the tile (x, y) and the tile-local (s, t), from f = f0 + dF with
+// f0 = hi + lo. hi * 2^L is exact in float, so its integer and fraction parts are too; only the
+// small terms are rounded. (s, t) may leave [0, 1] by a rounding at a face edge: the pad covers it.
+struct Addr {
+  int face, level;
+  ivec2 xy;
+  vec2 s;
+};
+Addr addressAt(int face, vec2 dF, int L) {
+  Addr a;
+  a.face = face;
+  a.level = L;
+  float n = float(1 << L);
+  vec2 A = frame.faces[5 * face + 3].zw * n;
+  vec2 ia = floor(A);
+  vec2 z = (A - ia) + (frame.faces[5 * face + 4].xy + dF) * n;
+  vec2 fz = floor(z);
+  ivec2 xy = ivec2(ia) + ivec2(fz);
+  ivec2 xc = clamp(xy, ivec2(0), ivec2((1 << L) - 1));
+  a.s = (z - fz) + vec2(xy - xc);
+  a.xy = xc;
+  return a;
+}
+// (s, t) of the address in its ancestor at level l <= a.level.
+vec2 stAt(Addr a, int l) {
+  int sh = a.level - l;
+  ivec2 x = a.xy >> sh;
+  return (vec2(a.xy - (x << sh)) + a.s) / float(1 << sh);
+}
+vec2 faceUV(Addr a) { return (vec2(a.xy) + a.s) * (2.0 / float(1 << a.level)) - 1.0; }
+bool holds(int layer, Addr a) {
+  ivec4 k = tiles[layer].key;
+  return k.x == a.face && k.y <= a.level && all(equal(a.xy >> (a.level - k.y), k.zw));
+}
+
+// A fixed tile set: the deepest resident tile holding the address (the set need not be
+// ancestor-closed, so walk through empty nodes). The last tile is kept: consecutive steps
+// mostly stay in one tile, and the set is a cut, so a hit skips the walk.
+int gLastLayer = -1;
+int findTile(Addr a) {
+  if (gLastLayer >= 0 && holds(gLastLayer, a)) return gLastLayer;
+  int node = a.face, layer = nodes[node].tile.x;
+  for (int l = 0; l < a.level; ++l) {
+    ivec2 q = (a.xy >> (a.level - 1 - l)) & 1;
+    int c = nodes[node].child[q.x + 2 * q.y];
+    if (c < 0) break;
+    node = c;
+    if (nodes[c].tile.x >= 0) layer = nodes[c].tile.x;
+  }
+  gLastLayer = layer;
+  return layer;
+}
+
+// Streamed tiles: the level blend of terrain/streaming.hpp (ResidentSurface::sample is the CPU
+// twin): the deepest tile at or above ceil(lambda) and its parent. Every node holds a tile.
+struct Blend {
+  int upper, lower;  // atlas layers of levels Lr and Lr - 1 (lower = -1 when a = 1)
+  int upperLevel;
+  float a;           // weight of the upper level
+};
+int gUpper = -1, gLower = -1, gNode = -1;
+Blend findBlend(Addr a, float lambda) {
+  bool cached = false;
+  if (gUpper >= 0 && holds(gUpper, a)) {
+    int lv = tiles[gUpper].key.y;
+    ivec4 c = nodes[gNode].child;
+    cached = lv == a.level || (c.x < 0 && c.y < 0 && c.z < 0 && c.w < 0);
+  }
+  if (!cached) {
+    int node = a.face;
+    gUpper = nodes[node].tile.x;
+    gLower = -1;
+    for (int l = 0; l < a.level; ++l) {
+      ivec2 q = (a.xy >> (a.level - 1 - l)) & 1;
+      int c = nodes[node].child[q.x + 2 * q.y];
+      if (c < 0 || nodes[c].tile.x < 0) break;
+      node = c;
+      gLower = gUpper;
+      gUpper = nodes[c].tile.x;
+    }
+    gNode = node;
+  }
+  Blend B;
+  int Lr = tiles[gUpper].key.y;
+  float fade = Lr == 0 ? 1.0 : tiles[gUpper].extra.x;
+  float l = min(lambda, float(Lr - 1) + fade);
+  float u = clamp(l - float(Lr - 1), 0.0, 1.0);
+  float b = frame.lod.z;
+  float x = clamp((u - b) / (1.0 - b), 0.0, 1.0);
+  B.a = Lr == 0 ? 1.0 : x * x * (3.0 - 2.0 * x);
+  B.upper = gUpper;
+  B.lower = B.a < 1.0 ? gLower : -1;
+  B.upperLevel = Lr;
+  return B;
+}
+
+// A tile's height reference relative to R_c = R_ref + hc (hc: the camera's own altitude, a
+// float): hi - hc is exact when the two are close (Sterbenz), then the lo part of the double.
+float refAboveRc(int layer) { return (tiles[layer].heights.x - frame.camAlt.y) + tiles[layer].extra.y; }
+
+// r - R_c of the surface under camera-relative p (and grad_S r when asked).
+float heightAt(vec3 p, float dist, bool wantGrad, out vec3 gradS) {
+  vec2 dF;
+  int f = faceAndOffset(p, dF);
+  gradS = vec3(0.0);
+  if (frame.lod.x > 0.5) {
+    float lambda = frame.lod.y - log2(max(dist, 1e-3));
+    Addr a = addressAt(f, dF, clamp(int(ceil(lambda)), 0, frame.levels.x));
+    Blend B = findBlend(a, lambda);
+    vec2 su = stAt(a, B.upperLevel);
+    float h = refAboveRc(B.upper) + tileValue(kMethod, B.upper, su);
+    vec2 sl = vec2(0.0);
+    if (B.lower >= 0) {
+      sl = stAt(a, B.upperLevel - 1);
+      h = mix(refAboveRc(B.lower) + tileValue(kMethod, B.lower, sl), h, B.a);
+    }
+    if (wantGrad) {
+      vec2 hUV = tileValueGrad(kMethod, B.upper, su).yz * (float(1 << B.upperLevel) * 0.5);
+      if (B.lower >= 0)
+        hUV = mix(tileValueGrad(kMethod, B.lower, sl).yz * (float(1 << (B.upperLevel - 1)) * 0.5), hUV, B.a);
+      gradS = sphereGradientFromFace(f, faceUV(a), hUV.x, hUV.y, kProjection);
+    }
+    return h;
+  }
+  Addr a = addressAt(f, dF, frame.levels.x);
+  int layer = findTile(a);
+  int lv = tiles[layer].key.y;
+  vec2 st = stAt(a, lv);
+  if (wantGrad) {
+    vec3 hg = tileValueGrad(kMethod, layer, st);
+    float dsdU = float(1 << lv) * 0.5;  // h_U = h_s ds/dU
+    gradS = sphereGradientFromFace(f, faceUV(a), hg.y * dsdU, hg.z * dsdU, kProjection);
+  }
+  return refAboveRc(layer) + tileValue(kMethod, layer, st);
+}
+
+// rho - R_c at camera-relative p without cancellation: rho^2 - R_c^2 = (|C|^2 - R_c^2) + 2 C.p + p.p
+// with |C|^2 - R_c^2 formed in double on the CPU (small: R_c is at the camera's altitude); every
+// float term is small or carries only a relative rounding.
+float altitudeOf(vec3 p) {
+  float Cn = frame.camDir.w;
+  float num = (frame.camAlt.x + 2.0 * Cn * dot(frame.camDir.xyz, p)) + dot(p, p);
+  // (R_c = |C| to float rounding, so the denominator is 0 only for a camera at the centre, at p = 0.)
+  return num / max(length(frame.camDir.xyz * Cn + p) + (frame.body.x + frame.camAlt.y), 1e-30);
+}
+
+mreal gap(mreal t) {
+  vec3 p = t * gD, g;
+  return altitudeOf(p) - heightAt(p, t, false, g);
+}
+
+void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS) {
+  vec3 p = t * gD;
+  w = normalize(frame.camDir.xyz * frame.camDir.w + p);
+  hRel = heightAt(p, t, true, gradS) + frame.camAlt.y;
+}
+#endif  // REGOLITH_DOUBLE
+
+vec3 sky(vec3 d) {
+  float s = max(dot(d, frame.sun.xyz), 0.0);
+  return vec3(0.02, 0.03, 0.06) + vec3(1.0, 0.9, 0.7) * pow(s, 800.0) * 4.0;
+}
+
+vec3 terrainColour(float slope, float height, float lat) {
+  vec3 soil = vec3(0.32, 0.29, 0.26), rock = vec3(0.20, 0.19, 0.185), high = vec3(0.55, 0.55, 0.58);
+  vec3 c = mix(soil, rock, smoothstep(0.15, 0.45, slope));
+  return mix(c, high, smoothstep(0.6, 1.0, height) * (1.0 - smoothstep(0.3, 0.6, slope)));
+}
+
+uint packColour(vec3 c) {
+  c = pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2));
+  if ((frame.size.z & 2) != 0) c = c.bgr;  // BGRA swapchains
+  uvec3 u = uvec3(c * 255.0 + 0.5);
+  return u.x | (u.y << 8) | (u.z << 16) | (255u << 24);
+}
+
+void main() {
+  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  int W = frame.size.x, H = frame.size.y;
+  if (px.x >= W || px.y >= H) return;
+  uint idx = uint(px.y * W + px.x);
+
+  vec2 ndc = (vec2(px) + 0.5) / vec2(W, H) * 2.0 - 1.0;
+  vec3 d = normalize(frame.forward.xyz + ndc.x * frame.right.w * frame.right.xyz -
+                     ndc.y * frame.up.w * frame.up.xyz);
+  gD = d;
+#ifdef REGOLITH_DOUBLE
+  gC = dvec3(frame.cameraHi.xyz) + dvec3(frame.cameraLo.xyz);
+  gD = dvec3(d);
+#endif
+
+  // The bounding shell |X| = rmax, in float from |C|^2 - rmax^2 (formed in double on the CPU),
+  // with the near root in the form that does not cancel.
+  float Cn = frame.camDir.w;
+  float b = Cn * dot(frame.camDir.xyz, d), c = frame.camAlt.z;
+  float disc = b * b - c;
+  vec3 colour = sky(d);
+  vec4 auxv = vec4(0.0, 0.0, 0.0, -1.0);
+  uint n = 0u;
+  mreal t = 0.0;
+  if (disc >= 0.0) {
+    float sq = sqrt(disc);
+    float t1 = -b + sq;
+    t = mreal(max(b < 0.0 ? c / (-b + sq) : -b - sq, 0.0));
+    int maxSteps = int(frame.march.y);
+    bool hit = false, inside = false;
+    if (t1 > 0.0) {
+      // Over-relaxed safe steps (Keinert et al. 2014): step omega g / Lambda; when the
+      // unbounding intervals of the last accepted point and the new one do not overlap, the
+      // relaxed step may have jumped a crossing, so go back and take the safe step instead
+      // (and stay at omega = 1 for the rest of this ray). omega = 1 is the plain safe march.
+      mreal omega = max(mreal(frame.lod.w), 1.0);
+      mreal lam = mreal(frame.march.x);
+      mreal tPrev = t, rPrev = 0.0, step = 0.0;
+      for (int i = 0; i < maxSteps; ++i) {
+        mreal g = gap(t);
+        ++n;
+        if (i == 0 && g < 0.0) {
+          // Below the surface at the start: the camera is inside the body (a defined, dark
+          // image), or the shell entry's rounding put it just under a surface at the shell.
+          if (t == 0.0) inside = true;
+          else hit = true;
+          break;
+        }
+        if (i > 0 && omega > 1.0 && abs(g) / lam + rPrev < step) {
+          omega = 1.0;
+          step = rPrev;
+          t = tPrev + step;
+          continue;
+        }
+        // Stop within a fraction of the pixel footprint (or on the surface to 1 mm).
+        mreal eps = max(t * mreal(frame.forward.w * frame.march.z), 1e-3);
+        if (g < eps) {
+          hit = true;
+          // Refine: bracket the root (just beyond a point above the surface, or between the
+          // last point above and this one below) and bisect, keeping the point on the outer side.
+          mreal ta = t, tb = t + 4.0 * g;
+          bool bracketed = g < 0.0;
+          if (bracketed) {
+            ta = tPrev;
+            tb = t;
+          } else if (g > 0.0) {
+            ++n;
+            bracketed = gap(tb) < 0.0;
+          }
+          if (bracketed) {
+            for (int k = 0; k < (g < 0.0 ? 10 : 6); ++k) {
+              mreal tm = 0.5 * (ta + tb);
+              ++n;
+              if (gap(tm) >= 0.0) ta = tm; else tb = tm;
+            }
+            t = ta;
+          }
+          break;
+        }
+        tPrev = t;
+        rPrev = g / lam;
+        step = omega * rPrev;
+        t += step;
+        if (t > t1) break;
+        if (i == maxSteps - 1) {
+          // Out of steps inside the shell: a ray grazing the terrain for longer than the step
+          // budget. Draw the surface under the last point rather than a hole of sky.
+          hit = true;
+          t = tPrev;
+        }
+      }
+    }
+    // The sea: the base ellipsoid (semi-axes a, a, c) raised by the sea level, drawn where it
+    // is nearer than the terrain. Intersected in the frame scaled by a / c along z (a sphere),
+    // in float like the shell: |Cs|^2 - sa^2 comes from the CPU.
+    bool sea = false;
+    float tSea = 0.0;
+    vec3 seaNormal = vec3(0.0);
+    if (frame.body.w > -1e29) {
+      float sa = frame.shapeParams.y + frame.body.w, sc = frame.shapeParams.z + frame.body.w;
+      vec3 k = vec3(1.0, 1.0, sa / sc);
+      vec3 ds3 = d * k;
+      float A = dot(ds3, ds3), Bh = frame.seaDir.w * dot(frame.seaDir.xyz, ds3), Cq = frame.camAlt.w;
+      float D = Bh * Bh - A * Cq;
+      if (D >= 0.0) {
+        float sqD = sqrt(D);
+        tSea = Bh < 0.0 ? Cq / (-Bh + sqD) : (-Bh - sqD) / A;
+        if (tSea < 0.0) tSea = (-Bh + sqD) / A;
+        sea = tSea > 0.0 && (!hit || tSea < float(t));
+        seaNormal = normalize((frame.camDir.xyz * Cn + tSea * d) * k * k);
+      }
+    }
+    vec3 L = frame.sun.xyz;
+    float ambient = frame.sun.w;
+    if (inside) {
+      colour = vec3(0.01);
+      auxv = vec4(-d, 0.0);
+    } else if (sea) {
+      vec3 nrm = seaNormal;
+      float diff = max(dot(nrm, L), 0.0);
+      float spec = pow(max(dot(reflect(-L, nrm), -d), 0.0), 120.0);
+      colour = vec3(0.02, 0.08, 0.18) * (ambient + diff) + vec3(0.6) * spec;
+      auxv = vec4(nrm, tSea);
+    } else if (hit) {
+      vec3 w, gradS;
+      float hRel;
+      surfaceAt(t, w, hRel, gradS);
+      vec3 nrm = radialNormal(w, frame.body.x + hRel, gradS);
+      float slope = 1.0 - clamp(dot(nrm, w), 0.0, 1.0);
+      float relief = max(frame.body.z - frame.body.x, 1e-3);
+      vec3 albedo = terrainColour(sqrt(slope * 2.0), hRel / relief, 0.0);
+      float diff = max(dot(nrm, L), 0.0);
+      vec3 hv = normalize(L - d);
+      float spec = pow(max(dot(nrm, hv), 0.0), 48.0) * 0.25;
+      colour = albedo * (ambient + diff) + vec3(spec) * step(0.0, dot(nrm, L));
+      auxv = vec4(nrm, float(t));
+    }
+  }
+  color[idx] = packColour(colour);
+  if ((frame.size.z & 1) != 0) aux[idx] = auxv;
+  steps[idx] = n;
+}
