@@ -317,6 +317,7 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
   for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, 0, 0, 0}};
   std::vector<gpu::TileInfo> info(keys.size());
   double maxSlope = 0, lo = 1e300, hi = -1e300;
+  impl_->maxLevel = 0;
   for (std::size_t i = 0; i < keys.size(); ++i) {
     const TileKey& k = keys[i];
     const auto& t = *baked[i];

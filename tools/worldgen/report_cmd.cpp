@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <optional>
 #include <random>
@@ -243,6 +244,24 @@ int runReport(const ReportArgs& a) {
       continue;
     }
     const auto views = viewsFor(probe, a.views);
+    // Bodies and renderers are kept across views: a pipeline is compiled once per world, variant,
+    // N and method (on lavapipe each takes about a second), and tiles are cached per body.
+    std::map<std::string, std::unique_ptr<Body>> bodies;
+    std::map<std::string, std::unique_ptr<Renderer>> renderers;
+    auto bodyFor = [&](const std::string& key, const WorldDesc& d) -> const Body& {
+      auto& b = bodies[key];
+      if (!b) b = std::make_unique<Body>(d);
+      return *b;
+    };
+    auto rendererFor = [&](const std::string& key, const Body& b, const RenderSettings& s) -> Renderer& {
+      auto& r = renderers[key];
+      if (!r) {
+        const auto t0 = Clock::now();
+        r = std::make_unique<Renderer>(ctx, b, s);
+        phase["pipelines"] += since(t0);
+      }
+      return *r;
+    };
     total = a.worlds.size() * views.size() * a.Ns.size();
     for (const auto& v : views) {
       const double R = probe.referenceRadius();
@@ -264,16 +283,14 @@ int runReport(const ReportArgs& a) {
       // step bound come from the finest tiles of the run.
       WorldDesc dn = base;
       dn.tiles.N = *std::max_element(a.Ns.begin(), a.Ns.end());
-      const Body bn(dn);
+      const Body& bn = bodyFor("standard/" + std::to_string(dn.tiles.N), dn);
       RenderSettings rs;
       rs.width = a.width;
       rs.height = a.height;
       rs.aux = true;
       rs.method = RenderMethod::Reference;
+      Renderer& ref = rendererFor("reference", bn, rs);
       auto tp = Clock::now();
-      Renderer ref(ctx, bn, rs);
-      phase["pipelines"] += since(tp);
-      tp = Clock::now();
       ref.setTiles(keys);
       phase["tiles (bake + upload)"] += since(tp);
       tp = Clock::now();
@@ -347,10 +364,14 @@ int runReport(const ReportArgs& a) {
           dv.tiles.N = var.n;
           dv.tiles.twist = var.twist;
           if (var.name == "full-octaves") dv.bandLimit = false;
-          const Body bv(dv);
-          // Production time of this variant's tiles (wall, the bake's own row parallelism).
+          const Body& bv = bodyFor(var.name + "/" + std::to_string(var.n), dv);
+          // Production time of this variant's tiles (wall, the bake's own row parallelism), on a
+          // body of its own: the cached one may hold some of them already.
           const auto b0 = Clock::now();
-          for (const auto& k : keys) bv.tile(k);
+          {
+            const Body fresh(dv);
+            for (const auto& k : keys) fresh.tile(k);
+          }
           const double bakeMs =
               std::chrono::duration<double, std::milli>(Clock::now() - b0).count() / double(keys.size());
           phase["tiles (bake + upload)"] += since(b0);
@@ -366,10 +387,8 @@ int runReport(const ReportArgs& a) {
               if (!ctx.supportsFloat64()) continue;
               ms.precision = MarchPrecision::Float64;
             }
+            Renderer& r = rendererFor(var.name + "/" + std::to_string(var.n) + "/" + toString(m), bv, ms);
             auto tq = Clock::now();
-            Renderer r(ctx, bv, ms);
-            phase["pipelines"] += since(tq);
-            tq = Clock::now();
             r.setTiles(keys);
             phase["tiles (bake + upload)"] += since(tq);
             tq = Clock::now();
