@@ -27,7 +27,8 @@ REGOLITH_STRUCT(FrameParams) {
   vec4 forward;        // xyz: camera forward (unit), w: pixel angle (radians)
   vec4 sun;            // xyz: direction towards the sun (unit), w: ambient
   vec4 body;           // x: reference radius R_ref, y: min radius, z: max radius (shell), w: sea level radius (0: none)
-  vec4 march;          // x: Lambda (safe-step divisor), y: max steps, z: hit tolerance factor, w: method
+  vec4 march;          // x: Lambda = sqrt(1 + m^2) (safe-step divisor), y: max steps, z: hit tolerance factor,
+                       // w: the slope bound m >= |grad_S r| / r
   vec4 shapeParams;    // x: shape kind (0 sphere, 1 ellipsoid, 2 tiles only), y: a, z: c (polar radius), w: projection (0 gnomonic, 1 equi-angular)
   vec4 tileParams;     // x: N, y: pad, z: stride (N + 2 pad), w: number of tiles
   ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth, bit 1: BGRA), w: unused

@@ -227,6 +227,12 @@ mreal gap(mreal t) {
   return len64(X) - radiusAt(unit64(X), t);
 }
 
+// w . d at C + t d (w the unit radial direction), for the step bound along the ray.
+mreal wDotD(mreal t) {
+  dvec3 X = gC + t * gD;
+  return dot(X, gD) / len64(X);
+}
+
 // The surface under C + t d: direction, r - R_ref and grad_S r, for shading.
 void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS) {
   dvec3 wd = unit64(gC + t * gD);
@@ -425,6 +431,11 @@ float altitudeOf(vec3 p) {
   return num / max(length(frame.camDir.xyz * Cn + p) + (frame.body.x + frame.camAlt.y), 1e-30);
 }
 
+mreal wDotD(mreal t) {
+  vec3 X = frame.camDir.xyz * frame.camDir.w + t * gD;
+  return dot(X, gD) / max(length(X), 1e-30);
+}
+
 mreal gap(mreal t) {
   vec3 p = t * gD, g;
   return altitudeOf(p) - heightAt(p, t, false, g);
@@ -490,11 +501,21 @@ void main() {
       // unbounding intervals of the last accepted point and the new one do not overlap, the
       // relaxed step may have jumped a crossing, so go back and take the safe step instead
       // (and stay at omega = 1 for the rest of this ray). omega = 1 is the plain safe march.
+      //
+      // The step bound along the ray (MATH.md 7): g' = w.d - grad_S r . d_perp / rho, so with
+      // m >= |grad_S r| / r the gap closes at most at m - w.d and opens at most at m + w.d, and
+      // w.d never decreases along a straight ray (d/dt w.d = (1 - (w.d)^2) / rho). Each bound is
+      // capped by Lambda = sqrt(1 + m^2). Ahead of t the closing rate is at most m - w.d(t), so
+      // a grazing ray steps g / (m + sin(depression)) instead of g / Lambda, and a ray rising
+      // faster than any slope (w.d >= m) can never meet the surface again: it is sky.
       mreal omega = max(mreal(frame.lod.w), 1.0);
-      mreal lam = mreal(frame.march.x);
+      // (march.w < 0: the plain bound Lambda everywhere, for comparison.)
+      mreal lam = mreal(frame.march.x), slopeM = mreal(frame.march.w);
+      bool alongRay = slopeM >= 0.0;
       mreal tPrev = t, rPrev = 0.0, step = 0.0;
       for (int i = 0; i < maxSteps; ++i) {
         mreal g = gap(t);
+        mreal wd = wDotD(t);
         ++n;
         if (i == 0 && g < 0.0) {
           // Below the surface at the start: the camera is inside the body (a defined, dark
@@ -503,7 +524,11 @@ void main() {
           else hit = true;
           break;
         }
-        if (i > 0 && omega > 1.0 && abs(g) / lam + rPrev < step) {
+        // The new point's root-free radius behind it: g falls going back at most at the opening
+        // rate m + w.d where g > 0, and rises (towards a root) at most at the closing rate m - w.d
+        // where an overshoot put it below the surface.
+        mreal back = alongRay ? min(lam, max(slopeM + (g >= 0.0 ? wd : -wd), 1e-6)) : lam;
+        if (i > 0 && omega > 1.0 && abs(g) / back + rPrev < step) {
           omega = 1.0;
           step = rPrev;
           t = tPrev + step;
@@ -534,8 +559,9 @@ void main() {
           }
           break;
         }
+        if (alongRay && slopeM - wd <= 0.0) break;  // rising away faster than any slope: no hit ahead
         tPrev = t;
-        rPrev = g / lam;
+        rPrev = g / (alongRay ? min(lam, slopeM - wd) : lam);
         step = omega * rPrev;
         t += step;
         if (t > t1) break;

@@ -577,8 +577,9 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   const double R = body_.referenceRadius();
   f.body = {float(R), float(impl_->rmin), float(impl_->rmax),
             w.seaLevelMeters ? float(*w.seaLevelMeters) : -1e30f};
+  // w: the slope bound m (tan of the steepest normal-to-radial angle, with the margin Lambda has).
   f.march = {float(impl_->lambda), float(settings_.maxSteps), float(settings_.hitFraction),
-             float(int(settings_.method))};
+             settings_.boundAlongRay ? float(std::sqrt(std::max(impl_->lambda * impl_->lambda - 1.0, 0.0))) : -1.0f};
   // The sea follows the base ellipsoid (a sphere for spheres and shape models).
   const bool ell = w.shape.kind == terrain::ShapeKind::Ellipsoid;
   const double ea = ell ? w.shape.equatorialMeters : R, ec = ell ? ea * (1.0 - w.shape.flattening) : R;

@@ -466,3 +466,94 @@ TEST(Render, Fp32MarchMatchesTheFp64March) {
   }
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
+
+// The step bound along the ray (the gap closes at most at m - w.d) against the plain Lipschitz
+// bound on grazing views: the same pixels hit, in fewer steps, and none tunnels. Both marches stop
+// at the first sample with a gap below a quarter pixel footprint, so at grazing incidence they
+// can stop at different points of a near miss; where the along-ray hit is farther, the CPU walks
+// the ray between the two hits on the same tiles (Hermite, steps of at most gap / Lambda) and no
+// point may lie deeper than that tolerance below the surface. Pixels where the plain march ran
+// out of steps are left out (it draws the surface under its last point there).
+TEST(Render, AlongRayBoundFindsWhatTheLipschitzBoundFinds) {
+  const Body earth(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  struct V {
+    const Body* b;
+    double lat, lon, above, heading, pitch;
+  };
+  const V views[] = {{&earth, 27.0, -81.0, 5.0, 45, -5}, {&earth, 27.0, -81.0, 10.0, 45, -1},
+                     {&defaultBody(), 10, 20, 3000, 60, -8}, {&defaultBody(), 10, 20, 200, 90, -2}};
+  for (const V& v : views) {
+    const Body& b = *v.b;
+    const double ground = b.surfaceAtLatLon(v.lat, v.lon, Source::direct()).heightMeters;
+    const Camera cam = cameraFromGeodetic(b, v.lat, v.lon, ground + v.above, v.heading, v.pitch);
+    const auto keys = tilesAroundCamera(b, cam, 90, b.desc().maxLevel, 300);
+    std::set<std::uint64_t> keySet;
+    int maxL = 0;
+    for (const auto& k : keys) {
+      keySet.insert(k.pack());
+      maxL = std::max(maxL, k.level);
+    }
+    RenderImage img[2];
+    RenderStats st[2];
+    RenderSettings s;
+    double lambda = 1;
+    for (int k = 0; k < 2; ++k) {
+      s.width = 160;
+      s.height = 90;
+      s.aux = true;
+      s.boundAlongRay = k == 0;
+      Renderer r(ctx(), b, s);
+      r.setTiles(keys);
+      img[k] = r.render(cam, &st[k]);
+      lambda = st[k].lambda;
+    }
+    const double R = b.referenceRadius();
+    const Projection pr = b.desc().tiles.projection;
+    auto gapAt = [&](const glm::dvec3& X) {  // the same tiles, Hermite, on the CPU
+      const glm::dvec3 w = glm::normalize(X);
+      for (int L = maxL; L >= 0; --L) {
+        const TileKey k = tileContaining(pr, w, L);
+        if (!keySet.count(k.pack())) continue;
+        const auto tile = b.tile(k);
+        const SurfaceSample ss = sampleSurface(*tile, SampleMethod::Hermite,
+                                               k.tileCoord(projectOntoFace(pr, k.face, w)), R);
+        return glm::length(X) - (R + ss.height);
+      }
+      return 1e30;
+    };
+    const double pixelAngle = 2 * std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180) / s.height;
+    std::size_t compared = 0, differ = 0, walked = 0, tunnelled = 0;
+    for (int y = 0; y < s.height; ++y)
+      for (int x = 0; x < s.width; ++x) {
+        const std::size_t i = std::size_t(y) * s.width + x;
+        if (img[1].steps[i] >= std::uint32_t(s.maxSteps)) continue;
+        ++compared;
+        const double ta = img[0].aux[i].w, tp = img[1].aux[i].w;
+        if ((ta > 0) != (tp > 0)) {
+          ++differ;
+          continue;
+        }
+        if (ta <= 0 || ta <= tp) continue;
+        ++walked;
+        const glm::dvec3 d = pixelRay(cam, s.width, s.height, x, y);
+        for (double t = tp; t < ta;) {
+          const double tol = std::max(0.25 * t * pixelAngle, 1e-3);
+          const double g = gapAt(cam.position + t * d);
+          if (g < -2 * tol) {
+            ++tunnelled;
+            break;
+          }
+          t += std::max(g, tol) / lambda;
+        }
+      }
+    std::printf("%.0f m above, pitch %.0f: steps mean %.1f / p95 %.0f (along the ray) against %.1f / %.0f; "
+                "%zu of %zu pixels hit or miss differently; %zu farther hits walked, %zu tunnelled\n",
+                v.above, v.pitch, st[0].stepsMean, st[0].stepsP95, st[1].stepsMean, st[1].stepsP95, differ,
+                compared, walked, tunnelled);
+    // A pixel whose ray is tangent to within a rounding may go either way: at most 0.2 %.
+    EXPECT_LE(double(differ), 0.002 * double(compared)) << v.above;
+    EXPECT_EQ(tunnelled, 0u) << v.above;
+    EXPECT_LE(st[0].stepsMean, st[1].stepsMean) << v.above;
+  }
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}

@@ -238,6 +238,10 @@ int main(int argc, char** argv) {
   render->add_option("--precision", ra.precision,
                      "march precision: fp32 (camera-relative floats, any device) or fp64 (needs shaderFloat64)")
       ->check(CLI::IsMember({"fp32", "fp64"}));
+  render->add_option("--step-bound", ra.stepBound,
+                     "safe-step bound: along-ray (the gap's closing rate m - w.d; default) or lipschitz "
+                     "(sqrt(1 + m^2) for every step)")
+      ->check(CLI::IsMember({"along-ray", "lipschitz"}));
   render->add_option("--relaxation", ra.relaxation,
                      "over-relaxation of the safe step, [1, 1.99) (1: plain safe steps)")
       ->check(CLI::Range(1.0, 1.99));

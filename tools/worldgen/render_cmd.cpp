@@ -66,6 +66,7 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   s.aux = a.exr;
   s.relaxation = a.relaxation;
   s.precision = marchPrecisionFromString(a.precision);
+  s.boundAlongRay = a.stepBound != "lipschitz";
   const Context ctx;
   Renderer r(ctx, body, s);
   // Tiles: a uniform level when asked, else the streaming quadtree, waited for (an offscreen

@@ -17,6 +17,7 @@ struct RenderArgs {
   double pixelsPerTexel = 1.0;
   double relaxation = 1.6;
   std::string precision = "fp32";
+  std::string stepBound = "along-ray";
 };
 
 // Renders the world with the Vulkan raymarcher and writes the image. Returns the exit code.

@@ -54,6 +54,10 @@ struct RenderSettings {
   // jumped a crossing is taken back, so the surface found is the same.
   double relaxation = 1.6;
   MarchPrecision precision = MarchPrecision::Float32;
+  // The safe step's bound along each ray (MATH.md 7): the gap closes at most at m - w.d, so
+  // grazing rays take longer steps and rays rising faster than any slope stop. false: the plain
+  // bound Lambda = sqrt(1 + m^2) for every step (for comparison).
+  bool boundAlongRay = true;
 };
 
 // The GPU side of streaming: a fixed atlas pool sized at start-up.
