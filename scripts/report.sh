@@ -9,8 +9,13 @@ bash scripts/build.sh
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d /tmp/regolith-xdg.XXXXXX)}"
 chmod 700 "$XDG_RUNTIME_DIR"
 rm -rf docs/report.new
-./build/bin/worldgen report default rubble moon earth -o docs/report.new "$@"
+./build/bin/worldgen report default rubble moon mars earth bilobe -o docs/report.new "$@"
 # Per-comparison images (WORLD_VIEW_N<digits>_METHOD.png) stay out; the plots stay in.
-rm -f docs/report.new/*.dat docs/report.new/*_N[0-9]*_*.png docs/report.new/gnuplot.log
+# Keep one comparison per world (mid view, N = 32: reference, bilinear, Hermite).
+for f in docs/report.new/*_N[0-9]*_*.png; do
+  case "$f" in *_mid_N32_bilinear.png|*_mid_N32_hermite.png) ;; *) rm -f "$f" ;; esac
+done
+find docs/report.new -name "*_reference.png" ! -name "*_mid_reference.png" -delete
+rm -f docs/report.new/*.dat docs/report.new/gnuplot.log
 rm -rf docs/report && mv docs/report.new docs/report
 echo "docs/report regenerated"

@@ -38,8 +38,9 @@ REGOLITH_STRUCT(FrameParams) {
   // Camera-relative constants of the fp32 march (raymarch.glsl), formed in double on the CPU.
   vec4 camDir;         // xyz: C / |C| (unit), w: |C|
   vec4 camAlt;         // x: |C|^2 - R_c^2 with R_c = R_ref + y, y: hc = float(|C| - R_ref),
-                       // z: |C|^2 - rmax^2, w: |Cs|^2 - sa^2 (sea, scaled frame)
-  vec4 seaDir;         // xyz: Cs / |Cs| (Cs = C scaled by (1, 1, a / c)), w: |Cs|
+                       // z: |C|^2 - rmax^2 (rmax: the shell, raised to the sea where that is higher), w: unused
+  vec4 seaK;           // the sea (base ellipsoid sa, sa, sc raised by the sea level): x: sa - R_ref - hc,
+                       // y: q = sa^2 / sc^2 - 1, z: sa, w: 1 = there is a sea
   ivec4 levels;        // x: deepest level in the page table, y: 1 = fp64 march, zw: unused
   // Per face f (MATH.md 2, the tile-local inverse, with the camera's own face point as origin):
   // [5f] a_s.xyz, A_s = a_s . C;  [5f+1] a_t.xyz, A_t;  [5f+2] e_m.xyz, A_m = e_m . C;

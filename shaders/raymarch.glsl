@@ -221,10 +221,22 @@ vec3 surfaceGradient(dvec3 wHit, double dist) {
 
 dvec3 gC, gD;  // camera and ray direction in double
 
-// rho - r at C + t d: the altitude above the surface, the march's g.
+// The sea's radius in direction w: the base ellipsoid raised by the sea level (semi-axes sa, sa,
+// sc), r = sa / sqrt(1 + q w_z^2) with q = sa^2 / sc^2 - 1.
+double seaRadius(dvec3 w) {
+  double q = double(frame.seaK.y);
+  return double(frame.seaK.z) / sqrt(1.0 + q * w.z * w.z);
+}
+
+// rho - r at C + t d: the altitude above the surface (the terrain, or the sea where it is
+// higher), the march's g. The sea is part of the marched surface, so the land/sea decision is
+// made on the same stopping tolerance as the hit.
 mreal gap(mreal t) {
   dvec3 X = gC + t * gD;
-  return len64(X) - radiusAt(unit64(X), t);
+  dvec3 w = unit64(X);
+  double r = radiusAt(w, t);
+  if (frame.seaK.w > 0.5) r = max(r, seaRadius(w));
+  return len64(X) - r;
 }
 
 // w . d at C + t d (w the unit radial direction), for the step bound along the ray.
@@ -234,10 +246,12 @@ mreal wDotD(mreal t) {
 }
 
 // The surface under C + t d: direction, r - R_ref and grad_S r, for shading.
-void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS) {
+void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
   dvec3 wd = unit64(gC + t * gD);
-  hRel = float(radiusAt(wd, t) - double(frame.body.x));
-  gradS = surfaceGradient(wd, t);
+  double r = radiusAt(wd, t);
+  sea = frame.seaK.w > 0.5 && seaRadius(wd) > r;
+  hRel = float((sea ? seaRadius(wd) : r) - double(frame.body.x));
+  gradS = sea ? vec3(0.0) : surfaceGradient(wd, t);
   w = vec3(wd);
 }
 
@@ -436,15 +450,29 @@ mreal wDotD(mreal t) {
   return dot(X, gD) / max(length(X), 1e-30);
 }
 
-mreal gap(mreal t) {
-  vec3 p = t * gD, g;
-  return altitudeOf(p) - heightAt(p, t, false, g);
+// The sea above R_c in the direction of X (camera-relative p plus C, coarse: the sea is smooth):
+// r - R_ref = (sa - R_ref) - sa q w_z^2 / (s (1 + s)), s = sqrt(1 + q w_z^2), without cancellation.
+float seaAboveRc(vec3 X) {
+  float wz = X.z / max(length(X), 1e-30);
+  float q = frame.seaK.y, s = sqrt(1.0 + q * wz * wz);
+  return frame.seaK.x - frame.seaK.z * q * wz * wz / (s * (1.0 + s));
 }
 
-void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS) {
+mreal gap(mreal t) {
+  vec3 p = t * gD, g;
+  float h = heightAt(p, t, false, g);
+  if (frame.seaK.w > 0.5) h = max(h, seaAboveRc(frame.camDir.xyz * frame.camDir.w + p));
+  return altitudeOf(p) - h;
+}
+
+void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
   vec3 p = t * gD;
-  w = normalize(frame.camDir.xyz * frame.camDir.w + p);
-  hRel = heightAt(p, t, true, gradS) + frame.camAlt.y;
+  vec3 X = frame.camDir.xyz * frame.camDir.w + p;
+  w = normalize(X);
+  float h = heightAt(p, t, true, gradS);
+  float hs = frame.seaK.w > 0.5 ? seaAboveRc(X) : -1e30;
+  sea = hs > h;
+  hRel = (sea ? hs : h) + frame.camAlt.y;
 }
 #endif  // REGOLITH_DOUBLE
 
@@ -573,41 +601,24 @@ void main() {
         }
       }
     }
-    // The sea: the base ellipsoid (semi-axes a, a, c) raised by the sea level, drawn where it
-    // is nearer than the terrain. Intersected in the frame scaled by a / c along z (a sphere),
-    // in float like the shell: |Cs|^2 - sa^2 comes from the CPU.
-    bool sea = false;
-    float tSea = 0.0;
-    vec3 seaNormal = vec3(0.0);
-    if (frame.body.w > -1e29) {
-      float sa = frame.shapeParams.y + frame.body.w, sc = frame.shapeParams.z + frame.body.w;
-      vec3 k = vec3(1.0, 1.0, sa / sc);
-      vec3 ds3 = d * k;
-      float A = dot(ds3, ds3), Bh = frame.seaDir.w * dot(frame.seaDir.xyz, ds3), Cq = frame.camAlt.w;
-      float D = Bh * Bh - A * Cq;
-      if (D >= 0.0) {
-        float sqD = sqrt(D);
-        tSea = Bh < 0.0 ? Cq / (-Bh + sqD) : (-Bh - sqD) / A;
-        if (tSea < 0.0) tSea = (-Bh + sqD) / A;
-        sea = tSea > 0.0 && (!hit || tSea < float(t));
-        seaNormal = normalize((frame.camDir.xyz * Cn + tSea * d) * k * k);
-      }
-    }
     vec3 L = frame.sun.xyz;
     float ambient = frame.sun.w;
     if (inside) {
       colour = vec3(0.01);
       auxv = vec4(-d, 0.0);
-    } else if (sea) {
-      vec3 nrm = seaNormal;
-      float diff = max(dot(nrm, L), 0.0);
-      float spec = pow(max(dot(reflect(-L, nrm), -d), 0.0), 120.0);
-      colour = vec3(0.02, 0.08, 0.18) * (ambient + diff) + vec3(0.6) * spec;
-      auxv = vec4(nrm, tSea);
     } else if (hit) {
       vec3 w, gradS;
       float hRel;
-      surfaceAt(t, w, hRel, gradS);
+      bool sea;
+      surfaceAt(t, w, hRel, gradS, sea);
+      if (sea) {
+        // The sea: the normal of the ellipsoid (sa, sa, sc), X scaled by (1, 1, sa^2 / sc^2).
+        vec3 nrm = normalize(w * vec3(1.0, 1.0, 1.0 + frame.seaK.y));
+        float diff = max(dot(nrm, L), 0.0);
+        float spec = pow(max(dot(reflect(-L, nrm), -d), 0.0), 120.0);
+        colour = vec3(0.02, 0.08, 0.18) * (ambient + diff) + vec3(0.6) * spec;
+        auxv = vec4(nrm, float(t));
+      } else {
       vec3 nrm = radialNormal(w, frame.body.x + hRel, gradS);
       float slope = 1.0 - clamp(dot(nrm, w), 0.0, 1.0);
       float relief = max(frame.body.z - frame.body.x, 1e-3);
@@ -617,6 +628,7 @@ void main() {
       float spec = pow(max(dot(nrm, hv), 0.0), 48.0) * 0.25;
       colour = albedo * (ambient + diff) + vec3(spec) * step(0.0, dot(nrm, L));
       auxv = vec4(nrm, float(t));
+      }
     }
   }
   color[idx] = packColour(colour);

@@ -600,14 +600,14 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     f.camDir = {float(cd.x), float(cd.y), float(cd.z), float(Cn)};
     const double sa = w.seaLevelMeters ? ea + *w.seaLevelMeters : ea;
     const double sc = w.seaLevelMeters ? ec + *w.seaLevelMeters : ec;
-    const glm::dvec3 Cs = C * glm::dvec3(1.0, 1.0, sa / sc);
-    const double Csn = glm::length(Cs);
-    const glm::dvec3 csd = Csn > 0 ? Cs / Csn : glm::dvec3(0, 0, 1);
     const float hc = nearestFloat(Cn - R);
     const double Rc = R + double(hc);
-    f.camAlt = {float((Cn - Rc) * (Cn + Rc)), hc, float((Cn - impl_->rmax) * (Cn + impl_->rmax)),
-                float((Csn - sa) * (Csn + sa))};
-    f.seaDir = {float(csd.x), float(csd.y), float(csd.z), float(Csn)};
+    // The sea is part of the marched surface: the shell must hold it.
+    const double shell = w.seaLevelMeters ? std::max(impl_->rmax, sa * (1.0 + 1e-7)) : impl_->rmax;
+    f.body.z = float(shell);
+    f.camAlt = {float((Cn - Rc) * (Cn + Rc)), hc, float((Cn - shell) * (Cn + shell)), 0.0f};
+    f.seaK = {float(sa - R - double(hc)), float(sa * sa / (sc * sc) - 1.0), float(sa),
+              w.seaLevelMeters ? 1.0f : 0.0f};
     f.levels = {std::min(impl_->maxLevel, 28), settings_.precision == MarchPrecision::Float64 ? 1 : 0, 0, 0};
     const terrain::Projection pr = w.tiles.projection;
     for (int face = 0; face < 6; ++face) {
@@ -662,6 +662,8 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     stats->bakeMs = impl_->bakeMs;
     stats->uploadMs = impl_->uploadMs;
     stats->lambda = impl_->lambda;
+    stats->shellMin = impl_->rmin;
+    stats->shellMax = impl_->rmax;
     if (impl_->streamer) {
       stats->streaming = true;
       stats->stream = impl_->last;

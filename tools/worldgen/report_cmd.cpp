@@ -60,6 +60,91 @@ double angleBetween(const glm::dvec3& a, const glm::dvec3& b) {
   return std::atan2(glm::length(glm::cross(a, b)), glm::dot(a, b));
 }
 
+// The reference for worlds whose height graph has no GPU port (eroded fBm, shape models): every
+// pixel's ray cast on the CPU against direct evaluation, shaded with the raymarcher's own formulas
+// (shaders/raymarch.glsl: sky, terrain colour, diffuse + specular, the sea on the base ellipsoid).
+// aux.w is the hit distance (-1: sky), like the GPU reference's.
+glm::dvec3 mixv(const glm::dvec3& a, const glm::dvec3& b, double t) { return a + (b - a) * t; }
+double smooth(double e0, double e1, double x) {
+  const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
+  return t * t * (3 - 2 * t);
+}
+RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double shellMax) {
+  const auto& wd = b.desc();
+  const glm::dvec3 L = glm::normalize(wd.sunDirection);
+  const double ambient = 0.08, R = b.referenceRadius();
+  const glm::dvec3 fw = glm::normalize(cam.forward), right = glm::normalize(glm::cross(fw, cam.up)),
+                   up = glm::cross(right, fw);
+  const double tanY = std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180.0), aspect = double(W) / H;
+  std::vector<glm::dvec3> origins(std::size_t(W) * H, cam.position), dirs(origins.size());
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      const double nx = ((x + 0.5) / W * 2 - 1), ny = ((y + 0.5) / H * 2 - 1);
+      dirs[std::size_t(y) * W + x] = glm::normalize(fw + nx * tanY * aspect * right - ny * tanY * up);
+    }
+  std::vector<std::optional<RayHit>> hits(dirs.size());
+  b.raycastBatch(origins.data(), dirs.data(), dirs.size(), Source::direct(), hits.data());
+  const bool ell = wd.shape.kind == ShapeKind::Ellipsoid;
+  const double ea = ell ? wd.shape.equatorialMeters : R, ec = ell ? ea * (1.0 - wd.shape.flattening) : R;
+  RenderImage img;
+  img.width = W;
+  img.height = H;
+  img.rgba.resize(dirs.size());
+  img.aux.assign(dirs.size(), glm::vec4(0, 0, 0, -1));
+  img.steps.assign(dirs.size(), 0);
+  for (std::size_t i = 0; i < dirs.size(); ++i) {
+    const glm::dvec3 d = dirs[i];
+    const double s = std::max(glm::dot(d, L), 0.0);
+    glm::dvec3 c = glm::dvec3(0.02, 0.03, 0.06) + glm::dvec3(1.0, 0.9, 0.7) * std::pow(s, 800.0) * 4.0;
+    const auto& h = hits[i];
+    double tHit = h && !h->startedInside ? h->distance : -1;
+    if (h) img.steps[i] = std::uint32_t(h->steps);
+    double tSea = -1;
+    glm::dvec3 seaN(0);
+    if (wd.seaLevelMeters) {
+      const double sa = ea + *wd.seaLevelMeters, sc = ec + *wd.seaLevelMeters;
+      const glm::dvec3 k(1.0, 1.0, sa / sc), Cs = cam.position * k, ds = d * k;
+      const double A = glm::dot(ds, ds), Bh = glm::dot(Cs, ds), Cq = glm::dot(Cs, Cs) - sa * sa;
+      const double D = Bh * Bh - A * Cq;
+      if (D >= 0) {
+        double t = (-Bh - std::sqrt(D)) / A;
+        if (t < 0) t = (-Bh + std::sqrt(D)) / A;
+        if (t > 0 && (tHit < 0 || t < tHit)) {
+          tSea = t;
+          seaN = glm::normalize((cam.position + t * d) * k * k);
+        }
+      }
+    }
+    if (h && h->startedInside) {
+      c = glm::dvec3(0.01);
+      img.aux[i] = glm::vec4(glm::vec3(-d), 0.0f);
+    } else if (tSea > 0) {
+      const double diff = std::max(glm::dot(seaN, L), 0.0);
+      const glm::dvec3 rl = -L - 2.0 * glm::dot(-L, seaN) * seaN;  // reflect(-L, n)
+      const double spec = std::pow(std::max(glm::dot(rl, -d), 0.0), 120.0);
+      c = glm::dvec3(0.02, 0.08, 0.18) * (ambient + diff) + glm::dvec3(0.6) * spec;
+      img.aux[i] = glm::vec4(glm::vec3(seaN), float(tSea));
+    } else if (tHit >= 0) {
+      const glm::dvec3 n = h->surface.normal, w = glm::normalize(h->surface.position);
+      const double slope = 1.0 - std::clamp(glm::dot(n, w), 0.0, 1.0);
+      const double relief = std::max(shellMax - R, 1e-3);
+      const double hn = (h->surface.radiusMeters - R) / relief, sl = std::sqrt(slope * 2.0);
+      const glm::dvec3 soil(0.32, 0.29, 0.26), rock(0.20, 0.19, 0.185), high(0.55, 0.55, 0.58);
+      const glm::dvec3 base = mixv(soil, rock, smooth(0.15, 0.45, sl));
+      const glm::dvec3 albedo = mixv(base, high, smooth(0.6, 1.0, hn) * (1.0 - smooth(0.3, 0.6, sl)));
+      const double diff = std::max(glm::dot(n, L), 0.0);
+      const double spec = std::pow(std::max(glm::dot(n, glm::normalize(L - d)), 0.0), 48.0) * 0.25;
+      c = albedo * (ambient + diff) + glm::dvec3(glm::dot(n, L) >= 0 ? spec : 0.0);
+      img.aux[i] = glm::vec4(glm::vec3(n), float(tHit));
+    }
+    std::uint32_t px = 255u << 24;
+    for (int k = 0; k < 3; ++k)
+      px |= std::uint32_t(std::pow(std::clamp(c[k], 0.0, 1.0), 1.0 / 2.2) * 255.0 + 0.5) << (8 * k);
+    img.rgba[i] = px;
+  }
+  return img;
+}
+
 struct View {
   std::string name;
   double lat, lon, altFrac, heading, pitch;  // altitude as a fraction of the radius
@@ -158,7 +243,7 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
        << "plot ";
     int i = 0;
     for (const auto& m : methods) {
-      if (m == "reference") {
+      if (m.rfind("reference", 0) == 0) {
         ++i;
         continue;
       }
@@ -181,7 +266,7 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
        << "set ylabel 'PSNR [dB]'\nset logscale x 2\nplot ";
     i = 0;
     for (const auto& m : methods) {
-      if (m == "reference") {
+      if (m.rfind("reference", 0) == 0) {
         ++i;
         continue;
       }
@@ -228,20 +313,21 @@ int runReport(const ReportArgs& a) {
   };
   const auto start = Clock::now();
   std::size_t total = a.worlds.size(), done = 0;
-  std::vector<std::string> skipped;
+  std::vector<std::string> skipped, cpuReferenced;
   for (const auto& path : a.worlds) {
     WorldDesc base = loadWorld(path);
     const std::string wname = fs::path(path).stem().string();
     const Body probe(base);
+    bool cpuRef = false;  // no GPU port of this height graph: the CPU reference (cpuReference)
     try {
       RenderSettings probeSettings;
       probeSettings.width = probeSettings.height = 8;
       probeSettings.method = RenderMethod::Reference;
       Renderer check(ctx, probe, probeSettings);  // the reference must exist for this world
     } catch (const Error& e) {
-      std::fprintf(stderr, "report: skipping %s: %s\n", wname.c_str(), e.what());
-      skipped.push_back(wname + ": " + e.what());
-      continue;
+      std::fprintf(stderr, "report: %s: %s; the reference is cast on the CPU instead\n", wname.c_str(), e.what());
+      cpuReferenced.push_back(wname + " (" + e.what() + ")");
+      cpuRef = true;
     }
     const auto views = viewsFor(probe, a.views);
     // Bodies and renderers are kept across views: a pipeline is compiled once per world, variant,
@@ -289,20 +375,42 @@ int runReport(const ReportArgs& a) {
       rs.height = a.height;
       rs.aux = true;
       rs.method = RenderMethod::Reference;
-      Renderer& ref = rendererFor("reference", bn, rs);
-      auto tp = Clock::now();
-      ref.setTiles(keys);
-      phase["tiles (bake + upload)"] += since(tp);
-      tp = Clock::now();
       RenderStats rst;
-      const RenderImage refFirst = ref.render(cam, &rst);
-      RenderImage refImg = refFirst;
+      RenderImage refFirst, refImg;
       std::vector<double> refMs;
-      for (int f = 0; f < a.frames; ++f) {
-        refImg = ref.render(cam, &rst);
-        refMs.push_back(rst.gpuMs);
+      auto tp = Clock::now();
+      if (!cpuRef) {
+        Renderer& ref = rendererFor("reference", bn, rs);
+        tp = Clock::now();
+        ref.setTiles(keys);
+        phase["tiles (bake + upload)"] += since(tp);
+        tp = Clock::now();
+        refFirst = ref.render(cam, &rst);
+        refImg = refFirst;
+        for (int f = 0; f < a.frames; ++f) {
+          refImg = ref.render(cam, &rst);
+          refMs.push_back(rst.gpuMs);
+        }
+        phase["reference renders"] += since(tp);
+      } else {
+        // The shell (for the height colouring) from a tile render of the same tiles.
+        RenderSettings hs = rs;
+        hs.method = RenderMethod::Hermite;
+        hs.aux = false;
+        Renderer& hr = rendererFor("standard/" + std::to_string(dn.tiles.N) + "/hermite", bn, hs);
+        hr.setTiles(keys);
+        RenderStats hst;
+        hr.render(cam, &hst);
+        phase["tiles (bake + upload)"] += since(tp);
+        tp = Clock::now();
+        refImg = cpuReference(bn, cam, a.width, a.height, hst.shellMax);
+        refFirst = refImg;  // cast once: the determinism check is the GPU reference's
+        refMs.push_back(1e3 * since(tp));  // CPU ms, all cores
+        double sum = 0;
+        for (auto n : refImg.steps) sum += n;
+        rst.stepsMean = sum / double(refImg.steps.size());
+        phase["reference renders (CPU)"] += since(tp);
       }
-      phase["reference renders"] += since(tp);
       tp = Clock::now();
       std::sort(refMs.begin(), refMs.end());
       savePng(a.outDir + "/" + wname + "_" + v.name + "_reference.png", a.width, a.height, refImg.rgba);
@@ -353,7 +461,7 @@ int runReport(const ReportArgs& a) {
             nmax = std::max(nmax, e);
           }
           const double np = double(std::max<std::size_t>(dirs.size(), 1));
-          Row r{wname, v.name, "reference", "standard", N, psnr(refFirst.rgba, refImg.rgba),
+          Row r{wname, v.name, cpuRef ? "reference-cpu" : "reference", "standard", N, psnr(refFirst.rgba, refImg.rgba),
                 std::sqrt(hs / np), hmax, nsum / np * 180 / std::numbers::pi, nmax * 180 / std::numbers::pi,
                 nmax * 180 / std::numbers::pi, refMs[refMs.size() / 2], 0, 0, 0, rst.stepsMean};
           rows.push_back(r);
@@ -551,6 +659,11 @@ int runReport(const ReportArgs& a) {
     std::fprintf(stderr, "report: %-24s %7.1f s\n", k.c_str(), v);
   }
   for (const auto& sk : skipped) md << "\nSkipped " << sk << "\n";
+  for (const auto& cr : cpuReferenced)
+    md << "\nReference cast on the CPU for " << cr
+       << ": every pixel's ray against direct evaluation (all cores), shaded with the "
+          "raymarcher's formulas in double; its row's `gpu_ms` is that CPU time, and its PSNR "
+          "includes the shading's float-against-double rounding.\n";
   md << "\nPlots: `error_vs_time_<world>_<view>.png` (one point per method and N), "
         "`psnr_vs_N_<world>_<view>.png`; raw rows in `results.csv` (variants: full-octaves "
         "Hermite (band limiting off), zero-twist Hermite, fp64-march Hermite (the march in double), equal storage: scalar methods at "

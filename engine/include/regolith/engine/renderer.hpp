@@ -84,6 +84,7 @@ struct RenderStats {
   std::size_t tiles = 0;
   double bakeMs = 0, uploadMs = 0;
   double lambda = 1;  // the safe-step divisor used
+  double shellMin = 0, shellMax = 0;  // the bounding shell's radii (from the tiles)
   bool streaming = false;
   GpuStreamStats stream;
 };
