@@ -16,6 +16,6 @@ for f in docs/report.new/*_N[0-9]*_*.png; do
   case "$f" in *_mid_N32_bilinear.png|*_mid_N32_hermite.png) ;; *) rm -f "$f" ;; esac
 done
 find docs/report.new -name "*_reference.png" ! -name "*_mid_reference.png" -delete
-rm -f docs/report.new/*.dat docs/report.new/gnuplot.log
+rm -f docs/report.new/*.dat docs/report.new/gnuplot.log docs/report.new/plots.gp
 rm -rf docs/report && mv docs/report.new docs/report
 echo "docs/report regenerated"

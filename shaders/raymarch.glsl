@@ -19,6 +19,7 @@ layout(constant_id = 0) const int kMethod = 4;
 layout(constant_id = 1) const int kN = 65;
 layout(constant_id = 2) const int kPad = 2;
 layout(constant_id = 3) const int kProjection = 1;
+layout(constant_id = 4) const int kSea = 0;  // 1: the world has a sea (else its code is left out)
 
 #include "gpu_types.h"
 
@@ -235,7 +236,7 @@ mreal gap(mreal t) {
   dvec3 X = gC + t * gD;
   dvec3 w = unit64(X);
   double r = radiusAt(w, t);
-  if (frame.seaK.w > 0.5) r = max(r, seaRadius(w));
+  if (kSea != 0) r = max(r, seaRadius(w));
   return len64(X) - r;
 }
 
@@ -249,7 +250,7 @@ mreal wDotD(mreal t) {
 void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
   dvec3 wd = unit64(gC + t * gD);
   double r = radiusAt(wd, t);
-  sea = frame.seaK.w > 0.5 && seaRadius(wd) > r;
+  sea = kSea != 0 && seaRadius(wd) > r;
   hRel = float((sea ? seaRadius(wd) : r) - double(frame.body.x));
   gradS = sea ? vec3(0.0) : surfaceGradient(wd, t);
   w = vec3(wd);
@@ -461,7 +462,7 @@ float seaAboveRc(vec3 X) {
 mreal gap(mreal t) {
   vec3 p = t * gD, g;
   float h = heightAt(p, t, false, g);
-  if (frame.seaK.w > 0.5) h = max(h, seaAboveRc(frame.camDir.xyz * frame.camDir.w + p));
+  if (kSea != 0) h = max(h, seaAboveRc(frame.camDir.xyz * frame.camDir.w + p));
   return altitudeOf(p) - h;
 }
 
@@ -470,7 +471,7 @@ void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea
   vec3 X = frame.camDir.xyz * frame.camDir.w + p;
   w = normalize(X);
   float h = heightAt(p, t, true, gradS);
-  float hs = frame.seaK.w > 0.5 ? seaAboveRc(X) : -1e30;
+  float hs = kSea != 0 ? seaAboveRc(X) : -1e30;
   sea = hs > h;
   hRel = (sea ? hs : h) + frame.camAlt.y;
 }

@@ -277,7 +277,8 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
   d.specialization = {std::uint32_t(s.method), std::uint32_t(t.N), std::uint32_t(t.pad),
-                      std::uint32_t(t.projection == terrain::Projection::Gnomonic ? 0 : 1)};
+                      std::uint32_t(t.projection == terrain::Projection::Gnomonic ? 0 : 1),
+                      std::uint32_t(body.desc().seaLevelMeters ? 1 : 0)};
   impl_->pipeline = std::make_unique<ComputePipeline>(ctx, d);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_NEAREST;

@@ -2,6 +2,7 @@
 // with later issues). Every command takes an optional WORLD: a path to a .toml file, the name of
 // a shipped world (earth, mars, moon, rubble, bilobe, default), or nothing for the embedded
 // default world.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -88,10 +89,15 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
     std::string layers;
     for (const auto& f : w.usedFeatures)
       if (f.rfind("layer:", 0) == 0 || f == "warp" || f == "mask") layers += " " + f;
-    std::printf("render variant: raymarch.comp, the method chosen by a specialization constant "
-                "(one pipeline per method); reference = generated GLSL with only:%s%s%s\n",
-                layers.c_str(), w.seaLevelMeters ? " + sea pass" : " (no sea pass)",
-                w.shape.kind == ShapeKind::Mesh ? " (shape model: tile methods only)" : "");
+    std::printf("render variant: raymarch.comp (camera-relative fp32; raymarch64.comp for --precision fp64), "
+                "method, projection and sea as specialization constants (one pipeline per method; %s); "
+                "reference = generated GLSL with only:%s%s\n",
+                w.seaLevelMeters ? "the sea is marched with the terrain" : "no sea code",
+                layers.c_str(),
+                w.shape.kind == ShapeKind::Mesh ||
+                        std::find(w.usedFeatures.begin(), w.usedFeatures.end(), "layer:eroded") != w.usedFeatures.end()
+                    ? " (no GPU port of this graph: worldgen report casts its reference on the CPU)"
+                    : "");
   }
   std::printf("SIMD target: %s; OpenVDB in this build: %s\n", simd::activeTargetName().c_str(),
               buildHasOpenVDB() ? "yes" : "no");
