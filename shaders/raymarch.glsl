@@ -41,6 +41,31 @@ layout(std430, binding = 6) writeonly buffer Steps { uint steps[]; };
 #define mreal float
 #endif
 
+// Streamed tiles: the level blend of terrain/streaming.hpp (ResidentSurface::sample is the CPU
+// twin). Every page-table node holds a tile (the selection is ancestor-closed). Each march's
+// findBlend walks its own addresses to the deepest tile at or above ceil(lambda) (gUpper) and its
+// parent (gLower), kept between steps; blendOfWalk turns that walk into the blend.
+struct Blend {
+  int upper, lower;  // atlas layers of levels Lr and Lr - 1 (lower = -1 when a = 1)
+  int upperLevel;
+  float a;           // weight of the upper level
+};
+int gUpper = -1, gLower = -1, gNode = -1;
+Blend blendOfWalk(float lambda) {
+  Blend B;
+  int Lr = tiles[gUpper].key.y;
+  float fade = Lr == 0 ? 1.0 : tiles[gUpper].extra.x;
+  float l = min(lambda, float(Lr - 1) + fade);
+  float u = clamp(l - float(Lr - 1), 0.0, 1.0);
+  float b = frame.lod.z;
+  float x = clamp((u - b) / (1.0 - b), 0.0, 1.0);
+  B.a = Lr == 0 ? 1.0 : x * x * (3.0 - 2.0 * x);
+  B.upper = gUpper;
+  B.lower = B.a < 1.0 ? gLower : -1;
+  B.upperLevel = Lr;
+  return B;
+}
+
 #ifdef REGOLITH_DOUBLE
 // |X| and X / |X| to double precision: one Newton step on the square root, so a device whose
 // double sqrt is only float-accurate (llvmpipe: 1e-7 relative, 0.3 m at the Earth's radius)
@@ -101,16 +126,8 @@ Lookup findTile(dvec3 w) {
   return L;
 }
 
-// Streamed tiles: the level blend of terrain/streaming.hpp (ResidentSurface::sample is the CPU
-// twin). Every page-table node holds a tile (the selection is ancestor-closed).
-struct Blend {
-  int upper, lower;  // atlas layers of levels Lr and Lr - 1 (lower = -1 when a = 1)
-  int upperLevel;
-  float a;           // weight of the upper level
-  int face;
-  dvec2 UV;          // double: a float UV has an ulp of 6e-8, half a tile at level 24
-};
-int gUpper = -1, gLower = -1, gNode = -1;
+// Streamed tiles (blendOfWalk above); the face coordinates come back in double: a float UV has
+// an ulp of 6e-8, half a tile at level 24.
 
 bool insideTile(int layer, dvec2 UV, out dvec2 local) {
   ivec4 k = tiles[layer].key;
@@ -118,22 +135,20 @@ bool insideTile(int layer, dvec2 UV, out dvec2 local) {
   return all(greaterThanEqual(local, dvec2(0.0))) && all(lessThanEqual(local, dvec2(1.0)));
 }
 
-Blend findBlend(dvec3 w, double dist) {
-  Blend B;
-  B.face = faceOf(w);
-  dvec2 UV = clamp(projectOntoFace(B.face, w, kProjection), dvec2(-1.0), dvec2(1.0));
-  B.UV = UV;
+Blend findBlend(dvec3 w, double dist, out int face, out dvec2 UV) {
+  face = faceOf(w);
+  UV = clamp(projectOntoFace(face, w, kProjection), dvec2(-1.0), dvec2(1.0));
   float lambda = frame.lod.y - log2(max(float(dist), 1e-3));
   int target = clamp(int(ceil(lambda)), 0, 28);
   dvec2 local;
   bool cached = false;
-  if (gUpper >= 0 && tiles[gUpper].key.x == B.face && insideTile(gUpper, UV, local)) {
+  if (gUpper >= 0 && tiles[gUpper].key.x == face && insideTile(gUpper, UV, local)) {
     int lv = tiles[gUpper].key.y;
     ivec4 c = nodes[gNode].child;
     cached = lv == target || (lv < target && c.x < 0 && c.y < 0 && c.z < 0 && c.w < 0);
   }
   if (!cached) {
-    int node = B.face;
+    int node = face;
     gUpper = nodes[node].tile.x;
     gLower = -1;
     dvec2 f = (UV + 1.0) * 0.5;
@@ -148,17 +163,7 @@ Blend findBlend(dvec3 w, double dist) {
     }
     gNode = node;
   }
-  int Lr = tiles[gUpper].key.y;
-  float fade = Lr == 0 ? 1.0 : tiles[gUpper].extra.x;
-  float l = min(lambda, float(Lr - 1) + fade);
-  float u = clamp(l - float(Lr - 1), 0.0, 1.0);
-  float b = frame.lod.z;
-  float x = clamp((u - b) / (1.0 - b), 0.0, 1.0);
-  B.a = Lr == 0 ? 1.0 : x * x * (3.0 - 2.0 * x);
-  B.upper = gUpper;
-  B.lower = B.a < 1.0 ? gLower : -1;
-  B.upperLevel = Lr;
-  return B;
+  return blendOfWalk(lambda);
 }
 
 // Tile-local (s, t) of face coordinates, formed in double (tile-local addressing).
@@ -180,11 +185,13 @@ double radiusAt(dvec3 w, double dist) {
 // r(w) from the tiles: R_ref + heightRef + H (blended across levels when streaming).
 double radiusAt(dvec3 w, double dist) {
   if (frame.lod.x > 0.5) {
-    Blend B = findBlend(w, dist);
+    int face;
+    dvec2 UV;
+    Blend B = findBlend(w, dist, face, UV);
     double r = double(frame.body.x);
-    double hu = double(tiles[B.upper].heights.x) + double(tileValue(kMethod, B.upper, stIn(B.upper, B.UV)));
+    double hu = double(tiles[B.upper].heights.x) + double(tileValue(kMethod, B.upper, stIn(B.upper, UV)));
     if (B.lower < 0) return r + hu;
-    double hl = double(tiles[B.lower].heights.x) + double(tileValue(kMethod, B.lower, stIn(B.lower, B.UV)));
+    double hl = double(tiles[B.lower].heights.x) + double(tileValue(kMethod, B.lower, stIn(B.lower, UV)));
     return r + mix(hl, hu, double(B.a));
   }
   Lookup L = findTile(w);
@@ -203,14 +210,16 @@ vec3 surfaceGradient(dvec3 wHit, double dist) {
   return hg.yzw - dot(hg.yzw, w) * w + g0;
 #else
   if (frame.lod.x > 0.5) {
-    Blend B = findBlend(wHit, dist);
-    vec3 gu = tileValueGrad(kMethod, B.upper, stIn(B.upper, B.UV));
+    int face;
+    dvec2 UV;
+    Blend B = findBlend(wHit, dist, face, UV);
+    vec3 gu = tileValueGrad(kMethod, B.upper, stIn(B.upper, UV));
     vec2 hUV = gu.yz * (float(1 << B.upperLevel) * 0.5);
     if (B.lower >= 0) {
-      vec3 gl = tileValueGrad(kMethod, B.lower, stIn(B.lower, B.UV));
+      vec3 gl = tileValueGrad(kMethod, B.lower, stIn(B.lower, UV));
       hUV = mix(gl.yz * (float(1 << (B.upperLevel - 1)) * 0.5), hUV, B.a);
     }
-    return sphereGradientFromFace(B.face, vec2(B.UV), hUV.x, hUV.y, kProjection);
+    return sphereGradientFromFace(face, vec2(UV), hUV.x, hUV.y, kProjection);
   }
   Lookup Lk = findTile(wHit);
   vec3 hg = tileValueGrad(kMethod, Lk.layer, Lk.st);
@@ -232,18 +241,15 @@ double seaRadius(dvec3 w) {
 // rho - r at C + t d: the altitude above the surface (the terrain, or the sea where it is
 // higher), the march's g. The sea is part of the marched surface, so the land/sea decision is
 // made on the same stopping tolerance as the hit.
-mreal gap(mreal t) {
+// Also w . d there (w the unit radial direction), for the step bound along the ray.
+mreal gap(mreal t, out mreal wd) {
   dvec3 X = gC + t * gD;
-  dvec3 w = unit64(X);
+  double rho = len64(X);
+  dvec3 w = X / rho;
   double r = radiusAt(w, t);
   if (kSea != 0) r = max(r, seaRadius(w));
-  return len64(X) - r;
-}
-
-// w . d at C + t d (w the unit radial direction), for the step bound along the ray.
-mreal wDotD(mreal t) {
-  dvec3 X = gC + t * gD;
-  return dot(X, gD) / len64(X);
+  wd = dot(w, gD);
+  return rho - r;
 }
 
 // The surface under C + t d: direction, r - R_ref and grad_S r, for shading.
@@ -353,14 +359,7 @@ int findTile(Addr a) {
   return layer;
 }
 
-// Streamed tiles: the level blend of terrain/streaming.hpp (ResidentSurface::sample is the CPU
-// twin): the deepest tile at or above ceil(lambda) and its parent. Every node holds a tile.
-struct Blend {
-  int upper, lower;  // atlas layers of levels Lr and Lr - 1 (lower = -1 when a = 1)
-  int upperLevel;
-  float a;           // weight of the upper level
-};
-int gUpper = -1, gLower = -1, gNode = -1;
+// Streamed tiles (blendOfWalk above): the deepest tile at or above ceil(lambda) and its parent.
 Blend findBlend(Addr a, float lambda) {
   bool cached = false;
   if (gUpper >= 0 && holds(gUpper, a)) {
@@ -382,18 +381,7 @@ Blend findBlend(Addr a, float lambda) {
     }
     gNode = node;
   }
-  Blend B;
-  int Lr = tiles[gUpper].key.y;
-  float fade = Lr == 0 ? 1.0 : tiles[gUpper].extra.x;
-  float l = min(lambda, float(Lr - 1) + fade);
-  float u = clamp(l - float(Lr - 1), 0.0, 1.0);
-  float b = frame.lod.z;
-  float x = clamp((u - b) / (1.0 - b), 0.0, 1.0);
-  B.a = Lr == 0 ? 1.0 : x * x * (3.0 - 2.0 * x);
-  B.upper = gUpper;
-  B.lower = B.a < 1.0 ? gLower : -1;
-  B.upperLevel = Lr;
-  return B;
+  return blendOfWalk(lambda);
 }
 
 // A tile's height reference relative to R_c = R_ref + hc (hc: the camera's own altitude, a
@@ -436,20 +424,6 @@ float heightAt(vec3 p, float dist, bool wantGrad, out vec3 gradS) {
   return refAboveRc(layer) + tileValue(kMethod, layer, st);
 }
 
-// rho - R_c at camera-relative p without cancellation: rho^2 - R_c^2 = (|C|^2 - R_c^2) + 2 C.p + p.p
-// with |C|^2 - R_c^2 formed in double on the CPU (small: R_c is at the camera's altitude); every
-// float term is small or carries only a relative rounding.
-float altitudeOf(vec3 p) {
-  float Cn = frame.camDir.w;
-  float num = (frame.camAlt.x + 2.0 * Cn * dot(frame.camDir.xyz, p)) + dot(p, p);
-  // (R_c = |C| to float rounding, so the denominator is 0 only for a camera at the centre, at p = 0.)
-  return num / max(length(frame.camDir.xyz * Cn + p) + (frame.body.x + frame.camAlt.y), 1e-30);
-}
-
-mreal wDotD(mreal t) {
-  vec3 X = frame.camDir.xyz * frame.camDir.w + t * gD;
-  return dot(X, gD) / max(length(X), 1e-30);
-}
 
 // The sea above R_c in the direction of X (camera-relative p plus C, coarse: the sea is smooth):
 // r - R_ref = (sa - R_ref) - sa q w_z^2 / (s (1 + s)), s = sqrt(1 + q w_z^2), without cancellation.
@@ -459,11 +433,21 @@ float seaAboveRc(vec3 X) {
   return frame.seaK.x - frame.seaK.z * q * wz * wz / (s * (1.0 + s));
 }
 
-mreal gap(mreal t) {
+// rho - R_c at camera-relative p without cancellation: rho^2 - R_c^2 = (|C|^2 - R_c^2) + 2 C.p + p.p
+// with |C|^2 - R_c^2 formed in double on the CPU (small: R_c is at the camera's altitude); every
+// float term is small or carries only a relative rounding. rho itself (coarse) is only needed in
+// the denominator; R_c = |C| to float rounding, so that is 0 only for a camera at the centre, at
+// p = 0. Also w . d, for the step bound along the ray.
+mreal gap(mreal t, out mreal wd) {
   vec3 p = t * gD, g;
+  vec3 X = frame.camDir.xyz * frame.camDir.w + p;
+  float rho = max(length(X), 1e-30);
   float h = heightAt(p, t, false, g);
-  if (kSea != 0) h = max(h, seaAboveRc(frame.camDir.xyz * frame.camDir.w + p));
-  return altitudeOf(p) - h;
+  if (kSea != 0) h = max(h, seaAboveRc(X));
+  float Cn = frame.camDir.w;
+  float num = (frame.camAlt.x + 2.0 * Cn * dot(frame.camDir.xyz, p)) + dot(p, p);
+  wd = dot(X, gD) / rho;
+  return num / max(rho + (frame.body.x + frame.camAlt.y), 1e-30) - h;
 }
 
 void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
@@ -476,6 +460,11 @@ void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea
   hRel = (sea ? hs : h) + frame.camAlt.y;
 }
 #endif  // REGOLITH_DOUBLE
+
+mreal gap(mreal t) {
+  mreal wd;
+  return gap(t, wd);
+}
 
 vec3 sky(vec3 d) {
   float s = max(dot(d, frame.sun.xyz), 0.0);
@@ -543,8 +532,8 @@ void main() {
       bool alongRay = slopeM >= 0.0;
       mreal tPrev = t, rPrev = 0.0, step = 0.0;
       for (int i = 0; i < maxSteps; ++i) {
-        mreal g = gap(t);
-        mreal wd = wDotD(t);
+        mreal wd;
+        mreal g = gap(t, wd);
         ++n;
         if (i == 0 && g < 0.0) {
           // Below the surface at the start: the camera is inside the body (a defined, dark

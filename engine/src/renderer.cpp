@@ -192,10 +192,7 @@ static float nearestFloat(double x) {
   volatile float f = static_cast<float>(x);
   return f;
 }
-static glm::vec3 splitHigh(const glm::dvec3& p) {
-  volatile float x = static_cast<float>(p.x), y = static_cast<float>(p.y), z = static_cast<float>(p.z);
-  return {x, y, z};
-}
+static glm::vec3 splitHigh(const glm::dvec3& p) { return {nearestFloat(p.x), nearestFloat(p.y), nearestFloat(p.z)}; }
 
 static void insertPageNode(std::vector<gpu::PageNode>& nodes, const TileKey& k, int layer) {
   int node = k.face;

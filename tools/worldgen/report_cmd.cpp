@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <memory>
 #include <numbers>
@@ -430,6 +431,27 @@ int runReport(const ReportArgs& a) {
         }
       std::vector<SurfacePoint> refPts(dirs.size());
       bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), refPts.data());
+      // The reference against itself, measured the same way as every method (a determinism
+      // check: another frame, and direct evaluation again at the same points); one row per N.
+      Row refSelf;
+      {
+        std::vector<SurfacePoint> again(dirs.size());
+        bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), again.data());
+        double hs = 0, hmax = 0, nmax = 0, nsum = 0;
+        for (std::size_t i = 0; i < dirs.size(); ++i) {
+          const double dh = again[i].radiusMeters - refPts[i].radiusMeters;
+          hs += dh * dh;
+          hmax = std::max(hmax, std::abs(dh));
+          const double e = angleBetween(again[i].normal, refPts[i].normal);
+          nsum += e;
+          nmax = std::max(nmax, e);
+        }
+        const double np = double(std::max<std::size_t>(dirs.size(), 1));
+        refSelf = {wname, v.name, cpuRef ? "reference-cpu" : "reference", "standard", 0,
+                   psnr(refFirst.rgba, refImg.rgba), std::sqrt(hs / np), hmax,
+                   nsum / np * 180 / std::numbers::pi, nmax * 180 / std::numbers::pi,
+                   nmax * 180 / std::numbers::pi, refMs[refMs.size() / 2], 0, 0, 0, rst.stepsMean};
+      }
       phase["direct evaluation"] += since(tp);
       for (int N : a.Ns) {
         struct Variant {
@@ -447,23 +469,8 @@ int runReport(const ReportArgs& a) {
           variants.push_back({"fp64-march", N, TwistMode::FiniteDifference});
         }
         {
-          // The reference against itself, measured the same way as every method (a determinism
-          // check: another frame, and direct evaluation again at the same points).
-          std::vector<SurfacePoint> again(dirs.size());
-          bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), again.data());
-          double hs = 0, hmax = 0, nmax = 0, nsum = 0;
-          for (std::size_t i = 0; i < dirs.size(); ++i) {
-            const double dh = again[i].radiusMeters - refPts[i].radiusMeters;
-            hs += dh * dh;
-            hmax = std::max(hmax, std::abs(dh));
-            const double e = angleBetween(again[i].normal, refPts[i].normal);
-            nsum += e;
-            nmax = std::max(nmax, e);
-          }
-          const double np = double(std::max<std::size_t>(dirs.size(), 1));
-          Row r{wname, v.name, cpuRef ? "reference-cpu" : "reference", "standard", N, psnr(refFirst.rgba, refImg.rgba),
-                std::sqrt(hs / np), hmax, nsum / np * 180 / std::numbers::pi, nmax * 180 / std::numbers::pi,
-                nmax * 180 / std::numbers::pi, refMs[refMs.size() / 2], 0, 0, 0, rst.stepsMean};
+          Row r = refSelf;
+          r.N = N;
           rows.push_back(r);
           writeRow(r);
         }
@@ -608,42 +615,40 @@ int runReport(const ReportArgs& a) {
                 minGain, maxGain, normalWins, normalCases, normalRed.empty() ? 0.0 : normalRed.front(),
                 normalRed.empty() ? 0.0 : normalRed.back());
   md << b;
+  // Hermite's standard row against its row in another variant, same world, view and N.
+  auto hermitePairs = [&](const char* variant, const std::function<void(const Row&, const Row&)>& fn) {
+    for (const auto& h : rows) {
+      if (h.method != "hermite" || h.variant != "standard") continue;
+      for (const auto& f : rows)
+        if (f.world == h.world && f.view == h.view && f.N == h.N && f.method == "hermite" &&
+            f.variant == variant)
+          fn(h, f);
+    }
+  };
   // Band limiting.
   md << "\n## Band limiting\n\nHermite tiles with the octaves below two texels left out "
         "(standard) against every octave in every tile (full-octaves): production time per tile "
         "and the error against the full height graph.\n\n"
         "| world | view | N | bake ms/tile limited | full | saved | height RMS m limited | full | "
         "normal mean deg limited | full |\n|---|---|---|---|---|---|---|---|---|---|\n";
-  for (const auto& h : rows) {
-    if (h.method != "hermite" || h.variant != "standard") continue;
-    for (const auto& f : rows) {
-      if (f.world != h.world || f.view != h.view || f.N != h.N || f.method != "hermite" ||
-          f.variant != "full-octaves")
-        continue;
-      char bb[512];
-      std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.0f %% | %.4g | %.4g | %.3g | %.3g |\n",
-                    h.world.c_str(), h.view.c_str(), h.N, h.bakeMs, f.bakeMs,
-                    f.bakeMs > 0 ? 100.0 * (1.0 - h.bakeMs / f.bakeMs) : 0.0, h.hRms, f.hRms, h.nMean,
-                    f.nMean);
-      md << bb;
-    }
-  }
+  hermitePairs("full-octaves", [&](const Row& h, const Row& f) {
+    char bb[512];
+    std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.0f %% | %.4g | %.4g | %.3g | %.3g |\n",
+                  h.world.c_str(), h.view.c_str(), h.N, h.bakeMs, f.bakeMs,
+                  f.bakeMs > 0 ? 100.0 * (1.0 - h.bakeMs / f.bakeMs) : 0.0, h.hRms, f.hRms, h.nMean,
+                  f.nMean);
+    md << bb;
+  });
   // March precision.
   {
     std::ostringstream t;
-    for (const auto& h : rows) {
-      if (h.method != "hermite" || h.variant != "standard") continue;
-      for (const auto& f : rows) {
-        if (f.world != h.world || f.view != h.view || f.N != h.N || f.method != "hermite" ||
-            f.variant != "fp64-march")
-          continue;
-        char bb[512];
-        std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.4g | %.4g |\n",
-                      h.world.c_str(), h.view.c_str(), h.N, h.gpuMs, f.gpuMs,
-                      f.gpuMs > 0 ? h.gpuMs / f.gpuMs : 0.0, h.psnr, f.psnr, h.nMean, f.nMean);
-        t << bb;
-      }
-    }
+    hermitePairs("fp64-march", [&](const Row& h, const Row& f) {
+      char bb[512];
+      std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.4g | %.4g |\n",
+                    h.world.c_str(), h.view.c_str(), h.N, h.gpuMs, f.gpuMs,
+                    f.gpuMs > 0 ? h.gpuMs / f.gpuMs : 0.0, h.psnr, f.psnr, h.nMean, f.nMean);
+      t << bb;
+    });
     if (!t.str().empty())
       md << "\n## March precision\n\nHermite with the camera-relative fp32 march (standard, any "
             "device) against the march in double (fp64-march, needs shaderFloat64).\n\n"
