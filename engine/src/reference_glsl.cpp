@@ -42,7 +42,7 @@ void octaves(std::ostringstream& os, const FbmSpec& s,
     const glm::dvec3 o = terrain::octaveOffset(s.seed, i);
     os << "  n = " << noiseFn(s.basis) << "(" << terrain::octaveSeed(s.seed, i) << "u, " << lf(k)
        << " * x + dvec3(" << lf(o.x) << ", " << lf(o.y) << ", " << lf(o.z) << "));\n";
-    body(i, "n", w, k);
+    body(i, "n", terrain::octaveWeight(s, i, w), k);
     k *= s.lacunarity;
     w *= s.gain;
   }
@@ -120,7 +120,8 @@ struct Gen {
           const double rmax = p.maxRadiusMeters / std::ldexp(1.0, j);
           const double k = sp.radius / (2.0 * p.ejectaReach * rmax);
           const std::uint32_t seed = terrain::octaveSeed(p.seed ^ 0xC3A7E125u, j);
-          os << "  acc += craterClass(x, " << lf(k) << ", " << seed << "u, " << lf(rmax) << ", "
+          const double weight = j == p.classes - 1 ? sp.lastClassFade : 1.0;
+          os << "  acc += " << fl(weight) << " * craterClass(x, " << lf(k) << ", " << seed << "u, " << lf(rmax) << ", "
              << fl(p.density) << ", " << fl(std::pow(0.5, p.powerLawSlope)) << ", "
              << fl(p.powerLawSlope) << ", " << fl(p.ejectaReach) << ", " << fl(p.depthRatio) << ", "
              << fl(p.rimRatio) << ", " << lf(sp.radius) << ");\n";

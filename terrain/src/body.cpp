@@ -148,16 +148,14 @@ Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) 
   rRef_ = sd.referenceRadius();
   if (!desc_.height) desc_.height = makeConstant(0.0);
   tileFn_ = std::make_shared<TileFunction>(*shape_, desc_.height, rRef_);
-  // Band-limited tile functions, one per level (streaming issue): a level-L tile leaves out the
-  // octaves whose wavelength is below two of its texels. The texel is taken at its smallest
+  // Band-limited tile functions, one per level (docs/streaming.md): a level-L tile holds what
+  // its texels can carry (HeightNode::withoutDetailBelow). The texel is taken at its smallest
   // (the face corners: 0.943 x the centre spacing in both projections), so nothing a tile can
   // resolve is dropped.
   for (int L = 0; L <= kMaxTileLevel; ++L) {
-    const double centre = desc_.tiles.projection == Projection::Gnomonic ? 2.0 : std::numbers::pi / 2;
-    const double texel = 0.943 * centre / std::ldexp(1.0, L) / (desc_.tiles.N - 1);
-    const double maxK = 1.0 / (2.0 * texel);
-    const NodePtr lim = desc_.bandLimit ? bandLimit(desc_.height, maxK) : desc_.height;
+    const NodePtr lim = desc_.bandLimit ? bandLimit(desc_.height, levelTexel(L)) : desc_.height;
     levelFn_[L] = lim == desc_.height ? tileFn_ : std::make_shared<TileFunction>(*shape_, lim, rRef_);
+    levelHeight_[L] = lim;
     detail_[L] = lim == desc_.height ? 0.0 : 1.1 * std::max(desc_.height->maxAbsHeight() - lim->maxAbsHeight(), 0.0);
   }
   impl_ = std::make_unique<Impl>(geoA, geoF);
@@ -180,6 +178,16 @@ Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) 
 }
 
 Body::~Body() = default;
+
+double Body::levelTexel(int level) const {
+  const double centre = desc_.tiles.projection == Projection::Gnomonic ? 2.0 : std::numbers::pi / 2;
+  return 0.943 * centre / std::ldexp(1.0, level) / (desc_.tiles.N - 1);
+}
+
+NodePtr Body::levelHeight(int level) const {
+  requireRange("tile level", level, 0, kMaxTileLevel);
+  return levelHeight_[level];
+}
 
 double Body::minRadius() const {
   return std::max(shape_->minRadius() - desc_.height->maxAbsHeight(), 1e-3 * shape_->minRadius());
@@ -245,9 +253,10 @@ double Body::radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS,
   if (src.reference) {
     glm::dvec3 g0;
     const double r0 = shape_->radius(w, &g0);
-    const HeightSample h = desc_.height->eval(w);
+    // Source::direct(): the full graph; Source::function(L): what the level-L tiles hold.
+    const HeightSample h = (src.level >= 0 ? *levelHeight(src.level) : *desc_.height).eval(w);
     if (gradS) *gradS = g0 + (h.grad - glm::dot(h.grad, w) * w);
-    if (level) *level = -1;
+    if (level) *level = src.level >= 0 ? src.level : -1;
     return r0 + h.value;
   }
   const int L = src.level >= 0 ? src.level : queryLevel_;

@@ -17,20 +17,28 @@ void HeightNode::evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out
   for (std::size_t i = 0; i < n; ++i) out[i] = eval(x[i]);
 }
 
-NodePtr HeightNode::withoutDetailAbove(double) const { return nullptr; }
+NodePtr HeightNode::withoutDetailBelow(double) const { return nullptr; }
 
-NodePtr bandLimit(const NodePtr& n, double maxK) {
+NodePtr bandLimit(const NodePtr& n, double texel) {
   if (!n) return n;
-  NodePtr b = n->withoutDetailAbove(maxK);
+  NodePtr b = n->withoutDetailBelow(texel);
   return b ? b : n;
 }
 
-int octavesBelow(const FbmSpec& s, double maxK) {
-  int m = 0;
-  double k = s.k0;
-  for (int i = 0; i < s.octaves; ++i, k *= s.lacunarity)
-    if (k <= maxK) m = i + 1;
-  return std::max(m, 1);
+OctaveCut cutOctaves(double k0, double ratio, int count, double texel, double margin) {
+  OctaveCut c;
+  double k = k0, kLast = 0;
+  for (int i = 0; i < count; ++i, k *= ratio)
+    if (1.0 / (k * texel) >= margin) {
+      c.octaves = i + 1;
+      kLast = k;
+    }
+  if (c.octaves == 0) return {0, 0.0};
+  // Texels per cell of the last kept octave: margin when it has just entered, ratio x margin
+  // when the next one enters.
+  const double cells = 1.0 / (kLast * texel);
+  c.fade = std::clamp((cells / margin - 1.0) / (ratio - 1.0), 0.0, 1.0);
+  return c;
 }
 
 namespace {
@@ -52,6 +60,19 @@ double hessBound(NoiseBasis b) { return kHessBound[static_cast<int>(b)]; }
 constexpr double kCrestEps = 0.01;
 inline double smoothAbs(double n) { return std::sqrt(n * n + kCrestEps * kCrestEps) - kCrestEps; }
 inline double smoothAbsSlope(double n) { return n / std::sqrt(n * n + kCrestEps * kCrestEps); }
+
+// The band-limit margin of a noise layer kind for its basis.
+double marginFor(const FbmSpec& s, double base) {
+  return s.basis == NoiseBasis::Simplex ? base * kBandMargin.simplexFactor : base;
+}
+OctaveCut cutSpec(const FbmSpec& s, double texel, double base) {
+  return cutOctaves(s.k0, s.lacunarity, s.octaves, texel, marginFor(s, base));
+}
+bool unchanged(const FbmSpec& s, const OctaveCut& c) { return c.octaves >= s.octaves && c.fade >= 1.0; }
+bool isZero(const NodePtr& n) {
+  const NodeSpec sp = n->spec();
+  return sp.kind == NodeSpec::Kind::Constant && sp.constant == 0.0;
+}
 
 std::string fmt(double v) {
   char b[64];
@@ -93,13 +114,13 @@ FbmSpec validateNoise(const LayerContext& ctx, const NoiseParams& p, const char*
 // sum_i gain^i k_i: scales |grad N| into the fBm gradient bound.
 double slopeSum(const FbmSpec& s) {
   double sum = 0, w = 1, k = s.k0;
-  for (int i = 0; i < s.octaves; ++i, w *= s.gain, k *= s.lacunarity) sum += w * k;
+  for (int i = 0; i < s.octaves; ++i, w *= s.gain, k *= s.lacunarity) sum += octaveWeight(s, i, w) * k;
   return sum;
 }
 
 double gainSum(const FbmSpec& s) {
   double sum = 0, w = 1;
-  for (int i = 0; i < s.octaves; ++i, w *= s.gain) sum += w;
+  for (int i = 0; i < s.octaves; ++i, w *= s.gain) sum += octaveWeight(s, i, w);
   return sum;
 }
 
@@ -155,12 +176,14 @@ class FbmNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    const int m = octavesBelow(s_, maxK);
-    if (m >= s_.octaves) return nullptr;
+  NodePtr withoutDetailBelow(double texel) const override {
+    const OctaveCut cut = cutSpec(s_, texel, kBandMargin.fbm);
+    if (unchanged(s_, cut)) return nullptr;
+    if (cut.octaves == 0) return makeConstant(0.0);
     auto c = std::make_shared<FbmNode>(*this);
-    c->p_.octaves = m;
-    c->s_.octaves = m;
+    c->p_.octaves = cut.octaves;
+    c->s_.octaves = cut.octaves;
+    c->s_.fade = cut.fade;
     return c;
   }
 
@@ -176,7 +199,7 @@ void forOctaves(const FbmSpec& s, const glm::dvec3& x, F&& f) {
   for (int i = 0; i < s.octaves; ++i) {
     NoiseSample n = noiseGrad(s.basis, octaveSeed(s.seed, i), k * x + octaveOffset(s.seed, i));
     n.grad *= k;
-    f(i, w, n);
+    f(i, octaveWeight(s, i, w), n);
     k *= s.lacunarity;
     w *= s.gain;
   }
@@ -209,12 +232,14 @@ class BillowNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    const int m = octavesBelow(s_, maxK);
-    if (m >= s_.octaves) return nullptr;
+  NodePtr withoutDetailBelow(double texel) const override {
+    const OctaveCut cut = cutSpec(s_, texel, kBandMargin.billow);
+    if (unchanged(s_, cut)) return nullptr;
+    if (cut.octaves == 0) return makeConstant(0.0);
     auto c = std::make_shared<BillowNode>(*this);
-    c->p_.octaves = m;
-    c->s_.octaves = m;
+    c->p_.octaves = cut.octaves;
+    c->s_.octaves = cut.octaves;
+    c->s_.fade = cut.fade;
     return c;
   }
 
@@ -268,7 +293,7 @@ class RidgedNode final : public HeightNode {
     double gw = 0, sum = 0, k = s_.k0, w = 1;
     for (int i = 0; i < s_.octaves; ++i, k *= s_.lacunarity, w *= s_.gain) {
       const double gs = 2.0 * a * gradBound(s_.basis) * k + a * a * gw;
-      sum += w * gs;
+      sum += octaveWeight(s_, i, w) * gs;
       gw = 2.0 * p_.ridgeGain * gs;
     }
     return p_.noise.amplitudeMeters * sum;
@@ -287,12 +312,14 @@ class RidgedNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    const int m = octavesBelow(s_, maxK);
-    if (m >= s_.octaves) return nullptr;
+  NodePtr withoutDetailBelow(double texel) const override {
+    const OctaveCut cut = cutSpec(s_, texel, kBandMargin.ridged);
+    if (unchanged(s_, cut)) return nullptr;
+    if (cut.octaves == 0) return makeConstant(0.0);
     auto c = std::make_shared<RidgedNode>(*this);
-    c->p_.noise.octaves = m;
-    c->s_.octaves = m;
+    c->p_.noise.octaves = cut.octaves;
+    c->s_.octaves = cut.octaves;
+    c->s_.fade = cut.fade;
     return c;
   }
 
@@ -319,8 +346,9 @@ class ErodedNode final : public HeightNode {
       D += n.grad;
       K += k * n.hess;  // symmetric, so K^T = K in the formula below
       const double den = 1.0 + p_.erosion * glm::dot(D, D);
-      h.value += w * n.value / den;
-      h.grad += w * ((k / den) * n.grad - (2.0 * p_.erosion * n.value / (den * den)) * (K * D));
+      const double wi = octaveWeight(s_, i, w);
+      h.value += wi * n.value / den;
+      h.grad += wi * ((k / den) * n.grad - (2.0 * p_.erosion * n.value / (den * den)) * (K * D));
       k *= s_.lacunarity;
       w *= s_.gain;
     }
@@ -337,7 +365,7 @@ class ErodedNode final : public HeightNode {
     double sum = 0, K = 0, k = s_.k0, w = 1;
     for (int i = 0; i < s_.octaves; ++i, k *= s_.lacunarity, w *= s_.gain) {
       K += k * hessBound(s_.basis);
-      sum += w * (k * gradBound(s_.basis) + kNoiseBound * std::sqrt(p_.erosion) * K);
+      sum += octaveWeight(s_, i, w) * (k * gradBound(s_.basis) + kNoiseBound * std::sqrt(p_.erosion) * K);
     }
     return p_.noise.amplitudeMeters * sum;
   }
@@ -353,12 +381,14 @@ class ErodedNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    const int m = octavesBelow(s_, maxK);
-    if (m >= s_.octaves) return nullptr;
+  NodePtr withoutDetailBelow(double texel) const override {
+    const OctaveCut cut = cutSpec(s_, texel, kBandMargin.eroded);
+    if (unchanged(s_, cut)) return nullptr;
+    if (cut.octaves == 0) return makeConstant(0.0);
     auto c = std::make_shared<ErodedNode>(*this);
-    c->p_.noise.octaves = m;
-    c->s_.octaves = m;
+    c->p_.noise.octaves = cut.octaves;
+    c->s_.octaves = cut.octaves;
+    c->s_.fade = cut.fade;
     return c;
   }
 
@@ -418,21 +448,27 @@ class WarpNode final : public HeightNode {
   }
   std::vector<const HeightNode*> children() const override { return {child_.get()}; }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    NodePtr child = child_->withoutDetailAbove(maxK);
-    int m[3];
-    bool changed = child != nullptr;
+  NodePtr withoutDetailBelow(double texel) const override {
+    NodePtr child = child_->withoutDetailBelow(texel);
+    OctaveCut cut[3];
+    bool changed = child != nullptr, none = true;
     for (int c = 0; c < 3; ++c) {
-      m[c] = octavesBelow(s_[c], maxK);
-      changed = changed || m[c] < s_[c].octaves;
+      cut[c] = cutSpec(s_[c], texel, kBandMargin.fbm);
+      changed = changed || !unchanged(s_[c], cut[c]);
+      none = none && cut[c].octaves == 0;
     }
     if (!changed) return nullptr;
+    if (none) return child ? child : child_;  // no displacement left: the (limited) child itself
     auto w = std::make_shared<WarpNode>(*this);
     if (child) w->child_ = std::move(child);
-    for (int c = 0; c < 3; ++c) w->s_[c].octaves = m[c];
-    w->p_.field.octaves = m[0];
+    for (int c = 0; c < 3; ++c) {
+      w->s_[c].octaves = cut[c].octaves;
+      w->s_[c].fade = cut[c].fade;
+    }
+    w->p_.field.octaves = cut[0].octaves;
     return w;
   }
+
 
  private:
   WarpParams p_;
@@ -465,16 +501,22 @@ class CraterNode final : public HeightNode {
 
   HeightSample eval(const glm::dvec3& x) const override {
     HeightSample h;
-    for (int j = 0; j < p_.classes; ++j) addClass(j, x, h);
+    for (int j = 0; j + 1 < p_.classes; ++j) addClass(j, x, h);
+    HeightSample last;
+    addClass(p_.classes - 1, x, last);
+    h.value += fade_ * last.value;
+    h.grad += fade_ * last.grad;
     return h;
   }
+  // Weight of class j (band limiting fades the last one in).
+  double classWeight(int j) const { return j == p_.classes - 1 ? fade_ : 1.0; }
   double maxAbsHeight() const override {
     // At most 8 craters of a class reach any point (see addClass); each contributes a value in
     // [-depth, rim], so |H| <= 8 max(depth, rim) per class.
     double sum = 0;
     for (int j = 0; j < p_.classes; ++j)
-      sum += 8.0 * std::max(p_.depthRatio, p_.rimRatio) * 2.0 * p_.maxRadiusMeters /
-             std::pow(2.0, j);
+      sum += classWeight(j) * 8.0 * std::max(p_.depthRatio, p_.rimRatio) * 2.0 *
+             p_.maxRadiusMeters / std::pow(2.0, j);
     return sum;
   }
   double maxGradient() const override {
@@ -488,7 +530,7 @@ class CraterNode final : public HeightNode {
       const double rho = k * (rmin / R_) * (2.0 / 3.14159265358979);
       const double D = p_.depthRatio * 2.0 * rmax, Hr = p_.rimRatio * 2.0 * rmax;
       const double per = std::max(1.54 * (Hr + D), Hr * (16.0 / 9.0) / (p_.ejectaReach - 1.0));
-      sum += 8.0 * k * per / rho;
+      sum += classWeight(j) * 8.0 * k * per / rho;
     }
     return sum;
   }
@@ -504,21 +546,22 @@ class CraterNode final : public HeightNode {
     n.kind = NodeSpec::Kind::Craters;
     n.craters = p_;
     n.radius = R_;
+    n.lastClassFade = fade_;
     return n;
   }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    // Class j has rim radius maxRadius / 2^j: keep it while its diameter (in x units) is at
-    // least 1 / maxK.
-    int m = 0;
-    for (int j = 0; j < p_.classes; ++j)
-      if (2.0 * p_.maxRadiusMeters / std::ldexp(1.0, j) / R_ >= 1.0 / maxK) m = j + 1;
-    m = std::max(m, 1);
-    if (m >= p_.classes) return nullptr;
+  NodePtr withoutDetailBelow(double texel) const override {
+    // Class j has rim radius maxRadius / 2^j: its diameter in x units is the "cell" of the cut.
+    const OctaveCut cut =
+        cutOctaves(R_ / (2.0 * p_.maxRadiusMeters), 2.0, p_.classes, texel, kBandMargin.craters);
+    if (cut.octaves >= p_.classes && cut.fade >= 1.0) return nullptr;
+    if (cut.octaves == 0) return makeConstant(0.0);
     auto c = std::make_shared<CraterNode>(*this);
-    c->p_.classes = m;
+    c->p_.classes = cut.octaves;
+    c->fade_ = cut.fade;
     return c;
   }
+
 
  private:
   static double unit(std::uint32_t h) { return (h >> 8) * (1.0 / 16777216.0); }
@@ -574,6 +617,7 @@ class CraterNode final : public HeightNode {
 
   CraterParams p_;
   double R_;
+  double fade_ = 1.0;  // weight of the last class
 };
 
 class ConstantNode final : public HeightNode {
@@ -642,11 +686,11 @@ class SumNode final : public HeightNode {
     return v;
   }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
+  NodePtr withoutDetailBelow(double texel) const override {
     bool changed = false;
     std::vector<NodePtr> v;
     for (const auto& n : c_) {
-      NodePtr b = n->withoutDetailAbove(maxK);
+      NodePtr b = n->withoutDetailBelow(texel);
       changed = changed || b;
       v.push_back(b ? b : n);
     }
@@ -684,8 +728,8 @@ class AffineNode final : public HeightNode {
   }
   std::vector<const HeightNode*> children() const override { return {c_.get()}; }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    NodePtr b = c_->withoutDetailAbove(maxK);
+  NodePtr withoutDetailBelow(double texel) const override {
+    NodePtr b = c_->withoutDetailBelow(texel);
     return b ? std::make_shared<AffineNode>(b, a_, b_) : nullptr;
   }
 
@@ -729,9 +773,10 @@ class MaskNode final : public HeightNode {
   }
   std::vector<const HeightNode*> children() const override { return {c_.get(), m_.get()}; }
 
-  NodePtr withoutDetailAbove(double maxK) const override {
-    NodePtr c = c_->withoutDetailAbove(maxK), m = m_->withoutDetailAbove(maxK);
+  NodePtr withoutDetailBelow(double texel) const override {
+    NodePtr c = c_->withoutDetailBelow(texel), m = m_->withoutDetailBelow(texel);
     if (!c && !m) return nullptr;
+    if (c && isZero(c)) return c;  // nothing left to mask
     return std::make_shared<MaskNode>(c ? c : c_, m ? m : m_, lo_, hi_);
   }
 

@@ -218,8 +218,9 @@ NoiseSample fbmScalar(const FbmSpec& spec, const glm::dvec3& x) {
   for (int i = 0; i < spec.octaves; ++i) {
     const NoiseSample n = noiseGrad(spec.basis, octaveSeed(spec.seed, i),
                                     k * x + octaveOffset(spec.seed, i));
-    out.value += w * n.value;
-    out.grad += (w * k) * n.grad;
+    const double wi = octaveWeight(spec, i, w);
+    out.value += wi * n.value;
+    out.grad += (wi * k) * n.grad;
     k *= spec.lacunarity;
     w *= spec.gain;
   }

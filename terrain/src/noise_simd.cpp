@@ -764,11 +764,12 @@ void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const doubl
   double k = spec.k0, w = 1.0;
   for (int i = 0; i < octaves; ++i) {
     const glm::dvec3 o = octaveOffset(spec.seed, i);
+    const double wi = octaveWeight(spec, i, w);
     oct[i] = {k,
               {o.x, o.y, o.z},
               octaveSeed(spec.seed, i),
-              static_cast<float>(w),
-              static_cast<float>(w * k)};
+              static_cast<float>(wi),
+              static_cast<float>(wi * k)};
     k *= spec.lacunarity;
     w *= spec.gain;
   }

@@ -125,6 +125,9 @@ std::string worldCanonicalText(const Body& body) {
   const WorldDesc& w = body.desc();
   std::ostringstream os;
   os << "regolith world hash v1\n";
+  // What a tile holds depends on the band-limit rule as well as on the world: a store baked under
+  // another rule is refused by its hash.
+  os << "band limit rule 2 (per-kind margins, last octave faded in)\n";
   os << "shape " << toString(w.shape.kind) << " radius " << showD(w.shape.radiusMeters) << " a "
      << showD(w.shape.equatorialMeters) << " f " << showD(w.shape.flattening) << "\n";
   if (w.shape.kind == ShapeKind::Mesh)

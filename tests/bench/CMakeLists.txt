@@ -9,3 +9,7 @@ if(REGOLITH_WITH_ENGINE AND REGOLITH_BUILD_TOOLS)
   target_include_directories(bench_render PRIVATE ${PROJECT_SOURCE_DIR}/tools/worldgen)
   target_link_libraries(bench_render PRIVATE regolith::engine OpenImageIO::OpenImageIO)
 endif()
+
+# The measurement that chose the band-limit margins (docs/streaming.md).
+add_executable(bench_bandlimit bench_bandlimit.cpp)
+target_link_libraries(bench_bandlimit PRIVATE regolith::terrain)

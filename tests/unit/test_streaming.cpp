@@ -75,35 +75,55 @@ int deepestContaining(const Selection& s, const glm::dvec3& w) {
 
 }  // namespace
 
-TEST(BandLimit, LeavesOutExactlyTheOctavesAboveTheCutoff) {
+TEST(BandLimit, KeepsTheOctavesItsTexelsHoldAndFadesTheLastIn) {
   LayerContext ctx{1.0e6};
   NoiseParams p;
   p.octaves = 12;
-  p.wavelengthMeters = 1.0e5;  // k0 = 10
+  p.wavelengthMeters = 1.0e5;  // k0 = 10: cells 1/10, 1/20, 1/40, ...
   const NodePtr full = makeFbm(ctx, p);
-  // k_i = 10 * 2^i: a cutoff of 100 keeps k = 10, 20, 40, 80.
-  const NodePtr cut = bandLimit(full, 100.0);
-  NoiseParams q = p;
-  q.octaves = 4;
-  const NodePtr four = makeFbm(ctx, q);
+  auto withOctaves = [&](int m) {
+    NoiseParams q = p;
+    q.octaves = m;
+    return makeFbm(ctx, q);
+  };
+  const NodePtr three = withOctaves(3), four = withOctaves(4);
+  // Texel 1/120 with the fBm margin of one texel per cell keeps k = 10, 20, 40, 80; the last has
+  // 120/80 = 1.5 texels per cell, half way from entering (1) to full weight (2).
+  ASSERT_EQ(kBandMargin.fbm, 1.0);
+  const NodePtr cut = bandLimit(full, 1.0 / 120.0);
   std::mt19937 rng(3);
   std::normal_distribution<double> nd;
   for (int i = 0; i < 200; ++i) {
     const glm::dvec3 w = glm::normalize(glm::dvec3(nd(rng), nd(rng), nd(rng)));
-    EXPECT_EQ(cut->eval(w).value, four->eval(w).value);
-    EXPECT_EQ(cut->eval(w).grad, four->eval(w).grad);
+    const HeightSample c = cut->eval(w), a = three->eval(w), f = four->eval(w);
+    // One weight on the value and on the gradient: the gradient is still the function's.
+    // Tolerance: double rounding of sums of O(100 m) terms.
+    EXPECT_NEAR(c.value, a.value + 0.5 * (f.value - a.value), 1e-9);
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(c.grad[k], a.grad[k] + 0.5 * (f.grad[k] - a.grad[k]), 1e-6);
   }
+  // Continuity in the texel size: just before and just after octave 5 (cell 1/160) enters, the
+  // function is the same to the fade's first-order change.
+  const glm::dvec3 w0 = glm::normalize(glm::dvec3(0.2, 0.7, -0.4));
+  const double before = bandLimit(full, 1.0 / 159.999)->eval(w0).value;
+  const double after = bandLimit(full, 1.0 / 160.001)->eval(w0).value;
+  EXPECT_NEAR(before, after, 1e-3 * p.amplitudeMeters);
+  EXPECT_EQ(bandLimit(full, 1.0 / 160.001)->spec().fbm[0].octaves, 5);
+  EXPECT_EQ(bandLimit(full, 1.0 / 159.999)->spec().fbm[0].octaves, 4);
   // Nothing above the cutoff: the node itself comes back.
-  EXPECT_EQ(bandLimit(full, 1e9).get(), full.get());
-  // The first octave always stays.
-  EXPECT_NE(bandLimit(full, 1e-3)->eval(glm::dvec3(1, 0, 0)).value, 0.0);
-  // Composites and craters follow.
+  EXPECT_EQ(bandLimit(full, 1e-9).get(), full.get());
+  // Nothing is forced in: a tile coarser than the first octave's cell holds nothing of the layer.
+  EXPECT_EQ(bandLimit(full, 0.2)->eval(glm::dvec3(1, 0, 0)).value, 0.0);
+  EXPECT_EQ(bandLimit(full, 0.2)->eval(w0).grad, glm::dvec3(0.0));
+  // Composites and craters follow; a crater class is kept while its diameter spans the margin.
   CraterParams c;
   c.maxRadiusMeters = 1.0e4;
   c.classes = 6;  // diameters 20 km .. 625 m: in x units 0.02 .. 6.25e-4
-  const NodePtr sum = makeSum({full, makeCraters(ctx, c)});
-  EXPECT_NE(bandLimit(sum, 100.0).get(), sum.get());
-  EXPECT_EQ(bandLimit(sum, 1e9).get(), sum.get());
+  const NodePtr craters = makeCraters(ctx, c);
+  const NodePtr sum = makeSum({full, craters});
+  EXPECT_NE(bandLimit(sum, 1.0 / 100.0).get(), sum.get());
+  EXPECT_EQ(bandLimit(sum, 1e-9).get(), sum.get());
+  EXPECT_EQ(bandLimit(craters, 0.02 / kBandMargin.craters * 1.01)->spec().kind, NodeSpec::Kind::Constant);
+  EXPECT_EQ(bandLimit(craters, 0.02 / kBandMargin.craters * 0.99)->spec().craters.classes, 1);
 }
 
 TEST(BandLimit, EachLevelDropsWhatItsTexelsCannotHold) {

@@ -60,9 +60,13 @@ struct ShapeModelReport {
 // Where a query's surface comes from.
 struct Source {
   bool reference = false;  // direct evaluation of the height graph
-  int level = -1;          // tile level (-1: the world's default query level)
+  int level = -1;          // tile level (-1: the world's default query level); with reference:
+                           // the band-limited function the level's tiles hold (-1: full graph)
   SampleMethod method = SampleMethod::Hermite;
   static Source direct() { return {true, -1, SampleMethod::Hermite}; }
+  // Direct evaluation of what the level's tiles hold (Body::tileFunction): the function a tile
+  // interpolates, for interpolation error apart from band-limit truncation.
+  static Source function(int level) { return {true, level, SampleMethod::Hermite}; }
   static Source tiles(int level, SampleMethod m = SampleMethod::Hermite) { return {false, level, m}; }
 };
 
@@ -108,6 +112,10 @@ class Body {
   // A bound of |tileFunction() - tileFunction(level)| in metres: what band limiting leaves out
   // at the level (the difference of the layers' height bounds, +10 %; 0 when nothing is left out).
   double detailBound(int level) const;
+  // The band-limited height graph of a level (the full graph where nothing is left out), and the
+  // texel spacing (x units, at its smallest) its band limit is cut for.
+  NodePtr levelHeight(int level) const;
+  double levelTexel(int level) const;
   double referenceRadius() const { return rRef_; }
   double minRadius() const;  // bounding shell of the whole surface
   double maxRadius() const;
@@ -169,6 +177,7 @@ class Body {
   NodePtr tileFn_;
   std::array<NodePtr, kMaxTileLevel + 1> levelFn_;
   std::array<double, kMaxTileLevel + 1> detail_{};
+  std::array<NodePtr, kMaxTileLevel + 1> levelHeight_;
   double rRef_ = 0;
   int queryLevel_ = 12;
   double slopeBound_ = 0;  // bound of |grad_S r| / r_min over the body

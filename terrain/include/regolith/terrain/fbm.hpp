@@ -3,7 +3,8 @@
 // SIMD batch path, so the two compute the same function.
 //
 // Octave i (0-based) samples p_i = k_i x + o_i with k_i = k0 lacunarity^i (lattice units per unit
-// of x), offset o_i = octaveOffset(seed, i) and seed_i = octaveSeed(seed, i); its weight is gain^i.
+// of x), offset o_i = octaveOffset(seed, i) and seed_i = octaveSeed(seed, i); its weight is gain^i
+// (times `fade` for the last octave).
 // x is the evaluation point in units of the body radius (on the unit sphere for surface points).
 #include <cstdint>
 
@@ -22,7 +23,15 @@ struct FbmSpec {
   double lacunarity = 2.0;  // > 1
   double gain = 0.5;        // (0, 1]
   std::uint32_t seed = 0;
+  // Weight of the last octave, in [0, 1]: band limiting fades an octave in as tiles become fine
+  // enough for it (docs/streaming.md), and the same factor scales its value and its gradient.
+  double fade = 1.0;
 };
+
+// Weight of octave i whose undamped weight is w = gain^i: the last octave carries the fade.
+inline double octaveWeight(const FbmSpec& s, int i, double w) {
+  return i == s.octaves - 1 ? w * s.fade : w;
+}
 
 inline std::uint32_t octaveSeed(std::uint32_t seed, int i) {
   return seed + 0x9E3779B9u * static_cast<std::uint32_t>(i + 1);

@@ -51,18 +51,44 @@ class HeightNode {
   virtual std::vector<const HeightNode*> children() const { return {}; }
   // The node's kind and parameters as plain data (for code generation, e.g. the GPU reference).
   virtual NodeSpec spec() const = 0;
-  // Band limiting (streaming issue): the same function without the detail finer than the
-  // lattice frequency maxK (cycles per unit x): noise octaves with k_i > maxK, and crater classes
-  // whose diameter is below 1 / maxK, are left out (the first octave / class always stays).
+  // Band limiting (docs/streaming.md): the same function without the detail that a tile with
+  // texel spacing `texel` (in units of x, i.e. radians on the unit sphere) cannot hold. Each kind
+  // keeps a noise octave while its lattice cell 1 / k spans at least its margin in texels
+  // (kBandMargin below), and a crater class while its diameter does; nothing is forced in, so a
+  // coarse tile may hold nothing of a layer. The last kept octave or class is faded in with one
+  // weight (the value and the gradient alike), from 0 at the margin to 1 where the next one
+  // enters, so the tile function changes continuously with the texel size.
   // Returns nullptr when nothing would change. Use bandLimit() below.
-  virtual std::shared_ptr<const HeightNode> withoutDetailAbove(double maxK) const;
+  virtual std::shared_ptr<const HeightNode> withoutDetailBelow(double texel) const;
 };
 using NodePtr = std::shared_ptr<const HeightNode>;
 
-// n without the detail above maxK (n itself when nothing changes).
-NodePtr bandLimit(const NodePtr& n, double maxK);
-// How many of a spec's octaves have k_i <= maxK (at least 1).
-int octavesBelow(const FbmSpec& s, double maxK);
+// n without the detail a tile of texel spacing `texel` (x units) cannot hold (n itself when
+// nothing changes).
+NodePtr bandLimit(const NodePtr& n, double texel);
+
+// Margins of the band limit: the texels per lattice cell (noise) or per diameter (craters) at
+// which a layer kind's octave enters a tile. Chosen by measurement (bench_bandlimit; the table
+// and the rule in docs/streaming.md): the smallest cell size at which keeping the octave in a
+// Hermite tile costs at most 1/sqrt(2) of the height and of the slope error of leaving it out.
+struct BandMargins {
+  double fbm = 1.0;            // also the warp's displacement fields
+  double billow = 2.0;         // creased (smoothAbs)
+  double ridged = 2.0;         // creased
+  double eroded = 2.0;         // the erosion term's slope error
+  double craters = 2.0;        // per rim diameter
+  double simplexFactor = 1.5;  // simplex octaves need this many times their kind's margin
+};
+inline constexpr BandMargins kBandMargin{};
+
+// Which octaves of a spec a tile keeps: the count and the last one's fade weight.
+struct OctaveCut {
+  int octaves = 0;
+  double fade = 1.0;
+};
+// Octaves i < count at frequencies k0 ratio^i; keeps those whose cell 1 / k_i is at least
+// `margin` texels, fading the last kept one in over one ratio of the texel size.
+OctaveCut cutOctaves(double k0, double ratio, int count, double texel, double margin);
 
 struct LayerContext {
   double radiusMeters = 1.0;  // reference radius the wavelengths are measured on
@@ -144,6 +170,7 @@ struct NodeSpec {
   double constant = 0;     // Constant value; Affine: offset
   double scale = 1;        // Affine
   double low = 0, high = 1;  // Mask
+  double lastClassFade = 1;  // Craters: weight of the last class (band limiting)
 };
 
 // Prints the graph as an indented tree.

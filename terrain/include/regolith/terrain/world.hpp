@@ -71,7 +71,7 @@ struct WorldDesc {
   std::optional<double> seaLevelMeters;
   TileBakeSettings tiles;
   int maxLevel = 20;
-  bool bandLimit = true;               // [tiles] band_limit: tiles leave out octaves below 2 texels
+  bool bandLimit = true;               // [tiles] band_limit: tiles leave out what their texels cannot hold
   glm::dvec3 sunDirection{1, 0, 0};    // unit, towards the sun, body frame
   CameraDesc camera;
   std::vector<std::string> usedFeatures;  // e.g. "layer:craters", "sea", "shape:mesh"
