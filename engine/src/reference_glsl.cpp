@@ -145,7 +145,8 @@ struct Gen {
         os << "  vec4 v = " << c[0] << "(x), m = " << c[1] << "(x);\n"
            << "  float u = (m.x - " << fl(sp.low) << ") / " << fl(sp.high - sp.low) << ";\n"
            << "  float S = 0.0, dS = 0.0;\n"
-           << "  if (u >= 1.0) S = 1.0; else if (u > 0.0) { S = u * u * (3.0 - 2.0 * u); dS = 6.0 * u * (1.0 - u) / "
+           << "  if (u >= 1.0) S = 1.0; else if (u > 0.0) { S = smoothStep7(u); float v = u * (1.0 - u); "
+              "dS = 140.0 * v * v * v / "
            << fl(sp.high - sp.low) << "; }\n"
            << "  return vec4(v.x * S, S * v.yzw + (v.x * dS) * m.yzw);\n";
         break;
@@ -188,13 +189,13 @@ vec4 craterClass(dvec3 x, double k, uint seed, double rmax, float density, float
     float D = depthRatio * 2.0 * float(r), Hr = rimRatio * 2.0 * float(r);
     float kr = float(k / (rho * rho));
     if (q2 <= 1.0) {
-      float a = 1.0 - q2;
-      acc += vec4(Hr - (Hr + D) * a * a, (kr * 4.0 * (Hr + D) * a) * d);
+      float a = 1.0 - q2, a2 = a * a;
+      acc += vec4(Hr - (Hr + D) * a2 * a2, (kr * 8.0 * (Hr + D) * a2 * a) * d);
     } else {
       float q = sqrt(q2);
       float t = (q - 1.0) / (qe - 1.0), om = 1.0 - t;
-      float dE = -12.0 * t * om * om;
-      acc += vec4(Hr * om * om * om * (1.0 + 3.0 * t), (kr * Hr * dE / ((qe - 1.0) * q)) * d);
+      float dE = -140.0 * t * t * t * om * om * om;
+      acc += vec4(Hr * (1.0 - smoothStep7(t)), (kr * Hr * dE / ((qe - 1.0) * q)) * d);
     }
   }
   return acc;

@@ -60,6 +60,22 @@ class EllipsoidShape final : public BaseShape {
   double a_, c_, e2_, kappa_;
 };
 
+// A height graph evaluated through its scalar double path only (eval() per point, no SIMD float
+// batch): tiles whose only difference from direct evaluation is interpolation and float storage.
+class ScalarPath final : public HeightNode {
+ public:
+  explicit ScalarPath(NodePtr h) : h_(std::move(h)) {}
+  HeightSample eval(const glm::dvec3& x) const override { return h_->eval(x); }
+  double maxAbsHeight() const override { return h_->maxAbsHeight(); }
+  double maxGradient() const override { return h_->maxGradient(); }
+  std::string describe() const override { return h_->describe(); }
+  NodeSpec spec() const override { return h_->spec(); }
+  std::vector<const HeightNode*> children() const override { return h_->children(); }
+
+ private:
+  NodePtr h_;
+};
+
 // The tile function r(w) - R_ref = (r0(w) - R_ref) + h(w).
 class TileFunction final : public HeightNode {
  public:
@@ -303,7 +319,7 @@ SurfacePoint Body::surfaceAtLatLon(double lat, double lon, const Source& src) co
 }
 
 std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, const Source& src,
-                                    double maxDistance) const {
+                                    double maxDistance, const MarchRule& rule) const {
   for (int k = 0; k < 3; ++k) {
     requireFinite("ray origin", o[k]);
     requireFinite("ray direction", dir[k]);
@@ -325,7 +341,26 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
   const double lambda = std::sqrt(1.0 + m * m);
   const double tol = std::max(1e-6, 1e-12 * rmax);  // metres of radial height
   RayHit hit;
-  for (int step = 0; step < 200000; ++step) {
+  const bool pixelRule = rule.footprint > 0;
+  requireRange("march steps", rule.maxSteps, 1, 10000000);
+  double tPrev = t;
+  // The radial gap at distance s along the ray (for the pixel rule's refinement).
+  auto gapAt = [&](double s) {
+    const glm::dvec3 X = o + s * d;
+    const double rho = glm::length(X);
+    return rho - radiusAt(X / rho, src, nullptr, nullptr);
+  };
+  auto hitAt = [&](double s) {
+    const glm::dvec3 X = o + s * d;
+    const glm::dvec3 w = glm::normalize(X);
+    glm::dvec3 g;
+    int level;
+    const double r = radiusAt(w, src, &g, &level);
+    hit.distance = s;
+    hit.surface = finish(w, r, g, level);
+    return hit;
+  };
+  for (int step = 0; step < rule.maxSteps; ++step) {
     if (t > std::min(t1, maxDistance)) return std::nullopt;
     const glm::dvec3 X = o + t * d;
     const double rho = glm::length(X);
@@ -348,15 +383,41 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
       hit.surface = finish(w, r, g, level);
       return hit;
     }
-    if (gap <= tol) {
+    if (pixelRule && gap < std::max(t * rule.footprint, 1e-3)) {
+      double ta = t;
+      if (gap > 0) {
+        double tb = t + 4.0 * gap;
+        ++hit.steps;
+        if (gapAt(tb) < 0) {
+          for (int k = 0; k < 6; ++k, ++hit.steps) {
+            const double tm = 0.5 * (ta + tb);
+            if (gapAt(tm) >= 0) ta = tm; else tb = tm;
+          }
+        }
+      }
+      return hitAt(ta);
+    }
+    if (!pixelRule && gap <= tol) {
       // Newton polish inside [t - step, t] is unnecessary: safe steps never cross the surface,
       // so gap in (-rounding, tol] and the point is within tol / cos(theta) of the hit.
       hit.distance = t;
       hit.surface = finish(w, r, g, level);
       return hit;
     }
-    t += gap / lambda;
+    tPrev = t;
+    if (pixelRule) {
+      // The raymarcher's step bound along the ray (shaders/raymarch.glsl): the gap closes at
+      // most at m - w.d, and a ray rising faster than any slope never meets the surface again.
+      const double wd = glm::dot(w, d);
+      if (m - wd <= 0) return std::nullopt;
+      t += gap / std::min(lambda, m - wd);
+    } else {
+      t += gap / lambda;
+    }
   }
+  // Out of steps inside the shell: the pixel rule draws the surface under the last point, as
+  // the raymarcher does; the exact query reports no hit.
+  if (pixelRule && t <= std::min(t1, maxDistance)) return hitAt(tPrev);
   return std::nullopt;
 }
 
@@ -366,8 +427,9 @@ void Body::surfaceBatch(const glm::dvec3* dirs, std::size_t n, const Source& src
 }
 
 void Body::raycastBatch(const glm::dvec3* o, const glm::dvec3* d, std::size_t n, const Source& src,
-                        std::optional<RayHit>* out) const {
-  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { out[i] = raycast(o[i], d[i], src); });
+                        std::optional<RayHit>* out, const MarchRule& rule) const {
+  tbb::parallel_for(std::size_t(0), n,
+                    [&](std::size_t i) { out[i] = raycast(o[i], d[i], src, 1e300, rule); });
 }
 
 HermiteTile Body::bakeTile(const TileKey& key) const { return bakeTile(key, desc_.bandLimit); }
@@ -376,6 +438,15 @@ HermiteTile Body::bakeTile(const TileKey& key, bool bandLimited) const {
   TileBakeSettings s = desc_.tiles;
   s.threads = opt_.threads;
   return terrain::bakeTile<float>(bandLimited ? *levelFn_[key.level] : *tileFn_, key, s, rRef_);
+}
+
+HermiteTile Body::bakeTileOf(const NodePtr& height, const TileKey& key, int N, bool exact) const {
+  if (!height) throw Error("bakeTileOf: the height graph is missing");
+  TileBakeSettings s = desc_.tiles;
+  s.N = N;
+  s.threads = opt_.threads;
+  const TileFunction f(*shape_, exact ? std::make_shared<ScalarPath>(height) : height, rRef_);
+  return terrain::bakeTile<float>(f, key, s, rRef_);
 }
 
 double Body::detailBound(int level) const {

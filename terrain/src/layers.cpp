@@ -61,6 +61,14 @@ constexpr double kCrestEps = 0.01;
 inline double smoothAbs(double n) { return std::sqrt(n * n + kCrestEps * kCrestEps) - kCrestEps; }
 inline double smoothAbsSlope(double n) { return n / std::sqrt(n * n + kCrestEps * kCrestEps); }
 
+// The septic smoothstep S7(t) = 35 t^4 - 84 t^5 + 70 t^6 - 20 t^7 on [0, 1]: 0 to 1 with its first
+// three derivatives zero at both ends (C3), S7'(t) = 140 t^3 (1 - t)^3. Masks and crater profiles
+// use it so the height graph stays C3 (smoothstep's u^2 (3 - 2u) is only C1).
+inline double smoothStep7(double t) {
+  const double t2 = t * t;
+  return t2 * t2 * (35.0 + t * (-84.0 + t * (70.0 - 20.0 * t)));
+}
+
 // The band-limit margin of a noise layer kind for its basis.
 double marginFor(const FbmSpec& s, double base) {
   return s.basis == NoiseBasis::Simplex ? base * kBandMargin.simplexFactor : base;
@@ -520,8 +528,9 @@ class CraterNode final : public HeightNode {
     return sum;
   }
   double maxGradient() const override {
-    // Per crater, in p-space: bowl 4 (Hr + D) (1 - q^2) q / rho <= 1.54 (Hr + D) / rho; ejecta
-    // Hr max|E'| / ((q_e - 1) rho) with max|E'| = 16/9 at x = 1/3. rho >= k rmin / (pi/2)
+    // Per crater, in p-space: bowl 8 (Hr + D) (1 - q^2)^3 q / rho <= 1.91 (Hr + D) / rho (max at
+    // q = 1/sqrt 7); ejecta Hr max|S7'| / ((q_e - 1) rho) with max|S7'| = 140/64 at t = 1/2.
+    // rho >= k rmin / (pi/2)
     // (chord of an arc <= pi R). Times k for d/dx, times 8 overlapping craters per class.
     double sum = 0;
     for (int j = 0; j < p_.classes; ++j) {
@@ -529,7 +538,7 @@ class CraterNode final : public HeightNode {
       const double k = R_ / (2.0 * p_.ejectaReach * rmax);
       const double rho = k * (rmin / R_) * (2.0 / 3.14159265358979);
       const double D = p_.depthRatio * 2.0 * rmax, Hr = p_.rimRatio * 2.0 * rmax;
-      const double per = std::max(1.54 * (Hr + D), Hr * (16.0 / 9.0) / (p_.ejectaReach - 1.0));
+      const double per = std::max(1.91 * (Hr + D), Hr * (140.0 / 64.0) / (p_.ejectaReach - 1.0));
       sum += classWeight(j) * 8.0 * k * per / rho;
     }
     return sum;
@@ -600,16 +609,20 @@ class CraterNode final : public HeightNode {
           const double q2 = glm::dot(d, d) / (rho * rho);
           if (q2 >= qe * qe) continue;
           const double D = p_.depthRatio * 2.0 * r, Hr = p_.rimRatio * 2.0 * r;
+          // C3 profile: the bowl Hr - (Hr + D) (1 - q^2)^4 and the ejecta Hr (1 - S7(t)) both
+          // have their first three derivatives zero at the rim (q = 1), and the ejecta at its
+          // outer edge, so the height has continuous derivatives up to the third everywhere
+          // (what a Hermite tile's order of convergence needs).
           if (q2 <= 1.0) {
-            const double a = 1.0 - q2;
-            h.value += Hr - (Hr + D) * a * a;
-            h.grad += (k * 4.0 * (Hr + D) * a / (rho * rho)) * d;
+            const double a = 1.0 - q2, a2 = a * a;
+            h.value += Hr - (Hr + D) * a2 * a2;
+            h.grad += (k * 8.0 * (Hr + D) * a2 * a / (rho * rho)) * d;
           } else {
             const double q = std::sqrt(q2);
             const double t = (q - 1.0) / (qe - 1.0);
             const double om = 1.0 - t;
-            h.value += Hr * om * om * om * (1.0 + 3.0 * t);
-            const double dE = -12.0 * t * om * om;
+            h.value += Hr * (1.0 - smoothStep7(t));
+            const double dE = -140.0 * t * t * t * om * om * om;
             h.grad += (k * Hr * dE / ((qe - 1.0) * rho * rho * q)) * d;
           }
         }
@@ -758,8 +771,9 @@ class MaskNode final : public HeightNode {
   }
   double maxAbsHeight() const override { return c_->maxAbsHeight(); }
   double maxGradient() const override {
-    // |S grad c + c S' grad m| <= |grad c| + |c| 1.5 / (hi - lo) |grad m|   (max S' = 1.5 / width)
-    return c_->maxGradient() + c_->maxAbsHeight() * 1.5 / (hi_ - lo_) * m_->maxGradient();
+    // |S grad c + c S' grad m| <= |grad c| + |c| 2.1875 / (hi - lo) |grad m|
+    // (max S7' = 140/64 per unit u, at u = 1/2)
+    return c_->maxGradient() + c_->maxAbsHeight() * 2.1875 / (hi_ - lo_) * m_->maxGradient();
   }
   std::string describe() const override {
     return "mask low=" + fmt(lo_) + "m high=" + fmt(hi_) + "m (first child masked by second)";
@@ -787,8 +801,9 @@ class MaskNode final : public HeightNode {
     if (u >= 1.0) {
       S = 1.0;
     } else if (u > 0.0) {
-      S = u * u * (3.0 - 2.0 * u);
-      dS = 6.0 * u * (1.0 - u) / (hi_ - lo_);
+      S = smoothStep7(u);  // C3, like the crater profile
+      const double v = u * (1.0 - u);
+      dS = 140.0 * v * v * v / (hi_ - lo_);
     }
     return {c.value * S, S * c.grad + (c.value * dS) * m.grad};
   }

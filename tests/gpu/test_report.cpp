@@ -1,7 +1,9 @@
 // `worldgen report --quick` on two shipped worlds, asserting only what must hold on any machine:
-// at every N and view, Hermite's image PSNR is above bilinear's and its mean normal error below
-// every finite-difference method's; the reference against itself gives zero error; the CSV has
-// every row the options asked for. No timing asserts.
+// at every N and view, Hermite's interpolation error (against the function the tiles hold) is
+// below bilinear's, its image PSNR above bilinear's and its mean normal error below every
+// finite-difference method's; truncation is the same for every method; the reference against
+// itself gives zero error and zero flips; the CSV has every row the options asked for; and on a
+// fixed function the fitted orders of convergence match theory. No timing asserts.
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -10,7 +12,21 @@
 
 #include <gtest/gtest.h>
 
+#include "regolith/terrain/world.hpp"
 #include "report_cmd.hpp"
+
+using namespace regolith::terrain;
+
+namespace {
+// Column indices of results.csv (the header is checked below).
+enum Col {
+  kWorld, kView, kMethod, kVariant, kN, kPsnr, kFlips, kPsnrShade,
+  kHRms, kHMax, kNMean, kNP95, kNMax,
+  kIHRms, kIHMax, kINMean, kINP95, kINMax,
+  kTHRms, kTHMax, kTNMean, kTNP95, kTNMax,
+  kGpuMs, kCpuNs, kReads, kBytes, kSteps, kBakeMs, kColumns
+};
+}  // namespace
 
 TEST(Report, QuickReportOnTwoWorlds) {
   ReportArgs a;
@@ -30,44 +46,72 @@ TEST(Report, QuickReportOnTwoWorlds) {
   std::ifstream csv(a.outDir + "/results.csv");
   std::string line;
   std::getline(csv, line);  // header
-  struct R {
-    double psnr, hRms, nMean;
-  };
-  std::map<std::string, R> rows;  // world/view/N/method
+  ASSERT_EQ(std::count(line.begin(), line.end(), ',') + 1, kColumns) << line;
+  ASSERT_NE(line.find(",interp_height_rms_m,"), std::string::npos);
+  std::map<std::string, std::vector<std::string>> rows;  // world/view/N/method
   int fullRows = 0;
   while (std::getline(csv, line)) {
     std::stringstream ss(line);
     std::vector<std::string> f;
     for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
-    ASSERT_EQ(f.size(), 17u) << line;
-    if (f[3] == "full-octaves") {
-      // Band limiting off: Hermite only, with its production time measured.
-      ASSERT_EQ(f[2], "hermite") << line;
-      EXPECT_GT(std::stod(f[16]), 0.0) << line;
+    ASSERT_EQ(f.size(), std::size_t(kColumns)) << line;
+    if (f[kVariant] == "full-octaves") {
+      // Band limiting off: Hermite only, with its production time measured; nothing truncated.
+      ASSERT_EQ(f[kMethod], "hermite") << line;
+      EXPECT_GT(std::stod(f[kBakeMs]), 0.0) << line;
+      EXPECT_EQ(std::stod(f[kTHRms]), 0.0) << line;
       ++fullRows;
       continue;
     }
-    ASSERT_EQ(f[3], "standard");
-    if (f[2] != "reference") {
-      EXPECT_GT(std::stod(f[16]), 0.0) << line;
+    ASSERT_EQ(f[kVariant], "standard");
+    if (f[kMethod] != "reference") {
+      EXPECT_GT(std::stod(f[kBakeMs]), 0.0) << line;
     }
-    rows[f[0] + "/" + f[1] + "/" + f[4] + "/" + f[2]] = {std::stod(f[5]), std::stod(f[6]), std::stod(f[8])};
+    rows[f[kWorld] + "/" + f[kView] + "/" + f[kN] + "/" + f[kMethod]] = f;
   }
   // 2 worlds x 2 views x 2 N x (reference + 5 methods), and a full-octaves Hermite row each.
   EXPECT_EQ(rows.size(), 2u * 2 * 2 * 6);
   EXPECT_EQ(fullRows, 2 * 2 * 2);
+  auto num = [](const std::vector<std::string>& r, Col c) { return std::stod(r[c]); };
   for (const char* world : {"default", "rubble"})
     for (const char* view : {"mid", "low"})
       for (int N : {16, 32}) {
         const std::string k = std::string(world) + "/" + view + "/" + std::to_string(N) + "/";
         ASSERT_TRUE(rows.count(k + "hermite")) << k;
-        const R ref = rows[k + "reference"], h = rows[k + "hermite"];
-        EXPECT_TRUE(std::isinf(ref.psnr)) << k << " the reference renders identically twice";
-        EXPECT_EQ(ref.hRms, 0.0) << k;
-        EXPECT_EQ(ref.nMean, 0.0) << k;
-        EXPECT_GT(h.psnr, rows[k + "bilinear"].psnr) << k;
-        for (const char* fd : {"nearest", "bilinear", "bicubic", "fastbicubic"})
-          EXPECT_LT(h.nMean, rows[k + fd].nMean) << k << " vs " << fd;
+        const auto &ref = rows[k + "reference"], &h = rows[k + "hermite"], &bl = rows[k + "bilinear"];
+        EXPECT_TRUE(std::isinf(num(ref, kPsnr))) << k << " the reference renders identically twice";
+        EXPECT_EQ(num(ref, kFlips), 0.0) << k << " the reference flips no pixel against itself";
+        EXPECT_EQ(num(ref, kHRms), 0.0) << k;
+        EXPECT_EQ(num(ref, kNMean), 0.0) << k;
+        // Interpolation: the method alone, against what the tiles hold.
+        EXPECT_LT(num(h, kIHRms), num(bl, kIHRms)) << k;
+        EXPECT_GT(num(h, kPsnr), num(bl, kPsnr)) << k;
+        for (const char* fd : {"nearest", "bilinear", "bicubic", "fastbicubic"}) {
+          EXPECT_LT(num(h, kNMean), num(rows[k + fd], kNMean)) << k << " vs " << fd;
+          EXPECT_LT(num(h, kINMean), num(rows[k + fd], kINMean)) << k << " vs " << fd;
+          // Truncation does not depend on the method.
+          EXPECT_EQ(num(h, kTHRms), num(rows[k + fd], kTHRms)) << k << " vs " << fd;
+        }
       }
   EXPECT_TRUE(std::filesystem::exists(a.outDir + "/report.md"));
+  EXPECT_TRUE(std::filesystem::exists(a.outDir + "/convergence.csv"));
+}
+
+// The fixed-function convergence study on the Earth (eroded and ridged fBm, no C1 feature): the
+// observed orders over N = 48..96 (the asymptotic range) against theory for a C4 function.
+// Tolerance 0.3: the spread of the fitted slope over the random points and tiles.
+TEST(Report, FixedFunctionOrdersMatchTheory) {
+  const Body b(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  std::vector<TileKey> keys;
+  const TileKey k0 = tileContaining(b.desc().tiles.projection,
+                                    b.geodeticToBody(46.5, 8.0, 0.0) / b.referenceRadius(), 9);
+  keys.push_back(k0);
+  keys.push_back(TileKey::make(k0.face, k0.level, k0.x + 1, k0.y));
+  const auto rows = convergenceStudy(b, keys, kConvergenceNs, 1500);
+  const ConvergenceOrders bl = convergenceOrders(rows, "bilinear", 48);
+  const ConvergenceOrders h = convergenceOrders(rows, "hermite", 48);
+  std::printf("orders: bilinear %.2f / %.2f, hermite %.2f / %.2f\n", bl.value, bl.gradient, h.value, h.gradient);
+  EXPECT_NEAR(bl.value, 2.0, 0.3);
+  EXPECT_NEAR(h.value, 4.0, 0.3);
+  EXPECT_NEAR(h.gradient, 3.0, 0.3);
 }

@@ -26,6 +26,7 @@
 
 #include <OpenImageIO/imageio.h>
 #include <glm/geometric.hpp>
+#include <tbb/parallel_for.h>
 
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
@@ -45,15 +46,34 @@ void savePng(const std::string& path, int w, int h, const std::vector<std::uint3
   tools::writeRgb8(path, w, h, rgba);
 }
 
-double psnr(const std::vector<std::uint32_t>& a, const std::vector<std::uint32_t>& b) {
+// PSNR of two RGBA8 images over the pixels where `use` is set (all when empty).
+double psnr(const std::vector<std::uint32_t>& a, const std::vector<std::uint32_t>& b,
+            const std::vector<bool>& use = {}) {
   double se = 0;
-  for (std::size_t i = 0; i < a.size(); ++i)
+  std::size_t count = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (!use.empty() && !use[i]) continue;
+    ++count;
     for (int c = 0; c < 3; ++c) {
       const double d = double((a[i] >> (8 * c)) & 255u) - double((b[i] >> (8 * c)) & 255u);
       se += d * d;
     }
-  const double mse = se / (3.0 * double(a.size()));
+  }
+  const double mse = se / (3.0 * double(std::max<std::size_t>(count, 1)));
   return mse <= 0 ? INFINITY : 10.0 * std::log10(255.0 * 255.0 / mse);
+}
+
+// Hit/miss agreement of two renders with aux (distance > 0: ground): the pixels that flip, and
+// the mask of those that do not.
+int countFlips(const RenderImage& a, const RenderImage& b, std::vector<bool>* agree) {
+  int flips = 0;
+  if (agree) agree->assign(a.aux.size(), true);
+  for (std::size_t i = 0; i < a.aux.size() && i < b.aux.size(); ++i)
+    if ((a.aux[i].w > 0) != (b.aux[i].w > 0)) {
+      ++flips;
+      if (agree) (*agree)[i] = false;
+    }
+  return flips;
 }
 
 // Angle between unit vectors, accurate for tiny angles (acos of a dot product is not).
@@ -70,6 +90,26 @@ double smooth(double e0, double e1, double x) {
   const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
   return t * t * (3 - 2 * t);
 }
+// The raymarcher's terrain shading (shaders/raymarch.glsl) in double: linear colour of a surface
+// point with normal n seen along d, the sun towards L.
+glm::dvec3 shadeTerrain(const glm::dvec3& n, const glm::dvec3& position, double radius, double R,
+                        double shellMax, const glm::dvec3& L, const glm::dvec3& d) {
+  const double ambient = 0.08;
+  const glm::dvec3 w = glm::normalize(position);
+  const double slope = 1.0 - std::clamp(glm::dot(n, w), 0.0, 1.0);
+  const double relief = std::max(shellMax - R, 1e-3);
+  const double hn = (radius - R) / relief, sl = std::sqrt(slope * 2.0);
+  const glm::dvec3 soil(0.32, 0.29, 0.26), rock(0.20, 0.19, 0.185), high(0.55, 0.55, 0.58);
+  const glm::dvec3 base = mixv(soil, rock, smooth(0.15, 0.45, sl));
+  const glm::dvec3 albedo = mixv(base, high, smooth(0.6, 1.0, hn) * (1.0 - smooth(0.3, 0.6, sl)));
+  const double diff = std::max(glm::dot(n, L), 0.0);
+  const double spec = std::pow(std::max(glm::dot(n, glm::normalize(L - d)), 0.0), 48.0) * 0.25;
+  return albedo * (ambient + diff) + glm::dvec3(glm::dot(n, L) >= 0 ? spec : 0.0);
+}
+
+// Display value of a linear colour channel (the images' gamma), before 8-bit quantisation.
+double display(double c) { return std::pow(std::clamp(c, 0.0, 1.0), 1.0 / 2.2); }
+
 RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double shellMax) {
   const auto& wd = b.desc();
   const glm::dvec3 L = glm::normalize(wd.sunDirection);
@@ -84,7 +124,13 @@ RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double 
       dirs[std::size_t(y) * W + x] = glm::normalize(fw + nx * tanY * aspect * right - ny * tanY * up);
     }
   std::vector<std::optional<RayHit>> hits(dirs.size());
-  b.raycastBatch(origins.data(), dirs.data(), dirs.size(), Source::direct(), hits.data());
+  // The raymarcher's stopping rule and step cap (RenderSettings defaults), so the reference and
+  // the methods agree on what is ground and what is sky.
+  const RenderSettings gpu;
+  MarchRule rule;
+  rule.footprint = gpu.hitFraction * 2.0 * tanY / H;
+  rule.maxSteps = gpu.maxSteps;
+  b.raycastBatch(origins.data(), dirs.data(), dirs.size(), Source::direct(), hits.data(), rule);
   const bool ell = wd.shape.kind == ShapeKind::Ellipsoid;
   const double ea = ell ? wd.shape.equatorialMeters : R, ec = ell ? ea * (1.0 - wd.shape.flattening) : R;
   RenderImage img;
@@ -126,21 +172,13 @@ RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double 
       c = glm::dvec3(0.02, 0.08, 0.18) * (ambient + diff) + glm::dvec3(0.6) * spec;
       img.aux[i] = glm::vec4(glm::vec3(seaN), float(tSea));
     } else if (tHit >= 0) {
-      const glm::dvec3 n = h->surface.normal, w = glm::normalize(h->surface.position);
-      const double slope = 1.0 - std::clamp(glm::dot(n, w), 0.0, 1.0);
-      const double relief = std::max(shellMax - R, 1e-3);
-      const double hn = (h->surface.radiusMeters - R) / relief, sl = std::sqrt(slope * 2.0);
-      const glm::dvec3 soil(0.32, 0.29, 0.26), rock(0.20, 0.19, 0.185), high(0.55, 0.55, 0.58);
-      const glm::dvec3 base = mixv(soil, rock, smooth(0.15, 0.45, sl));
-      const glm::dvec3 albedo = mixv(base, high, smooth(0.6, 1.0, hn) * (1.0 - smooth(0.3, 0.6, sl)));
-      const double diff = std::max(glm::dot(n, L), 0.0);
-      const double spec = std::pow(std::max(glm::dot(n, glm::normalize(L - d)), 0.0), 48.0) * 0.25;
-      c = albedo * (ambient + diff) + glm::dvec3(glm::dot(n, L) >= 0 ? spec : 0.0);
+      const glm::dvec3 n = h->surface.normal;
+      c = shadeTerrain(n, h->surface.position, h->surface.radiusMeters, R, shellMax, L, d);
       img.aux[i] = glm::vec4(glm::vec3(n), float(tHit));
     }
     std::uint32_t px = 255u << 24;
     for (int k = 0; k < 3; ++k)
-      px |= std::uint32_t(std::pow(std::clamp(c[k], 0.0, 1.0), 1.0 / 2.2) * 255.0 + 0.5) << (8 * k);
+      px |= std::uint32_t(display(c[k]) * 255.0 + 0.5) << (8 * k);
     img.rgba[i] = px;
   }
   return img;
@@ -185,10 +223,43 @@ std::optional<TileKey> findKey(const std::set<std::uint64_t>& set, Projection pr
   return std::nullopt;
 }
 
+// Height and normal error statistics over the visible points.
+struct ErrStats {
+  double hRms = 0, hMax = 0, nMean = 0, nP95 = 0, nMax = 0;  // metres; degrees
+};
+struct ErrAcc {
+  double hs = 0, hmax = 0;
+  std::vector<double> n;
+  void add(double dh, double nDeg) {
+    hs += dh * dh;
+    hmax = std::max(hmax, std::abs(dh));
+    n.push_back(nDeg);
+  }
+  ErrStats done() {
+    ErrStats e;
+    if (n.empty()) return e;
+    std::sort(n.begin(), n.end());
+    double sum = 0;
+    for (double v : n) sum += v;
+    e.hRms = std::sqrt(hs / double(n.size()));
+    e.hMax = hmax;
+    e.nMean = sum / double(n.size());
+    e.nP95 = n[std::size_t(0.95 * double(n.size() - 1))];
+    e.nMax = n.back();
+    return e;
+  }
+};
+
 struct Row {
   std::string world, view, method, variant;
   int N;
-  double psnr, hRms, hMax, nMean, nP95, nMax, gpuMs, cpuNs;
+  double psnr;       // shaded image against the reference image, pixels where both agree on hit/miss
+  int flips;         // pixels that are sky in one image and ground in the other
+  double psnrShade;  // the reference's hit points shaded with this method's normal (float, no quantisation)
+  ErrStats total;    // against the full height graph
+  ErrStats interp;   // against the function the tiles hold (Body::tileFunction(level))
+  ErrStats trunc;    // that function against the full graph (the same for every method)
+  double gpuMs, cpuNs;
   int reads;
   double bytesPerFace;
   double stepsMean;
@@ -219,8 +290,41 @@ double cpuNsPerSample(const HermiteTile& t, SampleMethod m) {
   return ns / double(pts.size());
 }
 
+// The error-against-time front: the rows (indices) no other row beats in both GPU time and error.
+std::vector<std::size_t> paretoFront(const std::vector<Row>& rows, const std::vector<std::size_t>& idx,
+                                     const std::function<double(const Row&)>& err) {
+  std::vector<std::size_t> front;
+  for (std::size_t i : idx) {
+    bool dominated = false;
+    for (std::size_t j : idx) {
+      if (i == j) continue;
+      const Row &a = rows[j], &b = rows[i];
+      if (a.gpuMs <= b.gpuMs && err(a) <= err(b) && (a.gpuMs < b.gpuMs || err(a) < err(b))) {
+        dominated = true;
+        break;
+      }
+    }
+    if (!dominated) front.push_back(i);
+  }
+  std::sort(front.begin(), front.end(), [&](std::size_t x, std::size_t y) { return rows[x].gpuMs < rows[y].gpuMs; });
+  return front;
+}
+
+// The standard rows of the methods (not the reference) for one world and view.
+std::vector<std::size_t> methodRows(const std::vector<Row>& rows, const std::string& wv) {
+  std::vector<std::size_t> idx;
+  for (std::size_t i = 0; i < rows.size(); ++i)
+    if (rows[i].world + "_" + rows[i].view == wv && rows[i].variant == "standard" &&
+        rows[i].method.rfind("reference", 0) != 0)
+      idx.push_back(i);
+  return idx;
+}
+
+double totalNormal(const Row& r) { return r.total.nMean; }
+
 void writePlots(const std::string& dir, const std::vector<Row>& rows) {
-  // Data files for gnuplot, one per view (error against time) and PSNR against N per method.
+  // Data files for gnuplot, one per view (error against time, with the front) and PSNR against
+  // N per method.
   std::set<std::string> views, methods;
   for (const auto& r : rows) {
     views.insert(r.world + "_" + r.view);
@@ -235,11 +339,15 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
       d << "# " << m << "\n";
       for (const auto& r : rows)
         if (r.world + "_" + r.view == v && r.method == m && r.variant == "standard")
-          d << r.gpuMs << " " << r.nMean << " " << r.N << "\n";
+          d << r.gpuMs << " " << r.total.nMean << " " << r.N << "\n";
       d << "\n\n";
     }
+    d << "# front\n";
+    for (std::size_t i : paretoFront(rows, methodRows(rows, v), totalNormal))
+      d << rows[i].gpuMs << " " << rows[i].total.nMean << "\n";
+    d << "\n\n";
     gp << "set output '" << dir << "/error_vs_time_" << v << ".png'\n"
-       << "set title 'mean normal error against GPU time: " << v << " (labels: N)'\n"
+       << "set title 'mean normal error against GPU time: " << v << " (labels: N; dashed: the front)'\n"
        << "set xlabel 'GPU ms per frame'\nset ylabel 'mean normal error [deg]'\nset logscale y\n"
        << "plot ";
     int i = 0;
@@ -252,6 +360,7 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
          << m << "', '' index " << i << " using 1:2:3 with labels offset 0.8,0.6 notitle";
       ++i;
     }
+    gp << ", '' index " << i << " using 1:2 with steps dt 2 lc rgb 'black' title 'front'";
     gp << "\nunset logscale y\n";
     const std::string pd = dir + "/psnr_" + v + ".dat";
     std::ofstream p(pd);
@@ -282,7 +391,91 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
                  dir.c_str());
 }
 
+double median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Least-squares slope of log(err) against log(N - 1), negated: the observed order.
+double fitOrder(const std::vector<int>& Ns, const std::vector<double>& err) {
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  int n = 0;
+  for (std::size_t i = 0; i < Ns.size(); ++i) {
+    if (!(err[i] > 0)) continue;
+    const double x = std::log(double(Ns[i] - 1)), y = std::log(err[i]);
+    sx += x;
+    sy += y;
+    sxx += x * x;
+    sxy += x * y;
+    ++n;
+  }
+  if (n < 2) return NAN;
+  return -(n * sxy - sx * sy) / (n * sxx - sx * sx);
+}
+
 }  // namespace
+
+const std::vector<int> kConvergenceNs = {16, 32, 48, 64, 96};
+
+std::vector<ConvergenceRow> convergenceStudy(const terrain::Body& body,
+                                             const std::vector<terrain::TileKey>& keys,
+                                             const std::vector<int>& Ns, int pointsPerTile) {
+  if (keys.empty() || Ns.empty()) return {};
+  const int N0 = *std::min_element(Ns.begin(), Ns.end());
+  WorldDesc d0 = body.desc();
+  d0.tiles.N = N0;
+  const Body b0(d0);  // its band limit (at the coarsest N) fixes the function for every N
+  const SampleMethod ms[] = {SampleMethod::Nearest, SampleMethod::Bilinear, SampleMethod::Bicubic,
+                             SampleMethod::FastBicubic, SampleMethod::Hermite};
+  // The same points for every N: tile-local (s, t), the direction and the function there.
+  std::mt19937_64 rng(42);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  struct Pt {
+    std::size_t key;
+    glm::dvec2 st;
+    SurfacePoint f;
+  };
+  std::vector<Pt> pts;
+  for (std::size_t k = 0; k < keys.size(); ++k)
+    for (int i = 0; i < pointsPerTile; ++i) pts.push_back({k, {u(rng), u(rng)}, {}});
+  tbb::parallel_for(std::size_t(0), pts.size(), [&](std::size_t i) {
+    const TileKey& k = keys[pts[i].key];
+    const glm::dvec3 w = directionFromFace(d0.tiles.projection, k.face, k.projectionCoord(pts[i].st));
+    pts[i].f = b0.surfaceAt(w, Source::function(k.level));
+  });
+  std::vector<ConvergenceRow> out;
+  for (int N : Ns) {
+    std::vector<HermiteTile> tiles;
+    for (const TileKey& k : keys) tiles.push_back(b0.bakeTileOf(b0.levelHeight(k.level), k, N, true));
+    for (SampleMethod m : ms) {
+      double hs = 0, ns = 0;
+      for (const Pt& p : pts) {
+        const SurfaceSample s = sampleSurface(tiles[p.key], m, p.st, b0.referenceRadius());
+        const double dh = b0.referenceRadius() + s.height - p.f.radiusMeters;
+        const double dn = angleBetween(s.normal, p.f.normal) * 180 / std::numbers::pi;
+        hs += dh * dh;
+        ns += dn * dn;
+      }
+      out.push_back({toString(m), N, std::sqrt(hs / double(pts.size())), std::sqrt(ns / double(pts.size()))});
+    }
+  }
+  return out;
+}
+
+ConvergenceOrders convergenceOrders(const std::vector<ConvergenceRow>& rows, const std::string& method,
+                                    int minN) {
+  std::vector<int> Ns;
+  std::vector<double> h, n;
+  for (const auto& r : rows)
+    if (r.method == method && r.N >= minN) {
+      Ns.push_back(r.N);
+      h.push_back(r.heightRms);
+      n.push_back(r.normalRmsDeg);
+    }
+  return {fitOrder(Ns, h), fitOrder(Ns, n)};
+}
 
 int runReport(const ReportArgs& a) {
   fs::create_directories(a.outDir);
@@ -300,21 +493,30 @@ int runReport(const ReportArgs& a) {
   }
   std::vector<Row> rows;
   std::ofstream csv(a.outDir + "/results.csv");
-  csv << "world,view,method,variant,N,psnr_db,height_rms_m,height_max_m,normal_mean_deg,"
-         "normal_p95_deg,normal_max_deg,gpu_ms,cpu_ns_per_sample,texel_reads_per_sample,"
-         "bytes_per_face,steps_mean,bake_ms_per_tile\n";
+  // Column order of the error statistics, for each of total, interpolation and truncation.
+  csv << "world,view,method,variant,N,psnr_db,flips,psnr_shading_db,"
+         "height_rms_m,height_max_m,normal_mean_deg,normal_p95_deg,normal_max_deg,"
+         "interp_height_rms_m,interp_height_max_m,interp_normal_mean_deg,interp_normal_p95_deg,interp_normal_max_deg,"
+         "trunc_height_rms_m,trunc_height_max_m,trunc_normal_mean_deg,trunc_normal_p95_deg,trunc_normal_max_deg,"
+         "gpu_ms,cpu_ns_per_sample,texel_reads_per_sample,bytes_per_face,steps_mean,bake_ms_per_tile\n";
   // Rows go to the CSV as they are measured (flushed), so an interrupted report keeps them.
   auto writeRow = [&](const Row& r) {
-    char b[512];
-    std::snprintf(b, sizeof b, "%s,%s,%s,%s,%d,%.3f,%.6g,%.6g,%.5g,%.5g,%.5g,%.4g,%.4g,%d,%.6g,%.2f,%.4g\n",
-                  r.world.c_str(), r.view.c_str(), r.method.c_str(), r.variant.c_str(), r.N, r.psnr,
-                  r.hRms, r.hMax, r.nMean, r.nP95, r.nMax, r.gpuMs, r.cpuNs, r.reads,
+    auto stats = [](const ErrStats& e) {
+      char b[160];
+      std::snprintf(b, sizeof b, "%.6g,%.6g,%.5g,%.5g,%.5g", e.hRms, e.hMax, e.nMean, e.nP95, e.nMax);
+      return std::string(b);
+    };
+    char head[256], tail[256];
+    std::snprintf(head, sizeof head, "%s,%s,%s,%s,%d,%.3f,%d,%.3f,", r.world.c_str(), r.view.c_str(),
+                  r.method.c_str(), r.variant.c_str(), r.N, r.psnr, r.flips, r.psnrShade);
+    std::snprintf(tail, sizeof tail, ",%.4g,%.4g,%d,%.6g,%.2f,%.4g\n", r.gpuMs, r.cpuNs, r.reads,
                   r.bytesPerFace, r.stepsMean, r.bakeMs);
-    csv << b << std::flush;
+    csv << head << stats(r.total) << "," << stats(r.interp) << "," << stats(r.trunc) << tail << std::flush;
   };
   const auto start = Clock::now();
   std::size_t total = a.worlds.size(), done = 0;
   std::vector<std::string> skipped, cpuReferenced;
+  std::map<std::string, std::vector<ConvergenceRow>> convergence;  // per world
   for (const auto& path : a.worlds) {
     WorldDesc base = loadWorld(path);
     const std::string wname = fs::path(path).stem().string();
@@ -366,6 +568,16 @@ int runReport(const ReportArgs& a) {
         keySet.insert(k.pack());
         maxL = std::max(maxL, k.level);
       }
+      // The fixed-function convergence study, once per world, on the first view's finest tiles
+      // (at most four).
+      if (!convergence.count(wname)) {
+        const auto tc = Clock::now();
+        std::vector<TileKey> finest;
+        for (const auto& k : keys)
+          if (k.level == maxL && finest.size() < 4) finest.push_back(k);
+        convergence[wname] = convergenceStudy(probe, finest, kConvergenceNs, a.quick ? 400 : 2000);
+        phase["convergence study"] += since(tc);
+      }
       // Reference render, once per view: the height graph does not depend on N. Its shell and
       // step bound come from the finest tiles of the run.
       WorldDesc dn = base;
@@ -405,6 +617,7 @@ int runReport(const ReportArgs& a) {
         phase["tiles (bake + upload)"] += since(tp);
         tp = Clock::now();
         refImg = cpuReference(bn, cam, a.width, a.height, hst.shellMax);
+        rst.shellMax = hst.shellMax;
         refFirst = refImg;  // cast once: the determinism check is the GPU reference's
         refMs.push_back(1e3 * since(tp));  // CPU ms, all cores
         double sum = 0;
@@ -415,8 +628,10 @@ int runReport(const ReportArgs& a) {
       tp = Clock::now();
       std::sort(refMs.begin(), refMs.end());
       savePng(a.outDir + "/" + wname + "_" + v.name + "_reference.png", a.width, a.height, refImg.rgba);
-      // Visible surface points and the reference surface there (direct evaluation).
-      std::vector<glm::dvec3> dirs;
+      // Visible surface points and the reference surface there (direct evaluation), the tile
+      // holding each, and the view ray through it (for the shading-only metric).
+      std::vector<glm::dvec3> dirs, rays;
+      std::vector<std::optional<TileKey>> keyOf;
       const glm::dvec3 fw = glm::normalize(cam.forward), right = glm::normalize(glm::cross(fw, cam.up)),
                        up = glm::cross(right, fw);
       const double tanY = std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180.0);
@@ -428,31 +643,47 @@ int runReport(const ReportArgs& a) {
           const double ny = ((y + 0.5) / a.height * 2 - 1) * tanY;
           const glm::dvec3 dd = glm::normalize(fw + nx * right - ny * up);
           dirs.push_back(glm::normalize(cam.position + double(aux.w) * dd));
+          rays.push_back(dd);
+          keyOf.push_back(findKey(keySet, base.tiles.projection, dirs.back(), maxL));
         }
       std::vector<SurfacePoint> refPts(dirs.size());
       bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), refPts.data());
+      const glm::dvec3 sunL = glm::normalize(base.sunDirection);
+      // Shading of the reference's hit points with a given normal, in display units (0..1).
+      auto shadeAt = [&](std::size_t i, const glm::dvec3& n) {
+        return shadeTerrain(n, refPts[i].position, refPts[i].radiusMeters, R, rst.shellMax, sunL, rays[i]);
+      };
       // The reference against itself, measured the same way as every method (a determinism
       // check: another frame, and direct evaluation again at the same points); one row per N.
       Row refSelf;
       {
         std::vector<SurfacePoint> again(dirs.size());
         bn.surfaceBatch(dirs.data(), dirs.size(), Source::direct(), again.data());
-        double hs = 0, hmax = 0, nmax = 0, nsum = 0;
-        for (std::size_t i = 0; i < dirs.size(); ++i) {
-          const double dh = again[i].radiusMeters - refPts[i].radiusMeters;
-          hs += dh * dh;
-          hmax = std::max(hmax, std::abs(dh));
-          const double e = angleBetween(again[i].normal, refPts[i].normal);
-          nsum += e;
-          nmax = std::max(nmax, e);
-        }
-        const double np = double(std::max<std::size_t>(dirs.size(), 1));
+        ErrAcc e;
+        for (std::size_t i = 0; i < dirs.size(); ++i)
+          e.add(again[i].radiusMeters - refPts[i].radiusMeters,
+                angleBetween(again[i].normal, refPts[i].normal) * 180 / std::numbers::pi);
+        const ErrStats st = e.done();
         refSelf = {wname, v.name, cpuRef ? "reference-cpu" : "reference", "standard", 0,
-                   psnr(refFirst.rgba, refImg.rgba), std::sqrt(hs / np), hmax,
-                   nsum / np * 180 / std::numbers::pi, nmax * 180 / std::numbers::pi,
-                   nmax * 180 / std::numbers::pi, refMs[refMs.size() / 2], 0, 0, 0, rst.stepsMean};
+                   psnr(refFirst.rgba, refImg.rgba), countFlips(refFirst, refImg, nullptr), INFINITY,
+                   st, st, ErrStats{}, refMs[refMs.size() / 2], 0, 0, 0, rst.stepsMean};
       }
       phase["direct evaluation"] += since(tp);
+      // What each variant's tiles hold at the visible points (Source::function of the point's
+      // tile level), once per variant body.
+      std::map<const Body*, std::vector<SurfacePoint>> fnPtsOf;
+      auto functionPoints = [&](const Body& bv) -> const std::vector<SurfacePoint>& {
+        auto& f = fnPtsOf[&bv];
+        if (f.empty() && !dirs.empty()) {
+          const auto t0 = Clock::now();
+          f.resize(dirs.size());
+          tbb::parallel_for(std::size_t(0), dirs.size(), [&](std::size_t i) {
+            f[i] = keyOf[i] ? bv.surfaceAt(dirs[i], Source::function(keyOf[i]->level)) : refPts[i];
+          });
+          phase["direct evaluation"] += since(t0);
+        }
+        return f;
+      };
       for (int N : a.Ns) {
         struct Variant {
           std::string name;
@@ -461,7 +692,7 @@ int runReport(const ReportArgs& a) {
         };
         std::vector<Variant> variants = {{"standard", N, TwistMode::FiniteDifference}};
         // Band limiting off (every octave in every tile), when the world has it on: what
-        // leaving out the octaves below two texels saves in production time and costs in error.
+        // band limiting saves in production time and costs in error.
         if (base.bandLimit) variants.push_back({"full-octaves", N, TwistMode::FiniteDifference});
         if (!a.quick) {
           variants.push_back({"zero-twist", N, TwistMode::Zero});
@@ -490,6 +721,17 @@ int runReport(const ReportArgs& a) {
           const double bakeMs =
               std::chrono::duration<double, std::milli>(Clock::now() - b0).count() / double(keys.size());
           phase["tiles (bake + upload)"] += since(b0);
+          const std::vector<SurfacePoint>& fnPts = functionPoints(bv);
+          // Truncation: the tiles' function against the full graph (method-independent).
+          ErrStats trunc;
+          {
+            ErrAcc e;
+            for (std::size_t i = 0; i < dirs.size(); ++i)
+              if (keyOf[i])
+                e.add(fnPts[i].radiusMeters - refPts[i].radiusMeters,
+                      angleBetween(fnPts[i].normal, refPts[i].normal) * 180 / std::numbers::pi);
+            trunc = e.done();
+          }
           for (RenderMethod m : methods) {
             if ((var.name == "zero-twist" || var.name == "full-octaves" || var.name == "fp64-march") &&
                 m != RenderMethod::Hermite)
@@ -497,7 +739,7 @@ int runReport(const ReportArgs& a) {
             if (var.name == "equal-storage-2N" && m == RenderMethod::Hermite) continue;
             RenderSettings ms = rs;
             ms.method = m;
-            ms.aux = false;
+            ms.aux = true;  // hit or miss per pixel, for the flips
             if (var.name == "fp64-march") {
               if (!ctx.supportsFloat64()) continue;
               ms.precision = MarchPrecision::Float64;
@@ -521,34 +763,42 @@ int runReport(const ReportArgs& a) {
               savePng(a.outDir + "/" + wname + "_" + v.name + "_N" + std::to_string(N) + "_" +
                           toString(m) + ".png",
                       a.width, a.height, img.rgba);
-            // Height and normal errors at the visible points, from the same tiles.
-            std::vector<double> nerr;
-            double hs = 0, hmax = 0;
+            // Errors at the visible points, from the same tiles: total (against the full graph),
+            // interpolation (against what the tiles hold), and the shading of the reference's
+            // hit points with this method's normal.
+            ErrAcc total, interp;
+            double shadeSe = 0;
+            std::size_t shadeN = 0;
             for (std::size_t i = 0; i < dirs.size(); ++i) {
-              const std::optional<TileKey> k = findKey(keySet, dv.tiles.projection, dirs[i], maxL);
+              const std::optional<TileKey>& k = keyOf[i];
               if (!k) continue;
               const auto tile = bv.tile(*k);
               const glm::dvec2 st2 = k->tileCoord(projectOntoFace(dv.tiles.projection, k->face, dirs[i]));
-              const SurfaceSample s = sampleSurface(*tile, SampleMethod(int(m)), st2, bv.referenceRadius());
-              const double dh = (bv.referenceRadius() + s.height) - refPts[i].radiusMeters;
-              hs += dh * dh;
-              hmax = std::max(hmax, std::abs(dh));
-              nerr.push_back(angleBetween(s.normal, refPts[i].normal) * 180.0 / std::numbers::pi);
+              const SurfaceSample smp = sampleSurface(*tile, SampleMethod(int(m)), st2, bv.referenceRadius());
+              const double rS = bv.referenceRadius() + smp.height;
+              total.add(rS - refPts[i].radiusMeters,
+                        angleBetween(smp.normal, refPts[i].normal) * 180.0 / std::numbers::pi);
+              interp.add(rS - fnPts[i].radiusMeters,
+                         angleBetween(smp.normal, fnPts[i].normal) * 180.0 / std::numbers::pi);
+              const glm::dvec3 cm = shadeAt(i, smp.normal), cr = shadeAt(i, refPts[i].normal);
+              for (int c = 0; c < 3; ++c) {
+                const double dc = display(cm[c]) - display(cr[c]);
+                shadeSe += dc * dc;
+              }
+              shadeN += 3;
             }
-            std::sort(nerr.begin(), nerr.end());
-            double nsum = 0;
-            for (double e : nerr) nsum += e;
-            const std::size_t np = std::max<std::size_t>(nerr.size(), 1);
+            const double shadeMse = shadeSe / double(std::max<std::size_t>(shadeN, 1));
+            std::vector<bool> agree;
+            const int flips = countFlips(refImg, img, &agree);
             phase["sampled errors"] += since(tq);
             tq = Clock::now();
             const auto t0 = bv.tile(keys.front());
             const double cpuNs = cpuNsPerSample(*t0, SampleMethod(int(m)));
             phase["CPU sampling bench"] += since(tq);
             const double bytesTile = double(t0->bytes()) / (m == RenderMethod::Hermite ? 1.0 : 4.0);
-            Row row{wname, v.name, toString(m), var.name, var.n, psnr(img.rgba, refImg.rgba),
-                    std::sqrt(hs / double(np)), hmax, nsum / double(np),
-                    nerr.empty() ? 0 : nerr[std::size_t(0.95 * double(nerr.size() - 1))],
-                    nerr.empty() ? 0 : nerr.back(), t[t.size() / 2],
+            Row row{wname, v.name, toString(m), var.name, var.n, psnr(img.rgba, refImg.rgba, agree),
+                    flips, shadeMse > 0 ? -10.0 * std::log10(shadeMse) : INFINITY,
+                    total.done(), interp.done(), trunc, t[t.size() / 2],
                     cpuNs, texelReads(m),
                     bytesTile * double(keys.size()) / 6.0, st.stepsMean, bakeMs};
             rows.push_back(row);
@@ -568,22 +818,86 @@ int runReport(const ReportArgs& a) {
   // report.md
   std::ofstream md(a.outDir + "/report.md");
   md << "# Error against run time\n\nDevice: " << ctx.deviceName() << ". Image " << a.width << "x"
-     << a.height << ", GPU ms = median of " << a.frames << " frames (timestamp queries). "
-     << "Errors on the visible surface points against direct evaluation of the height graph; "
-        "PSNR of the shaded image against the reference render (the height graph evaluated per "
-        "ray step on the GPU). Texel reads are per value + gradient (finite differences take 5 "
-        "reconstructions). Bytes per face assume 16 B/texel for Hermite and 4 B/texel for the "
-        "scalar methods.\n\n";
-  md << "| world | view | N | method | PSNR dB | height RMS m | normal mean / p95 / max deg | GPU ms | CPU ns | reads |\n"
+     << a.height << ", GPU ms = median of " << a.frames << " frames (timestamp queries).\n\n"
+     << "Three errors at each visible surface point (the reference render's hit points), each as "
+        "height RMS and mean normal angle:\n\n"
+        "- **interpolation**: the method's reconstruction from the tiles against the function the "
+        "tiles hold (the band-limited height graph of the point's tile level, "
+        "`Source::function(level)`): what the method itself costs;\n"
+        "- **truncation**: that function against the full height graph: what band limiting "
+        "leaves out, the same for every method;\n"
+        "- **total**: the reconstruction against the full graph.\n\n"
+        "Image PSNR compares the shaded image with the reference render over the pixels where "
+        "both agree on ground or sky; the pixels that flip are counted apart (`flips`). Shading "
+        "PSNR shades the reference's hit points with each method's normal (float, before 8-bit "
+        "quantisation; peak 1): the normal's effect on the image without silhouettes. Texel reads "
+        "are per value + gradient (finite differences take 5 reconstructions). Bytes per face "
+        "assume 16 B/texel for Hermite and 4 B/texel for the scalar methods.\n\n";
+  md << "| world | view | N | method | PSNR dB (flips) | shading PSNR dB | height RMS m: interp / trunc / total "
+        "| normal mean deg: interp / trunc / total | GPU ms | reads |\n"
         "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     if (r.variant != "standard") continue;
-    char b[512];
-    std::snprintf(b, sizeof b, "| %s | %s | %d | %s | %.2f | %.4g | %.3g / %.3g / %.3g | %.2f | %.1f | %d |\n",
-                  r.world.c_str(), r.view.c_str(), r.N, r.method.c_str(), r.psnr, r.hRms, r.nMean,
-                  r.nP95, r.nMax, r.gpuMs, r.cpuNs, r.reads);
+    char b[640];
+    std::snprintf(b, sizeof b,
+                  "| %s | %s | %d | %s | %.2f (%d) | %.2f | %.3g / %.3g / %.3g | %.3g / %.3g / %.3g | %.2f | %d |\n",
+                  r.world.c_str(), r.view.c_str(), r.N, r.method.c_str(), r.psnr, r.flips, r.psnrShade,
+                  r.interp.hRms, r.trunc.hRms, r.total.hRms, r.interp.nMean, r.trunc.nMean,
+                  r.total.nMean, r.gpuMs, r.reads);
     md << b;
   }
+  // Finds the standard row of a method for the same world, view and N as r.
+  auto partner = [&](const Row& r, const char* method) -> const Row* {
+    for (const auto& o : rows)
+      if (o.world == r.world && o.view == r.view && o.N == r.N && o.variant == "standard" && o.method == method)
+        return &o;
+    return nullptr;
+  };
+  auto dB = [](double ref, double x) { return x > 0 && ref > 0 ? 20.0 * std::log10(ref / x) : NAN; };
+  // Interpolation error: Hermite against the others, median over views per world and N.
+  md << "\n## Interpolation error: Hermite against the other methods\n\n"
+        "Median over the views of Hermite's interpolation height RMS below bilinear's and "
+        "bicubic's (dB), and of the best finite-difference method's mean interpolation normal "
+        "error over Hermite's (x); the count of rows where Hermite's interpolation height RMS is "
+        "above bilinear's.\n\n"
+        "| world | N | views | height dB below bilinear | below bicubic | normal: best FD / Hermite | rows H > BL |\n"
+        "|---|---|---|---|---|---|---|\n";
+  std::set<std::pair<std::string, int>> worldN;
+  for (const auto& r : rows)
+    if (r.method == "hermite" && r.variant == "standard") worldN.insert({r.world, r.N});
+  int interpLosses = 0, totalLosses = 0;
+  std::ostringstream lossList;
+  for (const auto& [w, N] : worldN) {
+    std::vector<double> gBL, gBC, nr;
+    int losses = 0;
+    for (const auto& h : rows) {
+      if (h.world != w || h.N != N || h.method != "hermite" || h.variant != "standard") continue;
+      const Row *bl = partner(h, "bilinear"), *bc = partner(h, "bicubic");
+      if (bl) {
+        gBL.push_back(dB(bl->interp.hRms, h.interp.hRms));
+        losses += h.interp.hRms > bl->interp.hRms;
+        if (h.total.hRms > bl->total.hRms) {
+          ++totalLosses;
+          lossList << "  - " << h.world << " " << h.view << " N = " << h.N << ": Hermite "
+                   << h.total.hRms << " m, bilinear " << bl->total.hRms << " m\n";
+        }
+      }
+      if (bc) gBC.push_back(dB(bc->interp.hRms, h.interp.hRms));
+      double best = INFINITY;
+      for (const char* fd : {"bilinear", "bicubic", "fastbicubic"})
+        if (const Row* o = partner(h, fd)) best = std::min(best, o->interp.nMean);
+      if (std::isfinite(best) && h.interp.nMean > 0) nr.push_back(best / h.interp.nMean);
+    }
+    interpLosses += losses;
+    char b[320];
+    std::snprintf(b, sizeof b, "| %s | %d | %zu | %+.1f | %+.1f | %.2f | %d |\n", w.c_str(), N, gBL.size(),
+                  median(gBL), median(gBC), median(nr), losses);
+    md << b;
+  }
+  md << "\nRows where Hermite's interpolation height RMS is above bilinear's: " << interpLosses << ".\n";
+  md << "\n## Total error\n\nRows where Hermite's total height RMS (against the full graph) is "
+        "above bilinear's: "
+     << totalLosses << (totalLosses ? ":\n\n" + lossList.str() : std::string(".\n"));
   // Summary against the paper's claims.
   md << "\n## Against the paper's claims\n\n";
   double minGain = 1e9, maxGain = -1e9;
@@ -599,22 +913,102 @@ int runReport(const ReportArgs& a) {
       }
       if (o.method == "bilinear" || o.method == "bicubic" || o.method == "fastbicubic") {
         ++normalCases;
-        normalWins += h.nMean < o.nMean;
-        if (o.method == "bicubic" && o.nMean > 0) normalRed.push_back(100.0 * (1.0 - h.nMean / o.nMean));
+        normalWins += h.total.nMean < o.total.nMean;
+        if (o.method == "bicubic" && o.total.nMean > 0)
+          normalRed.push_back(100.0 * (1.0 - h.total.nMean / o.total.nMean));
       }
     }
   }
   std::sort(normalRed.begin(), normalRed.end());
   char b[1024];
   std::snprintf(b, sizeof b,
-                "- PSNR over bilinear: %+.1f to %+.1f dB here (paper: +8 to +41 dB on its scenes).\n"
-                "- Lower mean normal error than every finite-difference method in %d of %d cases; "
+                "- Image PSNR over bilinear (pixels that agree on hit or miss): %+.1f to %+.1f dB here "
+                "(paper: +8 to +41 dB on its scenes).\n"
+                "- Lower mean total normal error than every finite-difference method in %d of %d cases; "
                 "against 16-tap bicubic + finite differences the reduction is %.0f %% to %.0f %% "
                 "(paper: 9 to 13 %% on complex surfaces).\n"
                 "- Texel reads per value + gradient: Hermite 4, bilinear + FD 20, bicubic + FD 80.\n",
                 minGain, maxGain, normalWins, normalCases, normalRed.empty() ? 0.0 : normalRed.front(),
                 normalRed.empty() ? 0.0 : normalRed.back());
   md << b;
+  // The error-against-time front per world: in how many views a Hermite row is on it.
+  md << "\n## The error-against-time front\n\nPer view, the standard rows (every method and N) "
+        "that no other row beats in both GPU time and error; the plots draw it dashed. Counted "
+        "for the mean total normal error and for the total height RMS.\n\n"
+        "| world | views | Hermite on the normal-error front | on the height-error front | methods on the normal front |\n"
+        "|---|---|---|---|---|\n";
+  {
+    std::map<std::string, std::set<std::string>> viewsOf;
+    for (const auto& r : rows) viewsOf[r.world].insert(r.view);
+    for (const auto& [w, vs] : viewsOf) {
+      int onN = 0, onH = 0;
+      std::set<std::string> who;
+      for (const auto& v : vs) {
+        const auto idx = methodRows(rows, w + "_" + v);
+        bool hn = false, hh = false;
+        for (std::size_t i : paretoFront(rows, idx, totalNormal)) {
+          hn = hn || rows[i].method == "hermite";
+          who.insert(rows[i].method);
+        }
+        for (std::size_t i : paretoFront(rows, idx, [](const Row& r) { return r.total.hRms; }))
+          hh = hh || rows[i].method == "hermite";
+        onN += hn;
+        onH += hh;
+      }
+      std::string names;
+      for (const auto& m : who) names += (names.empty() ? "" : ", ") + m;
+      char bb[512];
+      std::snprintf(bb, sizeof bb, "| %s | %zu | %d of %zu | %d of %zu | %s |\n", w.c_str(), vs.size(), onN,
+                    vs.size(), onH, vs.size(), names.c_str());
+      md << bb;
+    }
+  }
+  // Convergence on a fixed function.
+  {
+    std::ofstream cc(a.outDir + "/convergence.csv");
+    cc << "world,method,N,height_rms_m,normal_rms_deg\n";
+    for (const auto& [w, cr] : convergence)
+      for (const auto& r : cr) {
+        char bb[256];
+        std::snprintf(bb, sizeof bb, "%s,%s,%d,%.6g,%.6g\n", w.c_str(), r.method.c_str(), r.N, r.heightRms,
+                      r.normalRmsDeg);
+        cc << bb;
+      }
+  }
+  if (!convergence.empty()) {
+    md << "\n## Convergence on a fixed function\n\nPer world, the band-limited function of a "
+          "view's finest tiles at N = "
+       << kConvergenceNs.front()
+       << " is baked at every N below and sampled at the same points (against direct evaluation "
+          "of that function; RMS height and RMS normal angle), so only the texel spacing "
+          "changes. Orders are least-squares slopes against N - 1 over every N, and in brackets "
+          "over N >= 48 (the asymptotic range: at N = 16 the finest octave has just entered). "
+          "Theory for a C4 function: nearest 1, bilinear 2 "
+          "(gradient by finite differences 1), Catmull-Rom bicubic 3 (2), the cubic B-spline "
+          "(fast bicubic) 2 (2), Hermite 4 (3).\n\n";
+    for (const auto& [w, cr] : convergence) {
+      md << "### " << w << "\n\n| method |";
+      for (int N : kConvergenceNs) md << " N " << N << " height m / normal deg |";
+      md << " order: value | gradient |\n|---|";
+      for (std::size_t i = 0; i < kConvergenceNs.size() + 2; ++i) md << "---|";
+      md << "\n";
+      for (const char* m : {"nearest", "bilinear", "bicubic", "fastbicubic", "hermite"}) {
+        md << "| " << m << " |";
+        for (int N : kConvergenceNs)
+          for (const auto& r : cr)
+            if (r.method == m && r.N == N) {
+              char bb[96];
+              std::snprintf(bb, sizeof bb, " %.3g / %.3g |", r.heightRms, r.normalRmsDeg);
+              md << bb;
+            }
+        const ConvergenceOrders o = convergenceOrders(cr, m), f = convergenceOrders(cr, m, 48);
+        char bb[128];
+        std::snprintf(bb, sizeof bb, " %.2f (%.2f) | %.2f (%.2f) |\n", o.value, f.value, o.gradient, f.gradient);
+        md << bb;
+      }
+      md << "\n";
+    }
+  }
   // Hermite's standard row against its row in another variant, same world, view and N.
   auto hermitePairs = [&](const char* variant, const std::function<void(const Row&, const Row&)>& fn) {
     for (const auto& h : rows) {
@@ -626,7 +1020,7 @@ int runReport(const ReportArgs& a) {
     }
   };
   // Band limiting.
-  md << "\n## Band limiting\n\nHermite tiles with the octaves below two texels left out "
+  md << "\n## Band limiting\n\nHermite tiles with what their texels cannot hold left out "
         "(standard) against every octave in every tile (full-octaves): production time per tile "
         "and the error against the full height graph.\n\n"
         "| world | view | N | bake ms/tile limited | full | saved | height RMS m limited | full | "
@@ -635,8 +1029,8 @@ int runReport(const ReportArgs& a) {
     char bb[512];
     std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.0f %% | %.4g | %.4g | %.3g | %.3g |\n",
                   h.world.c_str(), h.view.c_str(), h.N, h.bakeMs, f.bakeMs,
-                  f.bakeMs > 0 ? 100.0 * (1.0 - h.bakeMs / f.bakeMs) : 0.0, h.hRms, f.hRms, h.nMean,
-                  f.nMean);
+                  f.bakeMs > 0 ? 100.0 * (1.0 - h.bakeMs / f.bakeMs) : 0.0, h.total.hRms, f.total.hRms, h.total.nMean,
+                  f.total.nMean);
     md << bb;
   });
   // March precision.
@@ -646,7 +1040,7 @@ int runReport(const ReportArgs& a) {
       char bb[512];
       std::snprintf(bb, sizeof bb, "| %s | %s | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.4g | %.4g |\n",
                     h.world.c_str(), h.view.c_str(), h.N, h.gpuMs, f.gpuMs,
-                    f.gpuMs > 0 ? h.gpuMs / f.gpuMs : 0.0, h.psnr, f.psnr, h.nMean, f.nMean);
+                    f.gpuMs > 0 ? h.gpuMs / f.gpuMs : 0.0, h.psnr, f.psnr, h.total.nMean, f.total.nMean);
       t << bb;
     });
     if (!t.str().empty())

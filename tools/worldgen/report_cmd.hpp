@@ -2,6 +2,9 @@
 #include <string>
 #include <vector>
 
+#include "regolith/terrain/body.hpp"
+#include "regolith/terrain/tile_key.hpp"
+
 struct ReportArgs {
   std::vector<std::string> worlds;  // paths
   std::vector<std::string> views;   // orbit, mid, low, grazing, corner, pole, specular
@@ -16,3 +19,24 @@ struct ReportArgs {
 
 // `worldgen report`: error against run time for every method, side by side. Returns exit code.
 int runReport(const ReportArgs& args);
+
+// Convergence on a fixed function: the band-limited function of each key's level at the smallest
+// of Ns, baked at every N of Ns and sampled by every method at the same points against direct
+// evaluation of that function. RMS height (m) and RMS normal angle (deg) per method and N.
+struct ConvergenceRow {
+  std::string method;
+  int N;
+  double heightRms, normalRmsDeg;
+};
+std::vector<ConvergenceRow> convergenceStudy(const regolith::terrain::Body& body,
+                                             const std::vector<regolith::terrain::TileKey>& keys,
+                                             const std::vector<int>& Ns, int pointsPerTile);
+// Observed orders (least-squares slope against N - 1) of one method's rows with N >= minN: value
+// and gradient.
+struct ConvergenceOrders {
+  double value, gradient;
+};
+ConvergenceOrders convergenceOrders(const std::vector<ConvergenceRow>& rows, const std::string& method,
+                                    int minN = 0);
+// The N of the report's convergence study.
+extern const std::vector<int> kConvergenceNs;

@@ -70,6 +70,16 @@ struct Source {
   static Source tiles(int level, SampleMethod m = SampleMethod::Hermite) { return {false, level, m}; }
 };
 
+// When a ray march stops. The default is the exact query (1e-6 m of radial height, 200 000
+// steps). A footprint > 0 stops as the raymarcher does (shaders/raymarch.glsl): once the gap is
+// below max(t footprint, 1 mm), then a probe 4 gaps ahead and, when it is below the surface, 6
+// bisections keeping the outer point; out of steps inside the shell, the last point is the hit.
+// The report's CPU reference uses it so that it stops where the GPU methods stop.
+struct MarchRule {
+  double footprint = 0;  // stopping tolerance per metre of distance (hit fraction x pixel angle)
+  int maxSteps = 200000;
+};
+
 struct SurfacePoint {
   glm::dvec3 direction{0};  // unit w
   glm::dvec3 position{0};   // body frame, metres
@@ -149,15 +159,21 @@ class Body {
   SurfacePoint surfaceAt(const glm::dvec3& direction, const Source& src) const;
   SurfacePoint surfaceAtLatLon(double latDeg, double lonDeg, const Source& src) const;
   std::optional<RayHit> raycast(const glm::dvec3& origin, const glm::dvec3& direction,
-                                const Source& src, double maxDistance = 1e300) const;
+                                const Source& src, double maxDistance = 1e300,
+                                const MarchRule& rule = {}) const;
   void surfaceBatch(const glm::dvec3* directions, std::size_t n, const Source& src,
                     SurfacePoint* out) const;
   void raycastBatch(const glm::dvec3* origins, const glm::dvec3* directions, std::size_t n,
-                    const Source& src, std::optional<RayHit>* out) const;
+                    const Source& src, std::optional<RayHit>* out,
+                    const MarchRule& rule = {}) const;
 
   // Tiles of the tile function; tile() caches within the byte budget (thread-safe).
   HermiteTile bakeTile(const TileKey& key) const;  // band-limited as the world says
   HermiteTile bakeTile(const TileKey& key, bool bandLimited) const;
+  // A tile of another height graph over this body's shape, at N nodes per edge (the world's other
+  // tile settings): a fixed function baked at several N, for convergence studies. exact = true
+  // evaluates every node through its scalar double path (no SIMD float rounding in the texels).
+  HermiteTile bakeTileOf(const NodePtr& height, const TileKey& key, int N, bool exact = false) const;
   std::shared_ptr<const HermiteTile> tile(const TileKey& key) const;
   std::size_t cachedBytes() const;
   // Streaming from a baked store (tile_store.hpp): tile() reads a key from the store when it holds
