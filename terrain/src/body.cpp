@@ -345,10 +345,12 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
   requireRange("march steps", rule.maxSteps, 1, 10000000);
   double tPrev = t;
   // The radial gap at distance s along the ray (for the pixel rule's refinement).
+  const bool sea = rule.withSea && desc_.seaLevelMeters.has_value();
   auto gapAt = [&](double s) {
     const glm::dvec3 X = o + s * d;
     const double rho = glm::length(X);
-    return rho - radiusAt(X / rho, src, nullptr, nullptr);
+    const double r = radiusAt(X / rho, src, nullptr, nullptr);
+    return rho - (sea ? std::max(r, seaRadius(X / rho)) : r);
   };
   auto hitAt = [&](double s) {
     const glm::dvec3 X = o + s * d;
@@ -375,7 +377,7 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
     glm::dvec3 g;
     int level;
     const double r = radiusAt(w, src, &g, &level);
-    const double gap = rho - r;
+    const double gap = rho - (sea ? std::max(r, seaRadius(w)) : r);
     ++hit.steps;
     if (gap < 0 && step == 0 && t == 0) {
       hit.startedInside = true;
@@ -419,6 +421,15 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
   // the raymarcher does; the exact query reports no hit.
   if (pixelRule && t <= std::min(t1, maxDistance)) return hitAt(tPrev);
   return std::nullopt;
+}
+
+double Body::seaRadius(const glm::dvec3& w) const {
+  if (!desc_.seaLevelMeters) return 0.0;
+  const ShapeDesc& sd = desc_.shape;
+  const bool ell = sd.kind == ShapeKind::Ellipsoid;
+  const double a = ell ? sd.equatorialMeters : rRef_, c = ell ? a * (1.0 - sd.flattening) : rRef_;
+  const double sa = a + *desc_.seaLevelMeters, sc = c + *desc_.seaLevelMeters;
+  return 1.0 / std::sqrt((w.x * w.x + w.y * w.y) / (sa * sa) + w.z * w.z / (sc * sc));
 }
 
 void Body::surfaceBatch(const glm::dvec3* dirs, std::size_t n, const Source& src,

@@ -130,6 +130,7 @@ RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double 
   MarchRule rule;
   rule.footprint = gpu.hitFraction * 2.0 * tanY / H;
   rule.maxSteps = gpu.maxSteps;
+  rule.withSea = true;
   b.raycastBatch(origins.data(), dirs.data(), dirs.size(), Source::direct(), hits.data(), rule);
   const bool ell = wd.shape.kind == ShapeKind::Ellipsoid;
   const double ea = ell ? wd.shape.equatorialMeters : R, ec = ell ? ea * (1.0 - wd.shape.flattening) : R;
@@ -146,26 +147,23 @@ RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double 
     const auto& h = hits[i];
     double tHit = h && !h->startedInside ? h->distance : -1;
     if (h) img.steps[i] = std::uint32_t(h->steps);
+    // The sea is part of the marched surface (MarchRule::withSea): a hit whose terrain lies
+    // below the sea there is sea, with the normal of the sea ellipsoid.
     double tSea = -1;
     glm::dvec3 seaN(0);
-    if (wd.seaLevelMeters) {
-      const double sa = ea + *wd.seaLevelMeters, sc = ec + *wd.seaLevelMeters;
-      const glm::dvec3 k(1.0, 1.0, sa / sc), Cs = cam.position * k, ds = d * k;
-      const double A = glm::dot(ds, ds), Bh = glm::dot(Cs, ds), Cq = glm::dot(Cs, Cs) - sa * sa;
-      const double D = Bh * Bh - A * Cq;
-      if (D >= 0) {
-        double t = (-Bh - std::sqrt(D)) / A;
-        if (t < 0) t = (-Bh + std::sqrt(D)) / A;
-        if (t > 0 && (tHit < 0 || t < tHit)) {
-          tSea = t;
-          seaN = glm::normalize((cam.position + t * d) * k * k);
-        }
+    if (h && !h->startedInside && wd.seaLevelMeters) {
+      const glm::dvec3 X = cam.position + h->distance * d;
+      if (b.seaRadius(glm::normalize(X)) > h->surface.radiusMeters) {
+        const double sa = ea + *wd.seaLevelMeters, sc = ec + *wd.seaLevelMeters;
+        const glm::dvec3 k(1.0, 1.0, sa / sc);
+        tSea = h->distance;
+        seaN = glm::normalize(X * k * k);
       }
     }
     if (h && h->startedInside) {
       c = glm::dvec3(0.01);
       img.aux[i] = glm::vec4(glm::vec3(-d), 0.0f);
-    } else if (tSea > 0) {
+    } else if (tSea >= 0) {
       const double diff = std::max(glm::dot(seaN, L), 0.0);
       const glm::dvec3 rl = -L - 2.0 * glm::dot(-L, seaN) * seaN;  // reflect(-L, n)
       const double spec = std::pow(std::max(glm::dot(rl, -d), 0.0), 120.0);
@@ -609,7 +607,7 @@ int runReport(const ReportArgs& a) {
         // The shell (for the height colouring) from a tile render of the same tiles.
         RenderSettings hs = rs;
         hs.method = RenderMethod::Hermite;
-        hs.aux = false;
+        hs.aux = true;  // the same renderer serves the Hermite rows, which need hit or miss per pixel
         Renderer& hr = rendererFor("standard/" + std::to_string(dn.tiles.N) + "/hermite", bn, hs);
         hr.setTiles(keys);
         RenderStats hst;

@@ -78,6 +78,10 @@ struct Source {
 struct MarchRule {
   double footprint = 0;  // stopping tolerance per metre of distance (hit fraction x pixel angle)
   int maxSteps = 200000;
+  // March the upper envelope of the terrain and the sea (the world's sea level over the base
+  // ellipsoid, as the raymarcher does), so that land and sea are told apart at the same
+  // tolerance. The hit's surface is still the terrain's; Body::seaRadius tells sea from land.
+  bool withSea = false;
 };
 
 struct SurfacePoint {
@@ -158,6 +162,9 @@ class Body {
   // Queries.
   SurfacePoint surfaceAt(const glm::dvec3& direction, const Source& src) const;
   SurfacePoint surfaceAtLatLon(double latDeg, double lonDeg, const Source& src) const;
+  // Radius of the sea surface along unit w: the world's sea level over the base ellipsoid (axes
+  // a + sea, a + sea, c + sea), as the raymarcher draws it; 0 for a world without a sea.
+  double seaRadius(const glm::dvec3& w) const;
   std::optional<RayHit> raycast(const glm::dvec3& origin, const glm::dvec3& direction,
                                 const Source& src, double maxDistance = 1e300,
                                 const MarchRule& rule = {}) const;
