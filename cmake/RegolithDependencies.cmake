@@ -9,8 +9,21 @@ find_package(tomlplusplus CONFIG REQUIRED)
 # The tile store (tile_store.hpp): SQLite for the file, zstd for the tile blobs. Both private to
 # regolith::terrain. Debian's libzstd-dev ships a pkg-config file but no CMake config.
 find_package(SQLite3 REQUIRED)               # SQLite::SQLite3
+find_package(ZLIB REQUIRED)                  # ZLIB::ZLIB (for libznz's .nii.gz)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)   # PkgConfig::ZSTD
+
+# NIfTI coefficient volumes for spherical-harmonic shapes (sh.hpp), private to regolith::terrain
+# (libnifti2-dev). Its CMake config (NIFTIConfig.cmake in Debian 12) names /usr/lib/libznz.so.3.0.0,
+# which the package installs under the multiarch folder, so the library is found by hand.
+find_path(NIFTI_INCLUDE_DIR nifti2_io.h PATH_SUFFIXES nifti REQUIRED)
+find_library(NIFTI2_LIBRARY nifti2 REQUIRED)
+find_library(NIFTI_ZNZ_LIBRARY znz REQUIRED)
+if(NOT TARGET regolith_nifti2)
+  add_library(regolith_nifti2 INTERFACE IMPORTED)
+  target_include_directories(regolith_nifti2 INTERFACE ${NIFTI_INCLUDE_DIR})
+  target_link_libraries(regolith_nifti2 INTERFACE ${NIFTI2_LIBRARY} ${NIFTI_ZNZ_LIBRARY} ZLIB::ZLIB m)
+endif()
 
 # GeographicLib ships a Find module that gives only variables; wrap them in a target (P9).
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)

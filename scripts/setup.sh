@@ -14,6 +14,9 @@ PACKAGES=(
   # images, volumes, stores
   libopenimageio-dev openimageio-tools libopenvdb-dev libboost-iostreams-dev
   libsqlite3-dev sqlite3 libzstd-dev
+  # spherical-harmonic shapes: NIfTI coefficient volumes; DIPY's shipped ODFs (the glyph world and
+  # the SH oracle read its data files in place)
+  libnifti2-dev python3-dipy
   # tests and benchmarks
   libgtest-dev libbenchmark-dev
   # headless display for window tests and screenshots; plots for `worldgen report`

@@ -15,6 +15,7 @@ add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   src/samplers.cpp
   src/streaming.cpp
   src/tile_store.cpp
+  src/sh.cpp
 )
 add_library(regolith::terrain ALIAS regolith_terrain)
 set_target_properties(regolith_terrain PROPERTIES EXPORT_NAME terrain OUTPUT_NAME regolith_terrain
@@ -27,6 +28,7 @@ target_link_libraries(regolith_terrain
   PUBLIC glm::glm
   PRIVATE hwy::hwy TBB::tbb Threads::Threads tomlplusplus::tomlplusplus
           GeographicLib::GeographicLib SQLite::SQLite3 PkgConfig::ZSTD
+          $<BUILD_INTERFACE:regolith_nifti2>
           $<BUILD_INTERFACE:regolith_warnings>)
 if(REGOLITH_WITH_OPENVDB)
   target_link_libraries(regolith_terrain PRIVATE OpenVDB::openvdb)

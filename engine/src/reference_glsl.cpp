@@ -208,6 +208,8 @@ std::string generateReferenceGlsl(const terrain::Body& body) {
   const auto& w = body.desc();
   if (w.shape.kind == terrain::ShapeKind::Mesh)
     throw Error("method \"reference\": shape-model bodies have no direct GPU evaluation (use a tile method)");
+  if (w.shape.kind == terrain::ShapeKind::Sh)
+    throw Error("method \"reference\": spherical-harmonic shapes have no GPU evaluation yet (use a tile method)");
   Gen g;
   const std::string root = g.emit(*w.height);
   std::ostringstream os;

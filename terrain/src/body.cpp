@@ -156,6 +156,7 @@ Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) 
       geoA = sd.equatorialMeters;
       geoF = sd.flattening;
       break;
+    case ShapeKind::Sh: shape_ = makeShShape(sd); break;
     case ShapeKind::Mesh:
       shapeReport_.emplace();
       shape_ = makeMeshShape(sd, ShapeModelOptions{}, &*shapeReport_);

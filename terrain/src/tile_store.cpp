@@ -130,6 +130,13 @@ std::string worldCanonicalText(const Body& body) {
   os << "band limit rule 2 (per-kind margins, last octave faded in)\n";
   os << "shape " << toString(w.shape.kind) << " radius " << showD(w.shape.radiusMeters) << " a "
      << showD(w.shape.equatorialMeters) << " f " << showD(w.shape.flattening) << "\n";
+  if (w.shape.kind == ShapeKind::Sh) {
+    os << "sh " << toString(w.shape.sh.basis) << (w.shape.sh.legacy ? " legacy" : "") << " order "
+       << w.shape.sh.order << " offset " << showD(w.shape.shOffset) << " scale " << showD(w.shape.shScale)
+       << " coefficients";
+    for (double c : w.shape.sh.coefficients) os << " " << showD(c);
+    os << "\n";
+  }
   if (w.shape.kind == ShapeKind::Mesh)
     os << "mesh " << fileHash(w.shape.meshPath) << " scale " << showD(w.shape.meshScale)
        << " voxel " << showD(w.shape.meshVoxelMeters) << "\n";

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -14,6 +15,7 @@
 #include <toml++/toml.h>
 
 #include "regolith/terrain/fbm.hpp"
+#include "regolith/terrain/body.hpp"
 #include "regolith/terrain/mesh.hpp"
 
 namespace regolith::terrain {
@@ -38,6 +40,7 @@ const char* toString(ShapeKind k) {
     case ShapeKind::Sphere: return "sphere";
     case ShapeKind::Ellipsoid: return "ellipsoid";
     case ShapeKind::Mesh: return "mesh";
+    case ShapeKind::Sh: return "sh";
   }
   return "?";
 }
@@ -358,7 +361,7 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
   // Shape.
   auto shape = top.table("shape");
   if (!shape) top.failHere("missing required table [shape]");
-  const std::string sk = shape->choice("type", {"sphere", "ellipsoid", "mesh"}, "");
+  const std::string sk = shape->choice("type", {"sphere", "ellipsoid", "mesh", "sh"}, "");
   if (sk == "sphere") {
     w.shape.kind = ShapeKind::Sphere;
     w.shape.radiusMeters = shape->requiredNumber("radius", 1.0, 1e9, false, false, " m");
@@ -375,6 +378,79 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
                               : 1.0 / *shape->number("inverse_flattening", 2, kInf, false, false);
     w.shape.radiusMeters = w.shape.equatorialMeters * (1.0 - w.shape.flattening / 3.0);  // mean
     shape->finish({"type", "equatorial_radius", "flattening", "inverse_flattening"});
+  } else if (sk == "sh") {
+    // r(w) = offset + scale f(w), f a real SH expansion (sh.hpp): coefficients inline or one
+    // voxel of a NIfTI coefficient volume.
+    w.shape.kind = ShapeKind::Sh;
+    ShExpansion& f = w.shape.sh;
+    f.basis = shape->choice("basis", {"tournier07", "descoteaux07"}, "tournier07") == "tournier07"
+                  ? ShBasis::Tournier07
+                  : ShBasis::Descoteaux07;
+    f.legacy = shape->boolean("legacy", false);
+    w.shape.shOffset = shape->number("offset", -1e9, 1e9, 0.0, false, false, " m");
+    w.shape.shScale = shape->number("scale", -1e9, 1e9, 1.0, false, false, " m");
+    const bool hasInline = shape->has("coefficients"), hasFile = shape->has("file");
+    if (hasInline == hasFile)
+      shape->failHere("[shape] of type \"sh\" needs exactly one of shape.coefficients (an array) or "
+                      "shape.file (a NIfTI coefficient volume, with shape.voxel)");
+    const toml::node* src = shape->get(hasInline ? "coefficients" : "file");
+    if (hasInline) {
+      const auto* a = src->as_array();
+      if (!a) shape->fail(*src, "shape.coefficients must be an array of numbers");
+      if (a->size() > std::size_t(ShExpansion::count(kMaxShOrder)))
+        shape->fail(*src, "shape.coefficients: at most " + std::to_string(ShExpansion::count(kMaxShOrder)) +
+                              " (order " + std::to_string(kMaxShOrder) + ")");
+      for (const auto& e : *a) {
+        const auto d = e.value<double>();
+        if (!d || !std::isfinite(*d)) shape->fail(e, "shape.coefficients must be finite numbers");
+        f.coefficients.push_back(*d);
+      }
+      w.shape.shSource = "inline";
+    } else {
+      const auto rel = shape->string("file");
+      std::filesystem::path p(*rel);
+      if (p.is_relative()) p = std::filesystem::path(baseDir) / p;
+      const std::string path = p.lexically_normal().string();
+      std::array<int, 3> voxel{0, 0, 0};
+      if (const toml::node* v = shape->get("voxel")) {
+        const auto* a = v->as_array();
+        if (!a || a->size() != 3) shape->fail(*v, "shape.voxel must be an array of 3 integers (i, j, k)");
+        for (int k = 0; k < 3; ++k) {
+          const auto i = (*a)[std::size_t(k)].value<std::int64_t>();
+          if (!i || *i < 0 || *i > 1000000) shape->fail(*v, "shape.voxel must hold 3 integers >= 0");
+          voxel[std::size_t(k)] = int(*i);
+        }
+      }
+      try {
+        f.coefficients = readNiftiVoxel(path, voxel);
+      } catch (const Error& e) {
+        shape->fail(*src, std::string("shape.file: ") + e.what());
+      }
+      w.shape.shSource = path + " voxel (" + std::to_string(voxel[0]) + ", " + std::to_string(voxel[1]) +
+                         ", " + std::to_string(voxel[2]) + ")";
+    }
+    const int avail = ShExpansion::orderForCount(f.coefficients.size());
+    if (avail < 0)
+      shape->fail(*src, "shape: " + std::to_string(f.coefficients.size()) +
+                            " coefficients is no even-order symmetric basis ((L + 1)(L + 2) / 2 for L = 0, 2, 4, ...)");
+    f.order = avail;
+    if (const toml::node* o = shape->get("order")) {
+      const auto* i = o->as_integer();
+      if (!i || i->get() < 0 || i->get() > avail || i->get() % 2 != 0)
+        shape->fail(*o, "shape.order must be an even integer in [0, " + std::to_string(avail) +
+                            "] (the coefficients go to order " + std::to_string(avail) + ")");
+      f.order = int(i->get());
+      f.coefficients.resize(std::size_t(ShExpansion::count(f.order)));
+    }
+    // The mean radius over the sphere (every basis has Y_0^0 = 1 / sqrt(4 pi)): the reference.
+    w.shape.radiusMeters = w.shape.shOffset + w.shape.shScale * f.coefficients[0] * 0.5 / std::sqrt(std::numbers::pi);
+    try {
+      (void)makeShShape(w.shape);  // refuses a radius that reaches zero, with where
+    } catch (const Error& e) {
+      shape->fail(*shape->get("type"), e.what());
+    }
+    w.shape.equatorialMeters = w.shape.radiusMeters;
+    shape->finish({"type", "basis", "legacy", "offset", "scale", "coefficients", "file", "voxel", "order"});
   } else {
     w.shape.kind = ShapeKind::Mesh;
     const auto relOpt = shape->string("file");
@@ -502,6 +578,7 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
       {"layer:ridged", "ridged multifractal"}, {"layer:billow", "billow"},
       {"warp", "domain warp"},                {"mask", "layer masks"},
       {"sea", "sea level / water"},           {"shape:mesh", "shape model (OpenVDB)"},
+      {"shape:sh", "spherical-harmonic shape"},
       {"shape:ellipsoid", "ellipsoid base shape"}};
   for (const auto& [f, what] : optional)
     if (!features.count(f)) w.leftOut.push_back(what);

@@ -9,6 +9,7 @@ add_executable(unit_tests
   test_body.cpp
   test_streaming.cpp
   test_tile_store.cpp
+  test_sh.cpp
 )
 target_compile_definitions(unit_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)

@@ -60,6 +60,12 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
       std::printf(", mesh %s (scale %g), mean radius %.3f m\n", w.shape.meshPath.c_str(),
                   w.shape.meshScale, w.shape.radiusMeters);
       break;
+    case ShapeKind::Sh:
+      std::printf(", spherical harmonics %s%s order %d (%zu coefficients, %s), r = %g m + %g m x f, mean radius %.6g m\n",
+                  toString(w.shape.sh.basis), w.shape.sh.legacy ? " (legacy)" : "", w.shape.sh.order,
+                  w.shape.sh.coefficients.size(), w.shape.shSource.c_str(), w.shape.shOffset,
+                  w.shape.shScale, w.shape.radiusMeters);
+      break;
   }
   if (const auto& r = b.shapeReport())
     std::printf("shape model: %zu triangles, level set voxel %.3f m in %.2f s; %zu rays baked into "
@@ -94,7 +100,7 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
                 "reference = generated GLSL with only:%s%s\n",
                 w.seaLevelMeters ? "the sea is marched with the terrain" : "no sea code",
                 layers.c_str(),
-                w.shape.kind == ShapeKind::Mesh ||
+                w.shape.kind == ShapeKind::Mesh || w.shape.kind == ShapeKind::Sh ||
                         std::find(w.usedFeatures.begin(), w.usedFeatures.end(), "layer:eroded") != w.usedFeatures.end()
                     ? " (no GPU port of this graph: worldgen report casts its reference on the CPU)"
                     : "");

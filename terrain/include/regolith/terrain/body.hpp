@@ -45,6 +45,10 @@ class BaseShape {
 
 std::unique_ptr<BaseShape> makeSphereShape(double radius);
 std::unique_ptr<BaseShape> makeEllipsoidShape(double a, double f);
+struct ShapeDesc;
+// r(w) = offset + scale f(w) of a spherical-harmonic expansion (sh.hpp); refuses a radius that
+// reaches zero.
+std::unique_ptr<BaseShape> makeShShape(const ShapeDesc& d);
 
 // What building a shape-model base shape did (shape_model.hpp).
 struct ShapeModelReport {

@@ -13,6 +13,7 @@
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/hermite_tile.hpp"
 #include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/sh.hpp"
 
 namespace regolith::terrain {
 
@@ -32,18 +33,21 @@ class WorldError : public Error {
 };
 
 enum class BodyKind : std::uint8_t { Planet, Moon, Asteroid };
-enum class ShapeKind : std::uint8_t { Sphere, Ellipsoid, Mesh };
+enum class ShapeKind : std::uint8_t { Sphere, Ellipsoid, Mesh, Sh };
 const char* toString(BodyKind k);
 const char* toString(ShapeKind k);
 
 struct ShapeDesc {
   ShapeKind kind = ShapeKind::Sphere;
-  double radiusMeters = 0;       // sphere radius; for mesh the mean vertex radius (reference)
+  double radiusMeters = 0;       // sphere radius; mesh: the mean vertex radius; sh: the mean radius (reference)
   double equatorialMeters = 0;   // ellipsoid a (= radius for a sphere)
   double flattening = 0;         // ellipsoid f (0 for sphere and mesh)
   std::string meshPath;          // mesh: resolved path
   double meshScale = 1;          // mesh: metres per mesh unit
   double meshVoxelMeters = 0;    // mesh: level-set voxel size (0: automatic, radius / 128)
+  ShExpansion sh;                // sh: r(w) = shOffset + shScale f(w) (sh.hpp)
+  double shOffset = 0, shScale = 1;  // metres, metres per unit of f
+  std::string shSource;          // sh: "inline", or the NIfTI file and voxel the coefficients came from
   // The reference radius layer wavelengths are measured on.
   double referenceRadius() const { return kind == ShapeKind::Ellipsoid ? equatorialMeters : radiusMeters; }
 };
