@@ -327,6 +327,7 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
   }
   const double len = glm::length(dir);
   if (!(len > 0)) throw Error("ray direction must be non-zero");
+  requireRange("march steps", rule.maxSteps, 1, 10000000);
   const glm::dvec3 d = dir / len;
   const double rmax = maxRadius() * (1 + 1e-9);
   // Entry into the bounding sphere.
@@ -334,28 +335,28 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
   const double disc = b * b - c;
   if (disc < 0) return std::nullopt;
   const double sq = std::sqrt(disc);
-  const double t1 = -b + sq;
+  const double t1 = std::min(-b + sq, maxDistance);
   if (t1 < 0) return std::nullopt;
   double t = std::max(-b - sq, 0.0);
   // Tiles interpolate the function: allow a margin over the function's slope bound.
-  const double m = slopeBound_ * (src.reference ? 1.0 : 1.25);
+  const double m = rule.slope > 0 ? rule.slope : slopeBound_ * (src.reference ? 1.0 : 1.25);
   const double lambda = std::sqrt(1.0 + m * m);
-  const double tol = std::max(1e-6, 1e-12 * rmax);  // metres of radial height
-  RayHit hit;
-  const bool pixelRule = rule.footprint > 0;
-  requireRange("march steps", rule.maxSteps, 1, 10000000);
-  double tPrev = t;
-  // The radial gap at distance s along the ray (for the pixel rule's refinement).
   const bool sea = rule.withSea && desc_.seaLevelMeters.has_value();
-  auto gapAt = [&](double s) {
+  RayHit hit;
+  // The radial gap at distance s along the ray, of the terrain or (withSea) of the upper envelope
+  // of terrain and sea; wd = w.d there.
+  auto gapAt = [&](double s, double* wd) {
     const glm::dvec3 X = o + s * d;
     const double rho = glm::length(X);
-    const double r = radiusAt(X / rho, src, nullptr, nullptr);
-    return rho - (sea ? std::max(r, seaRadius(X / rho)) : r);
+    const glm::dvec3 w = rho > 0 ? X / rho : -d;
+    if (wd) *wd = glm::dot(w, d);
+    const double r = radiusAt(w, src, nullptr, nullptr);
+    ++hit.steps;
+    return rho - (sea ? std::max(r, seaRadius(w)) : r);
   };
   auto hitAt = [&](double s) {
     const glm::dvec3 X = o + s * d;
-    const glm::dvec3 w = glm::normalize(X);
+    const glm::dvec3 w = glm::length(X) > 0 ? glm::normalize(X) : -d;
     glm::dvec3 g;
     int level;
     const double r = radiusAt(w, src, &g, &level);
@@ -363,8 +364,57 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
     hit.surface = finish(w, r, g, level);
     return hit;
   };
+  auto inside = [&](double s) {
+    hitAt(s);
+    hit.startedInside = true;
+    hit.distance = 0;
+    return hit;
+  };
+  if (rule.footprint > 0) {
+    // The raymarcher's march (shaders/raymarch.glsl), step for step: over-relaxed safe steps with
+    // the bound along the ray, taken back when they may have jumped a crossing; stop within the
+    // footprint; refine by a probe and bisection; out of steps, the last point.
+    double omega = std::max(rule.relaxation, 1.0), tPrev = t, rPrev = 0, step = 0;
+    for (int i = 0; i < rule.maxSteps; ++i) {
+      double wd;
+      const double g = gapAt(t, &wd);
+      if (i == 0 && g < 0) return t == 0 ? inside(0) : hitAt(t);
+      const double back = std::min(lambda, std::max(m + (g >= 0 ? wd : -wd), 1e-6));
+      if (i > 0 && omega > 1 && std::abs(g) / back + rPrev < step) {
+        omega = 1;
+        step = rPrev;
+        t = tPrev + step;
+        continue;
+      }
+      if (g < std::max(t * rule.footprint, 1e-3)) {
+        double ta = t, tb = t + 4 * g;
+        bool bracketed = g < 0;
+        if (bracketed) {
+          ta = tPrev;
+          tb = t;
+        } else if (g > 0) {
+          bracketed = gapAt(tb, nullptr) < 0;
+        }
+        if (bracketed)
+          for (int k = 0; k < (g < 0 ? 10 : 6); ++k) {
+            const double tm = 0.5 * (ta + tb);
+            if (gapAt(tm, nullptr) >= 0) ta = tm; else tb = tm;
+          }
+        return hitAt(ta);
+      }
+      if (m - wd <= 0) return std::nullopt;  // rising away faster than any slope
+      tPrev = t;
+      rPrev = g / std::min(lambda, m - wd);
+      step = omega * rPrev;
+      t += step;
+      if (t > t1) return std::nullopt;
+      if (i == rule.maxSteps - 1) return hitAt(tPrev);
+    }
+    return std::nullopt;
+  }
+  const double tol = std::max(1e-6, 1e-12 * rmax);  // metres of radial height
   for (int step = 0; step < rule.maxSteps; ++step) {
-    if (t > std::min(t1, maxDistance)) return std::nullopt;
+    if (t > t1) return std::nullopt;
     const glm::dvec3 X = o + t * d;
     const double rho = glm::length(X);
     if (rho <= 0) {  // exactly at the centre: inside
@@ -386,41 +436,15 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
       hit.surface = finish(w, r, g, level);
       return hit;
     }
-    if (pixelRule && gap < std::max(t * rule.footprint, 1e-3)) {
-      double ta = t;
-      if (gap > 0) {
-        double tb = t + 4.0 * gap;
-        ++hit.steps;
-        if (gapAt(tb) < 0) {
-          for (int k = 0; k < 6; ++k, ++hit.steps) {
-            const double tm = 0.5 * (ta + tb);
-            if (gapAt(tm) >= 0) ta = tm; else tb = tm;
-          }
-        }
-      }
-      return hitAt(ta);
-    }
-    if (!pixelRule && gap <= tol) {
+    if (gap <= tol) {
       // Newton polish inside [t - step, t] is unnecessary: safe steps never cross the surface,
       // so gap in (-rounding, tol] and the point is within tol / cos(theta) of the hit.
       hit.distance = t;
       hit.surface = finish(w, r, g, level);
       return hit;
     }
-    tPrev = t;
-    if (pixelRule) {
-      // The raymarcher's step bound along the ray (shaders/raymarch.glsl): the gap closes at
-      // most at m - w.d, and a ray rising faster than any slope never meets the surface again.
-      const double wd = glm::dot(w, d);
-      if (m - wd <= 0) return std::nullopt;
-      t += gap / std::min(lambda, m - wd);
-    } else {
-      t += gap / lambda;
-    }
+    t += gap / lambda;
   }
-  // Out of steps inside the shell: the pixel rule draws the surface under the last point, as
-  // the raymarcher does; the exact query reports no hit.
-  if (pixelRule && t <= std::min(t1, maxDistance)) return hitAt(tPrev);
   return std::nullopt;
 }
 

@@ -44,7 +44,8 @@ TEST(World, ShippedWorldsParse) {
     if (!buildHasOpenVDB() && text.find("\"mesh\"") != std::string::npos) continue;
     const WorldDesc w = loadWorld(p);
     EXPECT_FALSE(w.name.empty()) << p;
-    EXPECT_FALSE(w.layers.empty()) << p;
+    // Every shipped world has height layers but the SH glyph, whose shape is the whole surface.
+    EXPECT_TRUE(!w.layers.empty() || w.shape.kind == ShapeKind::Sh) << p;
     ASSERT_TRUE(w.height) << p;
     EXPECT_TRUE(std::isfinite(w.height->eval({0.0, 0.0, 1.0}).value)) << p;
     EXPECT_NEAR(glm::length(w.sunDirection), 1.0, 1e-12);
@@ -126,9 +127,10 @@ camera = { lat = 10.0, lon = -170.0, alt = 500.0, heading = 45.0, pitch = -20.0 
   EXPECT_EQ(w.maxLevel, 10);
   EXPECT_NEAR(w.sunDirection.y, 0.6, 1e-15);
   EXPECT_EQ(w.camera.lonDeg, -170.0);
-  EXPECT_TRUE(w.leftOut.empty() || w.leftOut.size() <= 2);  // only mesh and/or nothing else
+  EXPECT_TRUE(w.leftOut.size() <= 3);  // only the other base shapes
   for (const auto& l : w.leftOut) EXPECT_TRUE(l.find("shape model") != std::string::npos ||
-                                              l.find("sphere") != std::string::npos) << l;
+                                              l.find("sphere") != std::string::npos ||
+                                              l.find("spherical-harmonic") != std::string::npos) << l;
 }
 
 TEST(World, MalformedFilesGiveTheirExactError) {

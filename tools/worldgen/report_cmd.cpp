@@ -110,7 +110,7 @@ glm::dvec3 shadeTerrain(const glm::dvec3& n, const glm::dvec3& position, double 
 // Display value of a linear colour channel (the images' gamma), before 8-bit quantisation.
 double display(double c) { return std::pow(std::clamp(c, 0.0, 1.0), 1.0 / 2.2); }
 
-RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double shellMax) {
+RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double shellMax, double lambda) {
   const auto& wd = b.desc();
   const glm::dvec3 L = glm::normalize(wd.sunDirection);
   const double ambient = 0.08, R = b.referenceRadius();
@@ -130,6 +130,8 @@ RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double 
   MarchRule rule;
   rule.footprint = gpu.hitFraction * 2.0 * tanY / H;
   rule.maxSteps = gpu.maxSteps;
+  rule.relaxation = gpu.relaxation;
+  rule.slope = std::sqrt(std::max(lambda * lambda - 1.0, 0.0));  // the renderer's bound for these tiles
   rule.withSea = true;
   b.raycastBatch(origins.data(), dirs.data(), dirs.size(), Source::direct(), hits.data(), rule);
   const bool ell = wd.shape.kind == ShapeKind::Ellipsoid;
@@ -515,9 +517,13 @@ int runReport(const ReportArgs& a) {
   std::size_t total = a.worlds.size(), done = 0;
   std::vector<std::string> skipped, cpuReferenced;
   std::map<std::string, std::vector<ConvergenceRow>> convergence;  // per world
+  // SH glyph worlds get the paper's experiments; their N = 10 images make the Fig. 1 strip.
+  std::set<std::string> glyphWorlds;
+  std::map<std::string, std::vector<std::uint32_t>> fig1;  // world/view/method
   for (const auto& path : a.worlds) {
     WorldDesc base = loadWorld(path);
     const std::string wname = fs::path(path).stem().string();
+    if (base.shape.kind == ShapeKind::Sh) glyphWorlds.insert(wname);
     const Body probe(base);
     bool cpuRef = false;  // no GPU port of this height graph: the CPU reference (cpuReference)
     try {
@@ -614,7 +620,7 @@ int runReport(const ReportArgs& a) {
         hr.render(cam, &hst);
         phase["tiles (bake + upload)"] += since(tp);
         tp = Clock::now();
-        refImg = cpuReference(bn, cam, a.width, a.height, hst.shellMax);
+        refImg = cpuReference(bn, cam, a.width, a.height, hst.shellMax, hst.lambda);
         rst.shellMax = hst.shellMax;
         refFirst = refImg;  // cast once: the determinism check is the GPU reference's
         refMs.push_back(1e3 * since(tp));  // CPU ms, all cores
@@ -761,6 +767,10 @@ int runReport(const ReportArgs& a) {
               savePng(a.outDir + "/" + wname + "_" + v.name + "_N" + std::to_string(N) + "_" +
                           toString(m) + ".png",
                       a.width, a.height, img.rgba);
+            if (var.name == "standard" && N == 10 && glyphWorlds.count(wname)) {
+              fig1[wname + "/" + v.name + "/" + toString(m)] = img.rgba;
+              fig1[wname + "/" + v.name + "/reference"] = refImg.rgba;
+            }
             // Errors at the visible points, from the same tiles: total (against the full graph),
             // interpolation (against what the tiles hold), and the shading of the reference's
             // hit points with this method's normal.
@@ -1018,6 +1028,112 @@ int runReport(const ReportArgs& a) {
     }
   };
   // Band limiting.
+  // The paper's experiments, on the SH glyph worlds.
+  for (const auto& gw : glyphWorlds) {
+    md << "\n## The paper's experiments: " << gw << "\n\n"
+          "The paper's own test scene: an SH glyph (here one real diffusion-MRI ODF of order 8), six "
+          "level-0 tiles of N x N nodes, against its direct evaluation (the reference is cast on the "
+          "CPU with the raymarcher's stopping rule). Image PSNR over the pixels where the reference "
+          "and the method agree on hit or miss; flips apart.\n\n";
+    std::set<std::string> gviews;
+    std::set<int> gN;
+    for (const auto& r : rows)
+      if (r.world == gw && r.variant == "standard" && r.method.rfind("reference", 0) != 0) {
+        gviews.insert(r.view);
+        gN.insert(r.N);
+      }
+    const char* gm[] = {"nearest", "bilinear", "bicubic", "fastbicubic", "hermite"};
+    for (const auto& v : gviews) {
+      md << "### Fig. 2: PSNR against N (" << v << " view)\n\n| N | nearest | bilinear + FD | bicubic16 + FD | "
+            "fast bicubic + FD | Hermite | Hermite - bicubic16 | Hermite - bilinear |\n|---|---|---|---|---|---|---|---|\n";
+      int aboveBicubic = 0, casesBicubic = 0, above8 = 0, cases8 = 0;
+      for (int N : gN) {
+        std::map<std::string, const Row*> at;
+        for (const auto& r : rows)
+          if (r.world == gw && r.view == v && r.N == N && r.variant == "standard") at[r.method] = &r;
+        if (!at.count("hermite")) continue;
+        md << "| " << N;
+        for (const char* m : gm) {
+          char bb[64];
+          if (at.count(m)) std::snprintf(bb, sizeof bb, " | %.2f (%d)", at[m]->psnr, at[m]->flips);
+          else std::snprintf(bb, sizeof bb, " | -");
+          md << bb;
+        }
+        const double h = at["hermite"]->psnr;
+        const double dbc = at.count("bicubic") ? h - at["bicubic"]->psnr : NAN;
+        const double dbl = at.count("bilinear") ? h - at["bilinear"]->psnr : NAN;
+        char bb[96];
+        std::snprintf(bb, sizeof bb, " | %+.2f | %+.2f |\n", dbc, dbl);
+        md << bb;
+        if (N >= 8 && std::isfinite(dbc)) {
+          ++casesBicubic;
+          aboveBicubic += dbc > 0;
+        }
+        if (N >= 16 && std::isfinite(dbl)) {
+          ++cases8;
+          above8 += dbl >= 8.0;
+        }
+      }
+      md << "\nShading PSNR (the reference's hit points shaded with each method's normal; no silhouettes):\n\n"
+            "| N | nearest | bilinear + FD | bicubic16 + FD | fast bicubic + FD | Hermite |\n|---|---|---|---|---|---|\n";
+      for (int N : gN) {
+        md << "| " << N;
+        for (const char* m : gm) {
+          const Row* r = nullptr;
+          for (const auto& o : rows)
+            if (o.world == gw && o.view == v && o.N == N && o.variant == "standard" && o.method == m) r = &o;
+          char bb[32];
+          std::snprintf(bb, sizeof bb, r ? " | %.2f" : " | -", r ? r->psnrShade : 0.0);
+          md << bb;
+        }
+        md << " |\n";
+      }
+      md << "\nHermite above 16-tap bicubic at " << aboveBicubic << " of " << casesBicubic
+         << " N >= 8 (paper, Fig. 2: above it at every N); at least bilinear + 8 dB at " << above8 << " of "
+         << cases8 << " N >= 16 (paper: +8 to +41 dB).\n\n";
+      // Fig. 5: equal storage, Hermite at N x N x 4 channels against bicubic at 2N x 2N x 1.
+      md << "### Fig. 5: equal storage (" << v << " view)\n\n| Hermite N x N x 4 | PSNR | bicubic16 2N x 2N x 1 | "
+            "PSNR | Hermite - bicubic | fast bicubic 2N | PSNR | height RMS mm: Hermite / bicubic | "
+            "normal mean deg: Hermite / bicubic | shading PSNR: Hermite / bicubic |\n|---|---|---|---|---|---|---|---|---|---|\n";
+      for (int N : gN) {
+        const Row *h = nullptr, *bc = nullptr, *fb = nullptr;
+        for (const auto& r : rows)
+          if (r.world == gw && r.view == v && r.variant == "standard") {
+            if (r.N == N && r.method == "hermite") h = &r;
+            if (r.N == 2 * N && r.method == "bicubic") bc = &r;
+            if (r.N == 2 * N && r.method == "fastbicubic") fb = &r;
+          }
+        if (!h || !bc) continue;
+        char bb[384];
+        std::snprintf(bb, sizeof bb, "| %d | %.2f | %d | %.2f | %+.2f | %d | %.2f | %.3g / %.3g | %.3g / %.3g | %.1f / %.1f |\n",
+                      N, h->psnr, 2 * N, bc->psnr, h->psnr - bc->psnr, 2 * N, fb ? fb->psnr : NAN,
+                      1e3 * h->total.hRms, 1e3 * bc->total.hRms, h->total.nMean, bc->total.nMean, h->psnrShade,
+                      bc->psnrShade);
+        md << bb;
+      }
+      md << "\n(paper, Fig. 5: at 16^2 x 4 against 32^2 x 1, Hermite +1.2 dB over 16-tap bicubic.)\n\n";
+      // Fig. 1: the N = 10 comparison.
+      const std::string key = gw + "/" + v + "/";
+      if (fig1.count(key + "reference") && fig1.count(key + "hermite")) {
+        std::vector<std::string> order = {"reference"};
+        for (const char* m : gm)
+          if (fig1.count(key + m)) order.push_back(m);
+        const int W = a.width, H = a.height, n = int(order.size());
+        std::vector<std::uint32_t> strip(std::size_t(W) * n * H);
+        for (int i = 0; i < n; ++i) {
+          const auto& im = fig1[key + order[std::size_t(i)]];
+          for (int y = 0; y < H; ++y)
+            for (int x = 0; x < W; ++x)
+              strip[std::size_t(y) * W * n + std::size_t(i) * W + x] = im[std::size_t(y) * W + x];
+        }
+        const std::string name = "fig1_" + gw + "_" + v + "_N10.png";
+        savePng(a.outDir + "/" + name, W * n, H, strip);
+        md << "### Fig. 1: N = 10\n\n`" << name << "`, left to right:";
+        for (const auto& o : order) md << " " << o;
+        md << ".\n\n![N = 10](" << name << ")\n";
+      }
+    }
+  }
   md << "\n## Band limiting\n\nHermite tiles with what their texels cannot hold left out "
         "(standard) against every octave in every tile (full-octaves): production time per tile "
         "and the error against the full height graph.\n\n"

@@ -74,14 +74,18 @@ struct Source {
   static Source tiles(int level, SampleMethod m = SampleMethod::Hermite) { return {false, level, m}; }
 };
 
-// When a ray march stops. The default is the exact query (1e-6 m of radial height, 200 000
-// steps). A footprint > 0 stops as the raymarcher does (shaders/raymarch.glsl): once the gap is
-// below max(t footprint, 1 mm), then a probe 4 gaps ahead and, when it is below the surface, 6
-// bisections keeping the outer point; out of steps inside the shell, the last point is the hit.
-// The report's CPU reference uses it so that it stops where the GPU methods stop.
+// How a ray march steps and stops. The default is the exact query (safe steps with the body's
+// slope bound, stopping at 1e-6 m of radial height, 200 000 steps). A footprint > 0 marches as the
+// raymarcher does (shaders/raymarch.glsl), step for step: over-relaxed safe steps bounded along
+// the ray, stopping once the gap is below max(t footprint, 1 mm), a probe 4 gaps ahead and
+// bisection, and, out of steps inside the shell, the last point as the hit. The report's CPU
+// reference uses it with the renderer's own slope bound, so that it stops where the GPU methods
+// stop.
 struct MarchRule {
   double footprint = 0;  // stopping tolerance per metre of distance (hit fraction x pixel angle)
   int maxSteps = 200000;
+  double slope = 0;       // the slope bound m (|grad_S r| / r); 0: the body's own
+  double relaxation = 1;  // over-relaxation omega of the footprint march (the renderer's 1.6)
   // March the upper envelope of the terrain and the sea (the world's sea level over the base
   // ellipsoid, as the raymarcher does), so that land and sea are told apart at the same
   // tolerance. The hit's surface is still the terrain's; Body::seaRadius tells sea from land.
