@@ -66,6 +66,39 @@ vec4 perlinGrad(uint seed, dvec3 p) {
   return vec4(value, grad);
 }
 
+// Perlin noise value and gradient (returned) and Hessian (hess), for eroded fBm (noise.cpp
+// perlinHess: n = sum_c W_c v_c, W_c the product of the fades, v_c = g_c . (f - c)).
+vec4 perlinHess(uint seed, dvec3 p, out mat3 hess) {
+  dvec3 c = floor(p);
+  vec3 f = vec3(p - c);
+  Cell cell = cellOf(c);
+  vec3 u = f * f * f * (f * (f * 6.0 - 15.0) + 10.0);
+  vec3 du = 30.0 * f * f * (f * (f - 2.0) + 1.0);
+  vec3 ddu = 60.0 * f * (f * (2.0 * f - 3.0) + 1.0);
+  float value = 0.0;
+  vec3 grad = vec3(0.0);
+  hess = mat3(0.0);
+  for (int k = 0; k < 8; ++k) {
+    uvec3 o = uvec3(k & 1, (k >> 1) & 1, (k >> 2) & 1);
+    vec3 g = gradientOf(latticeHash(seed, cellPlus(cell, o)));
+    vec3 d = f - vec3(o);
+    float v = dot(g, d);
+    vec3 a = mix(1.0 - u, u, vec3(o));
+    vec3 da = mix(-du, du, vec3(o));
+    vec3 dda = mix(-ddu, ddu, vec3(o));
+    float W = a.x * a.y * a.z;
+    vec3 dW = vec3(da.x * a.y * a.z, a.x * da.y * a.z, a.x * a.y * da.z);
+    value += W * v;
+    grad += dW * v + W * g;
+    // ddW: the diagonal from the second fade derivatives, off the diagonal from two first ones.
+    mat3 ddW = mat3(dda.x * a.y * a.z, da.x * da.y * a.z, da.x * a.y * da.z,
+                    da.x * da.y * a.z, a.x * dda.y * a.z, a.x * da.y * da.z,
+                    da.x * a.y * da.z, a.x * da.y * da.z, a.x * a.y * dda.z);
+    hess += ddW * v + outerProduct(dW, g) + outerProduct(g, dW);
+  }
+  return vec4(value, grad);
+}
+
 // Simplex noise value and gradient; the skewed cell split keeps precision at |p| ~ 1e9
 // (noise.cpp simplexSplit).
 vec4 simplexGrad(uint seed, dvec3 p) {

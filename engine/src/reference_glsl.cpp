@@ -150,8 +150,42 @@ struct Gen {
            << fl(sp.high - sp.low) << "; }\n"
            << "  return vec4(v.x * S, S * v.yzw + (v.x * dS) * m.yzw);\n";
         break;
-      case NodeSpec::Kind::Eroded:
-        throw Error("method \"reference\": eroded fBm layers have no GPU port yet (use a tile method)");
+      case NodeSpec::Kind::Eroded: {
+        // layers.cpp ErodedNode::eval: D sums the octaves' raw gradients, K = dD/dx.
+        const FbmSpec& f = sp.fbm[0];
+        if (f.basis != terrain::NoiseBasis::Perlin)
+          throw Error("method \"reference\": eroded fBm on simplex noise has no GPU port yet (use a tile method)");
+        // One loop over constant tables (not unrolled): the octave body with its Hessian is
+        // large, and an unrolled copy per octave makes the driver's compile take minutes.
+        std::ostringstream seeds, ks, offs, ws;
+        double k = f.k0, w = 1.0;
+        for (int i = 0; i < f.octaves; ++i) {
+          const glm::dvec3 o = terrain::octaveOffset(f.seed, i);
+          const char* sep = i ? ", " : "";
+          seeds << sep << terrain::octaveSeed(f.seed, i) << "u";
+          ks << sep << lf(k);
+          offs << sep << "dvec3(" << lf(o.x) << ", " << lf(o.y) << ", " << lf(o.z) << ")";
+          ws << sep << fl(terrain::octaveWeight(f, i, w));
+          k *= f.lacunarity;
+          w *= f.gain;
+        }
+        const std::string no = std::to_string(f.octaves);
+        os << "  const uint seeds[" << no << "] = uint[" << no << "](" << seeds.str() << ");\n"
+           << "  const double ks[" << no << "] = double[" << no << "](" << ks.str() << ");\n"
+           << "  const dvec3 offs[" << no << "] = dvec3[" << no << "](" << offs.str() << ");\n"
+           << "  const float ws[" << no << "] = float[" << no << "](" << ws.str() << ");\n"
+           << "  vec3 D = vec3(0.0); mat3 K = mat3(0.0); mat3 H; vec4 acc = vec4(0.0);\n"
+           << "  for (int i = 0; i < " << no << "; ++i) {\n"
+           << "    vec4 n = perlinHess(seeds[i], ks[i] * x + offs[i], H);\n"
+           << "    float k = float(ks[i]);\n"
+           << "    D += n.yzw; K += k * H;\n"
+           << "    float den = 1.0 + " << fl(sp.erosion) << " * dot(D, D);\n"
+           << "    acc += ws[i] * vec4(n.x / den, (k / den) * n.yzw - (2.0 * " << fl(sp.erosion)
+           << " * n.x / (den * den)) * (K * D));\n"
+           << "  }\n";
+        os << "  return " << fl(sp.amplitude) << " * acc;\n";
+        break;
+      }
       default:
         throw Error("method \"reference\": this height graph has a node without a GPU port");
     }

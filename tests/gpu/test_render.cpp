@@ -209,17 +209,19 @@ TEST(Render, GlslNoiseMatchesTheCppReference) {
   Buffer in = createBuffer(ctx(), n * 32, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   Buffer o1 = createBuffer(ctx(), n * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   Buffer o2 = createBuffer(ctx(), n * 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  Buffer o3 = createBuffer(ctx(), n * 64, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   uploadBuffer(ctx(), in, pts.data(), n * 32);
   ComputePipelineDesc d;
   d.spirv = noise_eval_comp_spv;
   d.words = sizeof(noise_eval_comp_spv) / 4;
   d.bindings = {VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
-                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
   d.pushConstantBytes = 4;
   ComputePipeline p(ctx(), d);
   p.bindBuffer(0, in);
   p.bindBuffer(1, o1);
   p.bindBuffer(2, o2);
+  p.bindBuffer(3, o3);
   ctx().submitAndWait([&](VkCommandBuffer cb) { p.dispatch(cb, (n + 63) / 64, 1, 1, &n); });
   std::vector<glm::vec4> rp(n), rs(n);
   downloadBuffer(ctx(), o1, rp.data(), n * 16);
@@ -233,9 +235,24 @@ TEST(Render, GlslNoiseMatchesTheCppReference) {
     wg = std::max({wg, glm::length(glm::dvec3(rp[i].y, rp[i].z, rp[i].w) - a.grad),
                    glm::length(glm::dvec3(rs[i].y, rs[i].z, rs[i].w) - b.grad)});
   }
-  std::printf("GLSL vs C++ noise: value %.2e, gradient %.2e\n", wv, wg);
+  // perlinHess (eroded fBm's GPU reference): value and gradient as perlinGrad; the Hessian
+  // (entries up to ~17 per lattice unit squared) to float rounding, 1e-3.
+  std::vector<glm::vec4> rh(4 * std::size_t(n));
+  downloadBuffer(ctx(), o3, rh.data(), n * 64);
+  double hv = 0, hh = 0;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    const NoiseHessianSample a = perlinHess(std::uint32_t(pts[i].w), glm::dvec3(pts[i]));
+    hv = std::max({hv, std::abs(rh[4 * i].x - a.value),
+                   glm::length(glm::dvec3(rh[4 * i].y, rh[4 * i].z, rh[4 * i].w) - a.grad)});
+    for (int c = 0; c < 3; ++c)
+      for (int r = 0; r < 3; ++r) hh = std::max(hh, std::abs(double(rh[4 * i + 1 + c][r]) - a.hess[c][r]));
+  }
+  std::printf("GLSL vs C++ noise: value %.2e, gradient %.2e; perlinHess value/gradient %.2e, Hessian %.2e\n",
+              wv, wg, hv, hh);
   EXPECT_LT(wv, 1e-5);
   EXPECT_LT(wg, 1e-4);
+  EXPECT_LT(hv, 1e-4);
+  EXPECT_LT(hh, 1e-3);
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
 

@@ -100,9 +100,8 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
                 "reference = generated GLSL with only:%s%s\n",
                 w.seaLevelMeters ? "the sea is marched with the terrain" : "no sea code",
                 layers.c_str(),
-                w.shape.kind == ShapeKind::Mesh || w.shape.kind == ShapeKind::Sh ||
-                        std::find(w.usedFeatures.begin(), w.usedFeatures.end(), "layer:eroded") != w.usedFeatures.end()
-                    ? " (no GPU port of this graph: worldgen report casts its reference on the CPU)"
+                w.shape.kind == ShapeKind::Mesh || w.shape.kind == ShapeKind::Sh
+                    ? " (no GPU port of this base shape: worldgen report casts its reference on the CPU)"
                     : "");
   }
   std::printf("SIMD target: %s; OpenVDB in this build: %s\n", simd::activeTargetName().c_str(),
