@@ -22,5 +22,7 @@ find docs/report.new -name "*_reference.png" ! -name "*_mid_reference.png" -dele
 find docs/report.new/glyph -name "*_reference.png" -delete
 rm -f docs/report.new/*.dat docs/report.new/gnuplot.log docs/report.new/plots.gp
 rm -f docs/report.new/glyph/*.dat docs/report.new/glyph/gnuplot.log docs/report.new/glyph/plots.gp
+# The hand-written guide to the report stays (refresh its figures when they change).
+if [ -f docs/report/README.md ]; then cp docs/report/README.md docs/report.new/README.md; fi
 rm -rf docs/report && mv docs/report.new docs/report
 echo "docs/report regenerated"

@@ -1,10 +1,15 @@
-// `worldgen report`: error against run time, every method side by side (docs/report/method.md).
+// `worldgen report`: error against run time, every method side by side (docs/report/README.md).
 //
 // For each world, view and N: the same tiles (chosen once per view) are rendered with each method
-// and with the reference (the height graph evaluated per ray step on the GPU). Image PSNR compares
-// shaded images. Height and normal errors are measured on the visible surface points (the
-// reference render's hit directions): each method's reconstruction there, by the CPU samplers
-// (the same code as the shader's, agreeing to 1e-5, tests/gpu), against direct evaluation.
+// and with the reference (the height graph evaluated per ray step on the GPU, or cast on the CPU
+// with the raymarcher's own march where the graph or the shape has no GPU port). Image PSNR
+// compares shaded images over the pixels where both agree on hit or miss (the flips are counted
+// apart); a shading-only PSNR shades the reference's hit points with each method's normal. Height
+// and normal errors are measured on the visible surface points (the reference render's hit
+// directions), by the CPU samplers (the same code as the shader's, agreeing to 1e-5, tests/gpu):
+// interpolation against what the tiles hold (Source::function), truncation (that against the full
+// graph) and total. A fixed-function convergence study fits orders per method; SH glyph worlds
+// also get the paper's Figs. 1, 2 and 5.
 #include "report_cmd.hpp"
 
 #include "image_io.hpp"
@@ -515,7 +520,7 @@ int runReport(const ReportArgs& a) {
   };
   const auto start = Clock::now();
   std::size_t total = a.worlds.size(), done = 0;
-  std::vector<std::string> skipped, cpuReferenced;
+  std::vector<std::string> cpuReferenced;
   std::map<std::string, std::vector<ConvergenceRow>> convergence;  // per world
   // SH glyph worlds get the paper's experiments; their N = 10 images make the Fig. 1 strip.
   std::set<std::string> glyphWorlds;
@@ -1171,7 +1176,6 @@ int runReport(const ReportArgs& a) {
     md << pb;
     std::fprintf(stderr, "report: %-24s %7.1f s\n", k.c_str(), v);
   }
-  for (const auto& sk : skipped) md << "\nSkipped " << sk << "\n";
   for (const auto& cr : cpuReferenced)
     md << "\nReference cast on the CPU for " << cr
        << ": every pixel's ray against direct evaluation (all cores), shaded with the "
