@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <sstream>
 
@@ -95,6 +96,13 @@ TEST(Report, QuickReportOnTwoWorlds) {
       }
   EXPECT_TRUE(std::filesystem::exists(a.outDir + "/report.md"));
   EXPECT_TRUE(std::filesystem::exists(a.outDir + "/convergence.csv"));
+  // The plots can be redrawn from the CSV alone, and name the front.
+  const std::string gp = a.outDir + "/plots.gp";
+  std::filesystem::remove(gp);
+  EXPECT_EQ(replotReport(a.outDir), 0);
+  std::ifstream g(gp);
+  const std::string script((std::istreambuf_iterator<char>(g)), std::istreambuf_iterator<char>());
+  EXPECT_NE(script.find("title 'front'"), std::string::npos);
 }
 
 // The fixed-function convergence study on the Earth (eroded and ridged fBm, no C1 feature): the

@@ -261,7 +261,9 @@ int main(int argc, char** argv) {
   ReportArgs rep;
   std::vector<std::string> repWorlds;
   std::string repViews, repNs = "16,32,48", repMethods = "all", repSize;
-  report->add_option("worlds", repWorlds, "world files or shipped world names")->required();
+  bool repReplot = false;
+  report->add_option("worlds", repWorlds, "world files or shipped world names");
+  report->add_flag("--replot", repReplot, "redraw the plots of the report in -o from its results.csv, measuring nothing");
   report->add_option("--views", repViews, "orbit,mid,low,grazing,corner,pole,specular");
   report->add_option("--N", repNs, "comma-separated tile sizes");
   report->add_option("--methods", repMethods, "all, or a comma-separated list");
@@ -345,6 +347,11 @@ int main(int argc, char** argv) {
           if (!t.empty()) v.push_back(t);
         return v;
       };
+      if (repReplot) {
+        if (!repWorlds.empty()) throw Error("report --replot takes no worlds (it reads -o's results.csv)");
+        return replotReport(rep.outDir);
+      }
+      if (repWorlds.empty()) throw Error("report: name at least one world");
       for (const auto& wname : repWorlds) {
         const std::string shipped = std::string(REGOLITH_WORLDS_DIR) + "/" + wname + ".toml";
         rep.worlds.push_back(std::filesystem::exists(wname) ? wname : shipped);

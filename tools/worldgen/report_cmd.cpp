@@ -330,14 +330,16 @@ double totalNormal(const Row& r) { return r.total.nMean; }
 void writePlots(const std::string& dir, const std::vector<Row>& rows) {
   // Data files for gnuplot, one per view (error against time, with the front) and PSNR against
   // N per method.
-  std::set<std::string> views, methods;
-  for (const auto& r : rows) {
-    views.insert(r.world + "_" + r.view);
-    methods.insert(r.method);
-  }
+  std::set<std::string> views;
+  for (const auto& r : rows) views.insert(r.world + "_" + r.view);
   std::ofstream gp(dir + "/plots.gp");
   gp << "set terminal pngcairo size 900,560 noenhanced\nset grid\nset key outside right\n";
   for (const auto& v : views) {
+    // The methods with standard rows in this view only: gnuplot does not count an empty data
+    // block, so a method missing here would shift every later index.
+    std::set<std::string> methods;
+    for (const auto& r : rows)
+      if (r.world + "_" + r.view == v && r.variant == "standard") methods.insert(r.method);
     const std::string dat = dir + "/ert_" + v + ".dat";
     std::ofstream d(dat);
     for (const auto& m : methods) {
@@ -480,6 +482,43 @@ ConvergenceOrders convergenceOrders(const std::vector<ConvergenceRow>& rows, con
       n.push_back(r.normalRmsDeg);
     }
   return {fitOrder(Ns, h), fitOrder(Ns, n)};
+}
+
+namespace {
+// The rows of a results.csv this command wrote (the column order of writeRow).
+std::vector<Row> readRows(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error(path + ": cannot be read");
+  std::string line;
+  std::getline(in, line);
+  if (line.find(",interp_height_rms_m,") == std::string::npos)
+    throw Error(path + ": not a results.csv of this version of worldgen report (no interpolation columns)");
+  std::vector<Row> rows;
+  int n = 1;
+  while (std::getline(in, line)) {
+    ++n;
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string x; std::getline(ss, x, ',');) f.push_back(x);
+    if (f.size() != 29) throw Error(path + ":" + std::to_string(n) + ": expected 29 columns, got " + std::to_string(f.size()));
+    try {
+      auto d = [&](int i) { return std::stod(f[std::size_t(i)]); };
+      auto stats = [&](int i) { return ErrStats{d(i), d(i + 1), d(i + 2), d(i + 3), d(i + 4)}; };
+      rows.push_back({f[0], f[1], f[2], f[3], std::stoi(f[4]), d(5), std::stoi(f[6]), d(7), stats(8),
+                      stats(13), stats(18), d(23), d(24), std::stoi(f[25]), d(26), d(27), d(28)});
+    } catch (const std::exception&) {
+      throw Error(path + ":" + std::to_string(n) + ": a column is not a number");
+    }
+  }
+  return rows;
+}
+}  // namespace
+
+int replotReport(const std::string& dir) {
+  const std::vector<Row> rows = readRows(dir + "/results.csv");
+  writePlots(dir, rows);
+  std::printf("report: plots for %zu rows redrawn in %s\n", rows.size(), dir.c_str());
+  return 0;
 }
 
 int runReport(const ReportArgs& a) {

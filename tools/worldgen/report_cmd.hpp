@@ -19,6 +19,8 @@ struct ReportArgs {
 
 // `worldgen report`: error against run time for every method, side by side. Returns exit code.
 int runReport(const ReportArgs& args);
+// Redraws a report's gnuplot plots from its results.csv (no measuring). Returns exit code.
+int replotReport(const std::string& dir);
 
 // Convergence on a fixed function: the band-limited function of each key's level at the smallest
 // of Ns, baked at every N of Ns and sampled by every method at the same points against direct
