@@ -65,41 +65,23 @@ double ShExpansion::eval(const glm::dvec3& w, glm::dvec3* gradS) const {
   const double k = (basis == ShBasis::Tournier07 && legacy) ? 1.0 : kSqrt2;
   double f = 0, fTheta = 0, fPhi = 0;  // f, df/dtheta, (1/sin theta) df/dphi
   auto index = [](int l, int m) { return l * (l - 1) / 2 + m + l; };
-  // m = 0 column: Pbar_l^0 and Pbar_l^1 (for the theta derivative).
+  // m = 0 column: Pbar_l^0 (its theta derivative, sqrt(l(l+1)) Pbar_l^1, comes with m = 1 below).
   {
-    double p2 = 0, p1 = 0.5 / std::sqrt(std::numbers::pi);  // Pbar_0^0
-    // Q_l^1 recurrences give Pbar_l^1 = s Q_l^1.
-    double q2 = 0, q1 = -std::sqrt(1.5) * p1;  // Q_1^1
+    double p2 = 0, p1 = 0.5 / std::sqrt(std::numbers::pi);  // Pbar_{l-2}^0, Pbar_{l-1}^0
     for (int l = 0; l <= L; ++l) {
-      double p, q = 0;  // Pbar_l^0, Q_l^1
-      if (l == 0) {
-        p = p1;
-      } else if (l == 1) {
+      double p = p1;  // Pbar_0^0
+      if (l == 1) {
         p = std::sqrt(3.0) * z * p1;
-        p2 = p1;
-        p1 = p;
-        q = q1;
-      } else {
+      } else if (l >= 2) {
         const double a = std::sqrt((4.0 * l * l - 1.0) / (double(l) * l));
         const double b = std::sqrt((double(l - 1) * (l - 1)) / (4.0 * (l - 1) * (l - 1) - 1.0));
         p = a * (z * p1 - b * p2);
+      }
+      if (l >= 1) {
         p2 = p1;
         p1 = p;
-        if (l == 2) {
-          q = std::sqrt(5.0) * z * q1;  // Q_2^1 = sqrt(2m+3) z Q_1^1
-        } else {
-          const double am = std::sqrt((4.0 * l * l - 1.0) / (double(l) * l - 1.0));
-          const double bm = std::sqrt((double(l - 1) * (l - 1) - 1.0) / (4.0 * (l - 1) * (l - 1) - 1.0));
-          q = am * (z * q1 - bm * q2);
-        }
-        q2 = q1;
-        q1 = q;
       }
-      if (l % 2 == 0) {
-        const double c = coefficients[std::size_t(index(l, 0))];
-        f += c * p;
-        fTheta += c * std::sqrt(double(l) * (l + 1)) * s * (l == 0 ? 0.0 : q);
-      }
+      if (l % 2 == 0) f += coefficients[std::size_t(index(l, 0))] * p;
     }
   }
   // m >= 1 columns.
@@ -122,6 +104,8 @@ double ShExpansion::eval(const glm::dvec3& w, glm::dvec3* gradS) const {
         const double b = std::sqrt((double(l - 1) * (l - 1) - double(m) * m) / (4.0 * (l - 1) * (l - 1) - 1.0));
         q = a * (z * q1 - b * q2);
       }
+      if (m == 1 && l % 2 == 0 && l > 0)  // d Pbar_l^0 / d theta = sqrt(l(l+1)) s Q_l^1
+        fTheta += coefficients[std::size_t(index(l, 0))] * std::sqrt(double(l) * (l + 1)) * s * q;
       if (l % 2 == 0) {
         const double p = s * q;
         const double dp = l * z * q - std::sqrt((2.0 * l + 1.0) * (double(l) * l - double(m) * m) / (2.0 * l - 1.0)) * q1;
