@@ -20,6 +20,9 @@ layout(constant_id = 1) const int kN = 65;
 layout(constant_id = 2) const int kPad = 2;
 layout(constant_id = 3) const int kProjection = 1;
 layout(constant_id = 4) const int kSea = 0;  // 1: the world has a sea (else its code is left out)
+// 1: streamed tiles with the level blend (setStreamer), 0: a fixed tile set, the deepest tile
+// only (setTiles). A pipeline of its own each: the driver compiles only the path a frame takes.
+layout(constant_id = 5) const int kStreamed = 0;
 
 #include "gpu_types.h"
 
@@ -184,7 +187,7 @@ double radiusAt(dvec3 w, double dist) {
 #else
 // r(w) from the tiles: R_ref + heightRef + H (blended across levels when streaming).
 double radiusAt(dvec3 w, double dist) {
-  if (frame.lod.x > 0.5) {
+  if (kStreamed != 0) {
     int face;
     dvec2 UV;
     Blend B = findBlend(w, dist, face, UV);
@@ -209,7 +212,7 @@ vec3 surfaceGradient(dvec3 wHit, double dist) {
   vec3 w = vec3(wHit);
   return hg.yzw - dot(hg.yzw, w) * w + g0;
 #else
-  if (frame.lod.x > 0.5) {
+  if (kStreamed != 0) {
     int face;
     dvec2 UV;
     Blend B = findBlend(wHit, dist, face, UV);
@@ -276,14 +279,13 @@ vec2 faceOffset(int face, vec3 p) {
   float den = max(M.w + dot(M.xyz, p), 1e-30);
   vec2 du = clamp(vec2(A.w + dot(A.xyz, p), B.w + dot(B.xyz, p)) / den, vec2(-1e6), vec2(1e6));
   if (kProjection == 1) {
-    // U - U0 = (4/pi)(atan u - atan u0) = (4/pi) atan(du / (1 + u0 u)) where 1 + u0 u > 0 (every
-    // point of the face but the far corners when the camera is at the opposite edge); there the
-    // plain difference, whose float rounding is far below those points' footprint.
+    // U - U0 = (4/pi)(atan u - atan u0) with u = u0 + du: the argument of
+    // (1 - i u0)(1 + i u) = (1 + u0 u) + i du, so one two-argument atan per axis, exact in every
+    // quadrant (1 + u0 u <= 0 only at the far corners seen from the opposite edge), with nothing
+    // to cancel near the camera where du is small.
     vec2 u0 = frame.faces[5 * face + 3].xy;
     vec2 q = 1.0 + u0 * (u0 + du);
-    vec2 dU = vec2(q.x > 1e-3 ? atan(du.x / q.x) : atan(u0.x + du.x) - atan(u0.x),
-                   q.y > 1e-3 ? atan(du.y / q.y) : atan(u0.y + du.y) - atan(u0.y));
-    du = dU * (4.0 / kPi);
+    du = vec2(atan(du.x, q.x), atan(du.y, q.y)) * (4.0 / kPi);
   }
   return 0.5 * du;
 }
@@ -393,7 +395,7 @@ float heightAt(vec3 p, float dist, bool wantGrad, out vec3 gradS) {
   vec2 dF;
   int f = faceAndOffset(p, dF);
   gradS = vec3(0.0);
-  if (frame.lod.x > 0.5) {
+  if (kStreamed != 0) {
     float lambda = frame.lod.y - log2(max(dist, 1e-3));
     Addr a = addressAt(f, dF, clamp(int(ceil(lambda)), 0, frame.levels.x));
     Blend B = findBlend(a, lambda);
@@ -531,64 +533,76 @@ void main() {
       mreal lam = mreal(frame.march.x), slopeM = mreal(frame.march.w);
       bool alongRay = slopeM >= 0.0;
       mreal tPrev = t, rPrev = 0.0, step = 0.0;
-      for (int i = 0; i < maxSteps; ++i) {
+      // One gap() per iteration: the driver may run every branch of a loop body under masks, so
+      // the march, the probe beyond a near hit and the bisection are phases of one loop (mode 0,
+      // 1, 2), each lane in its own, with one surface evaluation per pass. Each lane evaluates
+      // exactly the points a march-then-refine loop would, in the same order.
+      int mode = 0, i = 0, k = 0, kMax = 0;
+      mreal ta = t, tb = t;
+      for (int pass = 0; pass < maxSteps + 11; ++pass) {
+        mreal tq = mode == 0 ? t : mode == 1 ? tb : 0.5 * (ta + tb);
         mreal wd;
-        mreal g = gap(t, wd);
+        mreal g = gap(tq, wd);
         ++n;
-        if (i == 0 && g < 0.0) {
-          // Below the surface at the start: the camera is inside the body (a defined, dark
-          // image), or the shell entry's rounding put it just under a surface at the shell.
-          if (t == 0.0) inside = true;
-          else hit = true;
-          break;
-        }
-        // The new point's root-free radius behind it: g falls going back at most at the opening
-        // rate m + w.d where g > 0, and rises (towards a root) at most at the closing rate m - w.d
-        // where an overshoot put it below the surface.
-        mreal back = alongRay ? min(lam, max(slopeM + (g >= 0.0 ? wd : -wd), 1e-6)) : lam;
-        if (i > 0 && omega > 1.0 && abs(g) / back + rPrev < step) {
-          omega = 1.0;
-          step = rPrev;
-          t = tPrev + step;
-          continue;
-        }
-        // Stop within a fraction of the pixel footprint (or on the surface to 1 mm).
-        mreal eps = max(t * mreal(frame.forward.w * frame.march.z), 1e-3);
-        if (g < eps) {
-          hit = true;
-          // Refine: bracket the root (just beyond a point above the surface, or between the
-          // last point above and this one below) and bisect, keeping the point on the outer side.
-          mreal ta = t, tb = t + 4.0 * g;
-          bool bracketed = g < 0.0;
-          if (bracketed) {
-            ta = tPrev;
-            tb = t;
-          } else if (g > 0.0) {
-            ++n;
-            bracketed = gap(tb) < 0.0;
+        bool done = false;
+        if (mode == 0) {
+          if (i == 0 && g < 0.0) {
+            // Below the surface at the start: the camera is inside the body (a defined, dark
+            // image), or the shell entry's rounding put it just under a surface at the shell.
+            if (t == 0.0) inside = true;
+            else hit = true;
+            break;
           }
-          if (bracketed) {
-            for (int k = 0; k < (g < 0.0 ? 10 : 6); ++k) {
-              mreal tm = 0.5 * (ta + tb);
-              ++n;
-              if (gap(tm) >= 0.0) ta = tm; else tb = tm;
+          // The new point's root-free radius behind it: g falls going back at most at the opening
+          // rate m + w.d where g > 0, and rises (towards a root) at most at the closing rate m - w.d
+          // where an overshoot put it below the surface.
+          mreal back = alongRay ? min(lam, max(slopeM + (g >= 0.0 ? wd : -wd), 1e-6)) : lam;
+          // Stop within a fraction of the pixel footprint (or on the surface to 1 mm).
+          mreal eps = max(t * mreal(frame.forward.w * frame.march.z), 1e-3);
+          if (i > 0 && omega > 1.0 && abs(g) / back + rPrev < step) {
+            omega = 1.0;
+            step = rPrev;
+            t = tPrev + step;
+          } else if (g < eps) {
+            hit = true;
+            // Refine: bracket the root (just beyond a point above the surface, or between the
+            // last point above and this one below) and bisect, keeping the point on the outer side.
+            ta = g < 0.0 ? tPrev : t;
+            tb = g < 0.0 ? t : t + 4.0 * g;
+            mode = g < 0.0 ? 2 : 1;
+            kMax = g < 0.0 ? 10 : 6;
+            done = g == 0.0;
+          } else if (alongRay && slopeM - wd <= 0.0) {
+            break;  // rising away faster than any slope: no hit ahead
+          } else {
+            tPrev = t;
+            rPrev = g / (alongRay ? min(lam, slopeM - wd) : lam);
+            step = omega * rPrev;
+            t += step;
+            if (t > t1) break;
+            if (i == maxSteps - 1) {
+              // Out of steps inside the shell: a ray grazing the terrain for longer than the step
+              // budget. Draw the surface under the last point rather than a hole of sky.
+              hit = true;
+              t = tPrev;
+              break;
             }
-            t = ta;
           }
-          break;
+          ++i;
+          if (mode == 0 && i >= maxSteps) break;  // the budget spent on a relaxation roll-back
+        } else if (mode == 1) {
+          // The probe: no sign change within 4 g, so the point stays where it is.
+          mode = 2;
+          done = g >= 0.0;
+        } else {
+          if (g >= 0.0) ta = tq; else tb = tq;
+          ++k;
+          if (k == kMax) {
+            t = ta;
+            done = true;
+          }
         }
-        if (alongRay && slopeM - wd <= 0.0) break;  // rising away faster than any slope: no hit ahead
-        tPrev = t;
-        rPrev = g / (alongRay ? min(lam, slopeM - wd) : lam);
-        step = omega * rPrev;
-        t += step;
-        if (t > t1) break;
-        if (i == maxSteps - 1) {
-          // Out of steps inside the shell: a ray grazing the terrain for longer than the step
-          // budget. Draw the surface under the last point rather than a hole of sky.
-          hit = true;
-          t = tPrev;
-        }
+        if (done) break;
       }
     }
     vec3 L = frame.sun.xyz;

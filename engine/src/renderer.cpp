@@ -211,6 +211,9 @@ static void insertPageNode(std::vector<gpu::PageNode>& nodes, const TileKey& k, 
 
 struct Renderer::Impl {
   std::unique_ptr<ComputePipeline> pipeline;
+  ComputePipelineDesc desc;                 // the pipeline's, kStreamed (constant 5) set per mode
+  std::vector<std::uint32_t> generated;     // the reference's SPIR-V (desc.spirv points here)
+  bool streamed = false;                    // the pipeline's kStreamed
   Buffer frame, tiles, pages, color, aux, steps;
   engine::Image atlas;
   VkSampler sampler = VK_NULL_HANDLE;
@@ -249,14 +252,13 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
       t.pad < terrain::requiredPad(terrain::SampleMethod(int(s.method))))
     throw Error(std::string("method ") + toString(s.method) + " needs tile padding >= " +
                 std::to_string(terrain::requiredPad(terrain::SampleMethod(int(s.method)))));
-  ComputePipelineDesc d;
-  std::vector<std::uint32_t> generated;
+  ComputePipelineDesc& d = impl_->desc;
   if (s.method == RenderMethod::Reference) {
     // Only the layers this world declares: the graph becomes code, compiled now (at load, never
     // mid-frame) into a pipeline of its own.
-    generated = compileReference(body);
-    d.spirv = generated.data();
-    d.words = generated.size();
+    impl_->generated = compileReference(body);
+    d.spirv = impl_->generated.data();
+    d.words = impl_->generated.size();
   } else if (s.precision == MarchPrecision::Float64) {
     d.spirv = raymarch64_comp_spv;
     d.words = sizeof(raymarch64_comp_spv) / sizeof(std::uint32_t);
@@ -275,7 +277,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
   d.specialization = {std::uint32_t(s.method), std::uint32_t(t.N), std::uint32_t(t.pad),
                       std::uint32_t(t.projection == terrain::Projection::Gnomonic ? 0 : 1),
-                      std::uint32_t(body.desc().seaLevelMeters ? 1 : 0)};
+                      std::uint32_t(body.desc().seaLevelMeters ? 1 : 0), 0u};
   impl_->pipeline = std::make_unique<ComputePipeline>(ctx, d);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_NEAREST;
@@ -352,6 +354,12 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
   uploadBuffer(ctx_, impl_->pages, nodes.data(), nodes.size() * sizeof(gpu::PageNode));
   impl_->tileCount = keys.size();
   impl_->streamer = nullptr;
+  if (impl_->streamed) {
+    impl_->desc.specialization[5] = 0u;
+    impl_->pipeline = std::make_unique<ComputePipeline>(ctx_, impl_->desc);
+    impl_->streamed = false;
+    impl_->warmed = false;
+  }
   bindAll();
   const auto t2 = clock::now();
   impl_->bakeMs = std::chrono::duration<double, std::milli>(t1 - t0).count();
@@ -386,6 +394,13 @@ void Renderer::setStreamer(terrain::TileStreamer& streamer, const GpuStreamSetti
   const std::uint32_t stride = std::uint32_t(ts.N + 2 * ts.pad);
   impl_->streamer = &streamer;
   impl_->gs = g;
+  if (!impl_->streamed) {
+    // The streamed path is a pipeline of its own (kStreamed = 1), compiled and warmed now.
+    impl_->desc.specialization[5] = 1u;
+    impl_->pipeline = std::make_unique<ComputePipeline>(ctx_, impl_->desc);
+    impl_->streamed = true;
+    impl_->warmed = false;
+  }
   impl_->atlas = createImage2DArray(ctx_, stride, stride, g.atlasLayers, VK_FORMAT_R32G32B32A32_SFLOAT,
                                     VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT);
   const std::size_t layerBytes = std::size_t(stride) * stride * 16;

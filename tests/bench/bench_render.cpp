@@ -128,53 +128,103 @@ int main(int argc, char** argv) {
     return 0;
   }
 
-  // 1. Methods on one view of the default world.
+  // 1. Methods on two views of the default world: 640x360 from 200 km (about 3.5 steps per
+  // pixel) and 320x180 from 30 km looking 20 degrees down (the near-ground march, ~10 steps).
   const Body def(loadWorld(worlds + "/default.toml"));
-  const Camera cam = cameraFromGeodetic(def, 10.0, 20.0, 2.0e5, 40.0, -25.0);
-  const int W = 640, H = 360, frames = quick ? 3 : 7;
-  const auto keys = tilesAroundCamera(def, cam, H, def.desc().maxLevel, 800);
-  std::printf("view: default world, lat 10 lon 20 alt 200 km, pitch -25; %zu tiles (N=%d)\n",
-              keys.size(), def.desc().tiles.N);
-  std::printf("%-12s %10s %10s %8s %8s %8s\n", "method", "GPU ms", "px/s (M)", "steps", "p95", "max");
-  std::map<RenderMethod, double> ms;
-  std::vector<std::vector<std::uint32_t>> strip;
-  auto measure = [&](RenderMethod m, MarchPrecision pr, const char* label) {
-    RenderSettings s;
-    s.width = W;
-    s.height = H;
-    s.method = m;
-    s.precision = pr;
-    Renderer r(ctx, def, s);
-    r.setTiles(keys);
-    RenderStats st;
-    RenderImage img = r.render(cam, &st);  // JIT warm-up
-    std::vector<double> t;
-    for (int f = 0; f < frames; ++f) {
-      img = r.render(cam, &st);
-      t.push_back(st.gpuMs);
-    }
-    const double med = median(t);
-    std::printf("%-12s %10.2f %10.2f %8.1f %8.0f %8.0f\n", label, med, W * H / med * 1e-3,
-                st.stepsMean, st.stepsP95, st.stepsMax);
-    return std::make_pair(med, img);
+  const int frames = quick ? 5 : 7;
+  struct ViewSpec {
+    const char* name;
+    double alt, pitch;
+    int w, h;
   };
-  for (RenderMethod m : {RenderMethod::Reference, RenderMethod::Nearest, RenderMethod::Bilinear,
-                         RenderMethod::Bicubic, RenderMethod::FastBicubic, RenderMethod::Hermite}) {
-    auto [med, img] = measure(m, MarchPrecision::Float32, toString(m));
-    ms[m] = med;
-    savePng(outDir + "/method_" + toString(m) + ".png", W, H, img.rgba);
-    strip.push_back(img.rgba);
+  const ViewSpec viewSpecs[] = {{"orbit", 2.0e5, -25.0, 640, 360}, {"near", 3.0e4, -20.0, 320, 180}};
+  const int W = 640, H = 360;
+  std::vector<std::vector<std::uint32_t>> strip;
+  for (const ViewSpec& vs : viewSpecs) {
+    const Camera cam = cameraFromGeodetic(def, 10.0, 20.0, vs.alt, 40.0, vs.pitch);
+    const auto keys = tilesAroundCamera(def, cam, vs.h, def.desc().maxLevel, 800);
+    std::printf("view %s: default world, lat 10 lon 20 alt %.0f km, pitch %.0f, %dx%d; %zu tiles (N=%d)\n",
+                vs.name, vs.alt * 1e-3, vs.pitch, vs.w, vs.h, keys.size(), def.desc().tiles.N);
+    std::printf("%-12s %10s %10s %8s %8s %8s\n", "method", "GPU ms", "px/s (M)", "steps", "p95", "max");
+    auto measure = [&](RenderMethod m, MarchPrecision pr, const char* label) {
+      RenderSettings s;
+      s.width = vs.w;
+      s.height = vs.h;
+      s.method = m;
+      s.precision = pr;
+      Renderer r(ctx, def, s);
+      r.setTiles(keys);
+      RenderStats st;
+      RenderImage img = r.render(cam, &st);  // JIT warm-up
+      std::vector<double> t;
+      for (int f = 0; f < frames; ++f) {
+        img = r.render(cam, &st);
+        t.push_back(st.gpuMs);
+      }
+      const double med = median(t);
+      std::printf("%-12s %10.2f %10.2f %8.2f %8.0f %8.0f\n", label, med, vs.w * vs.h / med * 1e-3,
+                  st.stepsMean, st.stepsP95, st.stepsMax);
+      return std::make_pair(med, img);
+    };
+    const bool first = &vs == &viewSpecs[0];
+    std::map<RenderMethod, double> vms;
+    for (RenderMethod m : {RenderMethod::Reference, RenderMethod::Nearest, RenderMethod::Bilinear,
+                           RenderMethod::Bicubic, RenderMethod::FastBicubic, RenderMethod::Hermite}) {
+      auto [med, img] = measure(m, MarchPrecision::Float32, toString(m));
+      vms[m] = med;
+      if (first) {
+        savePng(outDir + "/method_" + toString(m) + ".png", vs.w, vs.h, img.rgba);
+        strip.push_back(img.rgba);
+      } else {
+        savePng(outDir + "/near_" + toString(m) + ".png", vs.w, vs.h, img.rgba);
+      }
+    }
+    // The same view through the streaming quadtree (what worldgen render and the flythrough
+    // draw: the level blend, waited for so every frame sees the same tiles).
+    auto measureStreamed = [&](RenderMethod m) {
+      RenderSettings s;
+      s.width = vs.w;
+      s.height = vs.h;
+      s.method = m;
+      Renderer r(ctx, def, s);
+      StreamSettings ss;
+      ss.wait = true;
+      TileStreamer streamer(def, ss);
+      GpuStreamSettings g;
+      g.fadeFrames = 0;
+      g.uploadsPerFrame = int(ss.lod.maxTiles);
+      g.atlasLayers = std::uint32_t(ss.lod.maxTiles);
+      r.setStreamer(streamer, g);
+      RenderStats st;
+      r.render(cam, &st);  // production and JIT warm-up
+      std::vector<double> t;
+      for (int f = 0; f < frames; ++f) {
+        r.render(cam, &st);
+        t.push_back(st.gpuMs);
+      }
+      const double med = median(t);
+      std::printf("%-12s %10.2f %10.2f %8.2f %8.0f %8.0f  (streamed, %zu tiles)\n",
+                  (std::string(toString(m)) + "/s").c_str(), med, vs.w * vs.h / med * 1e-3,
+                  st.stepsMean, st.stepsP95, st.stepsMax, st.stream.gpuResident);
+      return med;
+    };
+    std::map<RenderMethod, double> sms;
+    for (RenderMethod m : {RenderMethod::Bilinear, RenderMethod::Bicubic, RenderMethod::Hermite})
+      sms[m] = measureStreamed(m);
+    // The same Hermite view with the march in double (the fp32 march's comparison).
+    double hermite64 = 0;
+    if (ctx.supportsFloat64()) hermite64 = measure(RenderMethod::Hermite, MarchPrecision::Float64, "hermite fp64").first;
+    std::printf("ratios (%s, same run): hermite/bicubic %.3f, hermite/bilinear %.3f, "
+                "hermite/fastbicubic %.3f, hermite/reference %.3f, hermite fp32/fp64 march %.3f\n",
+                vs.name, vms[RenderMethod::Hermite] / vms[RenderMethod::Bicubic],
+                vms[RenderMethod::Hermite] / vms[RenderMethod::Bilinear],
+                vms[RenderMethod::Hermite] / vms[RenderMethod::FastBicubic],
+                vms[RenderMethod::Hermite] / vms[RenderMethod::Reference],
+                hermite64 > 0 ? vms[RenderMethod::Hermite] / hermite64 : 0.0);
+    std::printf("ratios (%s streamed, same run): hermite/bicubic %.3f, hermite/bilinear %.3f\n\n",
+                vs.name, sms[RenderMethod::Hermite] / sms[RenderMethod::Bicubic],
+                sms[RenderMethod::Hermite] / sms[RenderMethod::Bilinear]);
   }
-  // The same Hermite view with the march in double (the fp32 march's comparison).
-  double hermite64 = 0;
-  if (ctx.supportsFloat64()) hermite64 = measure(RenderMethod::Hermite, MarchPrecision::Float64, "hermite fp64").first;
-  std::printf("\nratios (same run): hermite/bicubic %.3f, hermite/bilinear %.3f, "
-              "hermite/fastbicubic %.3f, hermite/reference %.3f, hermite fp32/fp64 march %.3f\n",
-              ms[RenderMethod::Hermite] / ms[RenderMethod::Bicubic],
-              ms[RenderMethod::Hermite] / ms[RenderMethod::Bilinear],
-              ms[RenderMethod::Hermite] / ms[RenderMethod::FastBicubic],
-              ms[RenderMethod::Hermite] / ms[RenderMethod::Reference],
-              hermite64 > 0 ? ms[RenderMethod::Hermite] / hermite64 : 0.0);
   // Comparison strip: the middle third of each image side by side, reference first.
   {
     const int cw = W / 3, n = int(strip.size());
