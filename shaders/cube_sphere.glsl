@@ -1,5 +1,5 @@
 // The cube sphere in GLSL: the twin of terrain/src/cube_sphere.cpp (same face table, same tie
-// rule X, then Y, then Z on the vector as given, same projections; MATH.md sections 1 and 4).
+// rule X, then Y, then Z on the vector as given, same projections; docs/math.md sections 1 and 4).
 #ifndef REGOLITH_CUBE_SPHERE_GLSL
 #define REGOLITH_CUBE_SPHERE_GLSL
 
@@ -81,7 +81,7 @@ float planeDerivative(float u, int projection) {
   return projection == 0 ? 1.0 : 0.25 * kPi * (1.0 + u * u);
 }
 
-// Gradient on the unit sphere from h_U, h_V (MATH.md 4), using the gnomonic (u, v, rho).
+// Gradient on the unit sphere from h_U, h_V (docs/math.md 4), using the gnomonic (u, v, rho).
 vec3 sphereGradientFromFace(int f, vec2 UV, float hU, float hV, int projection) {
   float u = planeFromProjection(UV.x, projection), v = planeFromProjection(UV.y, projection);
   float rho = sqrt(1.0 + u * u + v * v);

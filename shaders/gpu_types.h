@@ -42,7 +42,7 @@ REGOLITH_STRUCT(FrameParams) {
   vec4 seaK;           // the sea (base ellipsoid sa, sa, sc raised by the sea level): x: sa - R_ref - hc,
                        // y: q = sa^2 / sc^2 - 1, z: sa, w: 1 = there is a sea
   ivec4 levels;        // x: deepest level in the page table, y: 1 = fp64 march, zw: unused
-  // Per face f (MATH.md 2, the tile-local inverse, with the camera's own face point as origin):
+  // Per face f (docs/math.md 2, the tile-local inverse, with the camera's own face point as origin):
   // [5f] a_s.xyz, A_s = a_s . C;  [5f+1] a_t.xyz, A_t;  [5f+2] e_m.xyz, A_m = e_m . C;
   // [5f+3] u0, v0 (gnomonic, of the reference point), f0 hi (s, t);  [5f+4] f0 lo (s, t), unused.
   vec4 faces[30];

@@ -2,12 +2,12 @@
 // (REGOLITH_MARCH64), and by the generated reference (REGOLITH_REFERENCE).
 //
 // The surface is reconstructed from the tile atlas with the method chosen at pipeline creation
-// (specialization constant), and the safe step is g / Lambda (MATH.md 7) with Lambda from the
+// (specialization constant), and the safe step is g / Lambda (docs/math.md 7) with Lambda from the
 // resident tiles' slope bound. The camera is double in the body frame; how the GPU sees it:
 // - fp32 (the default, no shaderFloat64 needed): every sample is a camera-relative float p = t d.
 //   The altitude rho - R_ref comes from |C|^2 - R^2 (formed in double on the CPU) without
 //   cancellation, and the tile address from per-face constants relative to the camera
-//   (MATH.md 2, the tile-local inverse): the face offset f - f0 is formed from p alone and added
+//   (docs/math.md 2, the tile-local inverse): the face offset f - f0 is formed from p alone and added
 //   to the camera's own face coordinate f0 = hi + lo, split so the integer tile index and the
 //   tile-local (s, t) are exact to float rounding of quantities that are small near the camera.
 // - fp64 (REGOLITH_MARCH64, and the reference): the point C + t d, its direction and its face
@@ -23,6 +23,11 @@ layout(constant_id = 4) const int kSea = 0;  // 1: the world has a sea (else its
 // 1: streamed tiles with the level blend (setStreamer), 0: a fixed tile set, the deepest tile
 // only (setTiles). A pipeline of its own each: the driver compiles only the path a frame takes.
 layout(constant_id = 5) const int kStreamed = 0;
+// The refinement after the march stops: false-position passes until the bracket is kRefineWidth
+// of the stopping tolerance wide, at most kRefineMax (terrain::MarchRule's constants, passed by the
+// renderer; Body::raycast with a MarchRule is the CPU twin).
+layout(constant_id = 6) const int kRefineMax = 10;
+layout(constant_id = 7) const float kRefineWidth = 0.0625;
 
 #include "gpu_types.h"
 
@@ -270,7 +275,7 @@ void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea
 vec3 gD;  // ray direction
 
 // Offset of the face coordinate f = (U + 1) / 2 of camera-relative point p on face `face` from
-// the camera's reference f0 (MATH.md 2): u - u0 = (A_s + a_s . p) / (A_m + e_m . p), with
+// the camera's reference f0 (docs/math.md 2): u - u0 = (A_s + a_s . p) / (A_m + e_m . p), with
 // A = a . C formed in double on the CPU, so both terms are small near the camera.
 vec2 faceOffset(int face, vec3 p) {
   vec4 A = frame.faces[5 * face], B = frame.faces[5 * face + 1], M = frame.faces[5 * face + 2];
@@ -463,10 +468,6 @@ void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea
 }
 #endif  // REGOLITH_DOUBLE
 
-mreal gap(mreal t) {
-  mreal wd;
-  return gap(t, wd);
-}
 
 vec3 sky(vec3 d) {
   float s = max(dot(d, frame.sun.xyz), 0.0);
@@ -522,7 +523,7 @@ void main() {
       // relaxed step may have jumped a crossing, so go back and take the safe step instead
       // (and stay at omega = 1 for the rest of this ray). omega = 1 is the plain safe march.
       //
-      // The step bound along the ray (MATH.md 7): g' = w.d - grad_S r . d_perp / rho, so with
+      // The step bound along the ray (docs/math.md 7): g' = w.d - grad_S r . d_perp / rho, so with
       // m >= |grad_S r| / r the gap closes at most at m - w.d and opens at most at m + w.d, and
       // w.d never decreases along a straight ray (d/dt w.d = (1 - (w.d)^2) / rho). Each bound is
       // capped by Lambda = sqrt(1 + m^2). Ahead of t the closing rate is at most m - w.d(t), so
@@ -537,10 +538,11 @@ void main() {
       // the march, the probe beyond a near hit and the bisection are phases of one loop (mode 0,
       // 1, 2), each lane in its own, with one surface evaluation per pass. Each lane evaluates
       // exactly the points a march-then-refine loop would, in the same order.
-      int mode = 0, i = 0, k = 0, kMax = 0;
-      mreal ta = t, tb = t;
-      for (int pass = 0; pass < maxSteps + 11; ++pass) {
-        mreal tq = mode == 0 ? t : mode == 1 ? tb : 0.5 * (ta + tb);
+      int mode = 0, i = 0, k = 0, side = -1;
+      mreal ta = t, tb = t, ga = 0.0, gb = 0.0, gaTrue = 0.0, gPrev = 0.0, width = 0.0;
+      for (int pass = 0; pass < maxSteps + kRefineMax + 1; ++pass) {
+        // The point of this pass: the march's, the probe's, or the false-position point.
+        mreal tq = mode == 0 ? t : mode == 1 ? tb : ta + ga * (tb - ta) / (ga - gb);
         mreal wd;
         mreal g = gap(tq, wd);
         ++n;
@@ -565,17 +567,23 @@ void main() {
             t = tPrev + step;
           } else if (g < eps) {
             hit = true;
-            // Refine: bracket the root (just beyond a point above the surface, or between the
-            // last point above and this one below) and bisect, keeping the point on the outer side.
+            // Refine: bracket the root (between the last point above and this one below, or
+            // just beyond a point above the surface: the probe 4 g ahead), then close the bracket
+            // by false position (the Illinois rule, docs/math.md 7), keeping the point on the outer side,
+            // until it is a sixteenth of the footprint wide.
             ta = g < 0.0 ? tPrev : t;
+            ga = g < 0.0 ? gPrev : g;
             tb = g < 0.0 ? t : t + 4.0 * g;
+            gb = g;
+            gaTrue = ga;
+            width = eps * kRefineWidth;
             mode = g < 0.0 ? 2 : 1;
-            kMax = g < 0.0 ? 10 : 6;
             done = g == 0.0;
           } else if (alongRay && slopeM - wd <= 0.0) {
             break;  // rising away faster than any slope: no hit ahead
           } else {
             tPrev = t;
+            gPrev = g;
             rPrev = g / (alongRay ? min(lam, slopeM - wd) : lam);
             step = omega * rPrev;
             t += step;
@@ -593,11 +601,24 @@ void main() {
         } else if (mode == 1) {
           // The probe: no sign change within 4 g, so the point stays where it is.
           mode = 2;
+          gb = g;
           done = g >= 0.0;
         } else {
-          if (g >= 0.0) ta = tq; else tb = tq;
+          // Illinois: when the same end moves twice, halve the other end's value.
+          if (g >= 0.0) {
+            ta = tq;
+            ga = g;
+            gaTrue = g;
+            if (side == 0) gb *= 0.5;
+            side = 0;
+          } else {
+            tb = tq;
+            gb = g;
+            if (side == 1) ga *= 0.5;
+            side = 1;
+          }
           ++k;
-          if (k == kMax) {
+          if (k == kRefineMax || tb - ta <= width || gaTrue == 0.0) {
             t = ta;
             done = true;
           }

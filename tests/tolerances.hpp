@@ -3,12 +3,12 @@
 // tests: add an entry here with its reason.
 namespace regolith::tol {
 
-// Projection round trips in double: MATH.md section 1 measured 3.3e-16; allow a few ulps of
+// Projection round trips in double: docs/math.md section 1 measured 3.3e-16; allow a few ulps of
 // accumulated error (atan/tan in the equi-angular path).
 inline constexpr double kProjectionRoundTrip = 1e-14;
 
 // Jacobians against central differences with step kJacobianStep: truncation error ~ h^2 |w'''|
-// ~ 1e-12 plus rounding eps/h ~ 2e-10 (MATH.md: 1.8e-10 observed for h = 1e-6).
+// ~ 1e-12 plus rounding eps/h ~ 2e-10 (docs/math.md: 1.8e-10 observed for h = 1e-6).
 inline constexpr double kJacobianStep = 1e-6;
 inline constexpr double kJacobianFd = 1e-8;
 
@@ -18,7 +18,7 @@ inline constexpr double kJacobianFd = 1e-8;
 inline constexpr double kGradientFdRel = 1e-5;
 
 // Hermite reproduction of a bicubic polynomial in double: rounding of a few dozen flops on O(1)
-// data (MATH.md section 6 measured 2.2e-14).
+// data (docs/math.md section 6 measured 2.2e-14).
 inline constexpr double kBicubicReproduction = 1e-12;
 
 // Fitted log-log convergence slopes must be within +-0.3 of the theoretical order (issue 2).
@@ -33,11 +33,11 @@ inline constexpr double kSimdVsScalar = 2e-5;
 
 // Cube sphere and tiles (test_cube_sphere.cpp, test_tile_key.cpp).
 
-// grad_S h from (h_U, h_V) against k P_T grad H, relative to |grad H|: MATH.md section 4
+// grad_S h from (h_U, h_V) against k P_T grad H, relative to |grad H|: docs/math.md section 4
 // measured 5.7e-15; allow ~20x for the equi-angular tan/atan and the chain-rule dot products.
 inline constexpr double kSphereGradientRel = 1e-13;
 
-// |grad_S h . w| relative to |grad_S h|: MATH.md section 4 measured 1.4e-16 (tangency is an
+// |grad_S h . w| relative to |grad_S h|: docs/math.md section 4 measured 1.4e-16 (tangency is an
 // identity of the closed form); a few ulps.
 inline constexpr double kTangencyRel = 1e-15;
 
@@ -46,7 +46,7 @@ inline constexpr double kTangencyRel = 1e-15;
 inline constexpr double kUnitLength = 1e-15;
 
 // Normal against tangents built from analytic x_U = r_U w + r w_U: n . x_U relative to |x_U|;
-// MATH.md section 5 measured 3.6e-15 rad; allow for the radius-sized cancellation in r_U w + r w_U.
+// docs/math.md section 5 measured 3.6e-15 rad; allow for the radius-sized cancellation in r_U w + r w_U.
 inline constexpr double kNormalTangentRel = 1e-13;
 
 // Same direction from both sides of a shared tile edge (CPU directions are formed in double):

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <atomic>
+#include <bit>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -277,7 +278,9 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
   d.specialization = {std::uint32_t(s.method), std::uint32_t(t.N), std::uint32_t(t.pad),
                       std::uint32_t(t.projection == terrain::Projection::Gnomonic ? 0 : 1),
-                      std::uint32_t(body.desc().seaLevelMeters ? 1 : 0), 0u};
+                      std::uint32_t(body.desc().seaLevelMeters ? 1 : 0), 0u,
+                      std::uint32_t(terrain::MarchRule::kRefineMax),
+                      std::bit_cast<std::uint32_t>(float(terrain::MarchRule::kRefineWidth))};
   impl_->pipeline = std::make_unique<ComputePipeline>(ctx, d);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_NEAREST;
@@ -667,6 +670,17 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     double sum = 0;
     for (auto v : s) sum += v;
     stats->stepsMean = sum / double(n);
+    {
+      double vsum = 0;
+      std::size_t groups = 0;
+      for (int y = 0; y < img.height; ++y)
+        for (int x0 = 0; x0 < img.width; x0 += 8, ++groups) {
+          std::uint32_t m = 0;
+          for (int x = x0; x < std::min(x0 + 8, img.width); ++x) m = std::max(m, s[std::size_t(y) * img.width + x]);
+          vsum += m;
+        }
+      stats->stepsVectorMean = vsum / double(groups);
+    }
     stats->stepsMax = *std::max_element(s.begin(), s.end());
     auto p95 = s.begin() + std::ptrdiff_t(std::min(n - 1, std::size_t(0.95 * double(n))));
     std::nth_element(s.begin(), p95, s.end());  // linear, not a full sort

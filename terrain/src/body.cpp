@@ -40,7 +40,7 @@ class SphereShape final : public BaseShape {
   double r_;
 };
 
-// Ellipsoid of revolution (MATH.md 5): r0 = c / sqrt(1 - e^2 (1 - wz^2)),
+// Ellipsoid of revolution (docs/math.md 5): r0 = c / sqrt(1 - e^2 (1 - wz^2)),
 // grad_S r0 = -kappa wz r0^3 (e_z - wz w), kappa = 1/c^2 - 1/a^2.
 class EllipsoidShape final : public BaseShape {
  public:
@@ -179,7 +179,7 @@ Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) 
   queryLevel_ = opt.queryLevel >= 0 ? opt.queryLevel : std::min(desc_.maxLevel, 12);
   requireRange("query level", queryLevel_, 0, kMaxTileLevel);
 
-  // Slope bound for safe ray steps (MATH.md 7): the analytic bound of each layer is rigorous but
+  // Slope bound for safe ray steps (docs/math.md 7): the analytic bound of each layer is rigorous but
   // can be very loose (ridged feedback), so it is capped at 3x the largest slope seen over 8192
   // directions (a statistical bound; tests check ray hits against height queries).
   const double analytic = tileFn_->maxGradient();
@@ -374,7 +374,7 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
     // The raymarcher's march (shaders/raymarch.glsl), step for step: over-relaxed safe steps with
     // the bound along the ray, taken back when they may have jumped a crossing; stop within the
     // footprint; refine by a probe and bisection; out of steps, the last point.
-    double omega = std::max(rule.relaxation, 1.0), tPrev = t, rPrev = 0, step = 0;
+    double omega = std::max(rule.relaxation, 1.0), tPrev = t, rPrev = 0, step = 0, gPrev = 0;
     for (int i = 0; i < rule.maxSteps; ++i) {
       double wd;
       const double g = gapAt(t, &wd);
@@ -386,24 +386,39 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
         t = tPrev + step;
         continue;
       }
-      if (g < std::max(t * rule.footprint, 1e-3)) {
-        double ta = t, tb = t + 4 * g;
-        bool bracketed = g < 0;
-        if (bracketed) {
-          ta = tPrev;
-          tb = t;
-        } else if (g > 0) {
-          bracketed = gapAt(tb, nullptr) < 0;
+      const double eps = std::max(t * rule.footprint, 1e-3);
+      if (g < eps) {
+        // Bracket [ta, tb] with gap ga >= 0 > gb, then false position with the Illinois rule
+        // (halve the value at the end that stayed twice), keeping the outer point.
+        double ta = g < 0 ? tPrev : t, ga = g < 0 ? gPrev : g, tb = g < 0 ? t : t + 4 * g, gb = g;
+        if (g == 0) return hitAt(t);
+        if (g > 0) {
+          gb = gapAt(tb, nullptr);
+          if (gb >= 0) return hitAt(t);
         }
-        if (bracketed)
-          for (int k = 0; k < (g < 0 ? 10 : 6); ++k) {
-            const double tm = 0.5 * (ta + tb);
-            if (gapAt(tm, nullptr) >= 0) ta = tm; else tb = tm;
+        double gaTrue = ga;
+        int side = -1;
+        for (int k = 0; k < MarchRule::kRefineMax; ++k) {
+          const double tm = ta + ga * (tb - ta) / (ga - gb);
+          const double gm = gapAt(tm, nullptr);
+          if (gm >= 0) {
+            ta = tm;
+            ga = gaTrue = gm;
+            if (side == 0) gb *= 0.5;
+            side = 0;
+          } else {
+            tb = tm;
+            gb = gm;
+            if (side == 1) ga *= 0.5;
+            side = 1;
           }
+          if (tb - ta <= eps * MarchRule::kRefineWidth || gaTrue == 0) break;
+        }
         return hitAt(ta);
       }
       if (m - wd <= 0) return std::nullopt;  // rising away faster than any slope
       tPrev = t;
+      gPrev = g;
       rPrev = g / std::min(lambda, m - wd);
       step = omega * rPrev;
       t += step;

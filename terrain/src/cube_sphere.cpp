@@ -1,5 +1,5 @@
 // Cube sphere: face table, gnomonic and equi-angular projections, exact Jacobians, the sphere
-// gradient from face derivatives and the radial-surface normal. Formulas: ../shared MATH.md
+// gradient from face derivatives and the radial-surface normal. Formulas: ../shared docs/math.md
 // sections 1, 4 and 5. Everything is in double; angles in radians; directions are unit vectors
 // unless stated otherwise.
 #include "regolith/terrain/cube_sphere.hpp"
@@ -19,7 +19,7 @@ namespace {
 constexpr double kQuarterPi = std::numbers::pi / 4.0;
 constexpr double kFourOverPi = 4.0 / std::numbers::pi;
 
-// The OpenGL major-axis table (MATH.md section 1); face = 2 * axis + (component < 0).
+// The OpenGL major-axis table (docs/math.md section 1); face = 2 * axis + (component < 0).
 // Function-local so that it is initialised before any use from another translation unit.
 const std::array<FaceFrame, 6>& faceTable() {
   static const std::array<FaceFrame, 6> table = {{
@@ -156,7 +156,7 @@ glm::dvec3 sphereGradientFromFace(Projection p, int face, const glm::dvec2& UV, 
                                   double hV) {
   const FaceFrame& f = faceFrame(face);
   checkProjectionCoord(p, UV);
-  // Closed form in the gnomonic (u, v, rho), for both projections (MATH.md section 4):
+  // Closed form in the gnomonic (u, v, rho), for both projections (docs/math.md section 4):
   // grad_S h = rho [h_u (e_s - u e_m) + h_v (e_t - v e_m)],  h_u = h_U / c(u).
   const double u = planeFromProjection(p, UV.x);
   const double v = planeFromProjection(p, UV.y);

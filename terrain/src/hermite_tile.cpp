@@ -1,4 +1,4 @@
-// Baking Hermite tiles from a height function's analytic gradient (MATH.md sections 2 and 3).
+// Baking Hermite tiles from a height function's analytic gradient (docs/math.md sections 2 and 3).
 #include "regolith/terrain/hermite_tile.hpp"
 
 #include <algorithm>

@@ -1,4 +1,4 @@
-// Height layers with exact gradients. See layers.hpp for the contracts and MATH.md sections 8,
+// Height layers with exact gradients. See layers.hpp for the contracts and docs/math.md sections 8,
 // 10, 11 for the formulas.
 #include "regolith/terrain/layers.hpp"
 

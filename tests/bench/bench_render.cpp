@@ -2,7 +2,7 @@
 // of several frames with timestamp queries, steps per pixel, and the ratios hermite/bicubic and
 // hermite/bilinear from the same run; then renders of every shipped world from orbit, mid
 // altitude and near the ground, and a method-comparison strip, written to the output folder.
-//   bench_render [OUTDIR] [--quick]
+//   bench_render [OUTDIR] [--quick] [--descent] [--only METHOD]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -108,11 +108,13 @@ void runDescent(const Context& ctx, const std::string& worlds, int frames) {
 int main(int argc, char** argv) {
   std::string outDir = "bench_render_out";
   bool quick = false, descent = false;
+  std::string only;  // --only METHOD: that method alone, fixed and streamed (quick A/B of a change)
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) quick = true;
+    else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) only = argv[++i];
     else if (std::strcmp(argv[i], "--descent") == 0) descent = true;
     else if (argv[i][0] == '-') {
-      std::printf("usage: bench_render [OUT_DIR] [--quick] [--descent]\n"
+      std::printf("usage: bench_render [OUT_DIR] [--quick] [--descent] [--only METHOD]\n"
                   "  prints GPU ms per method on one 640x360 view, the ratios, and renders of each\n"
                   "  shipped world into OUT_DIR (default bench_render_out); --descent: the streamed\n"
                   "  Earth descent instead\n");
@@ -145,7 +147,8 @@ int main(int argc, char** argv) {
     const auto keys = tilesAroundCamera(def, cam, vs.h, def.desc().maxLevel, 800);
     std::printf("view %s: default world, lat 10 lon 20 alt %.0f km, pitch %.0f, %dx%d; %zu tiles (N=%d)\n",
                 vs.name, vs.alt * 1e-3, vs.pitch, vs.w, vs.h, keys.size(), def.desc().tiles.N);
-    std::printf("%-12s %10s %10s %8s %8s %8s\n", "method", "GPU ms", "px/s (M)", "steps", "p95", "max");
+    std::printf("%-12s %10s %10s %8s %8s %8s %8s\n", "method", "GPU ms", "px/s (M)", "steps", "p95", "max",
+                "vector");
     auto measure = [&](RenderMethod m, MarchPrecision pr, const char* label) {
       RenderSettings s;
       s.width = vs.w;
@@ -162,14 +165,15 @@ int main(int argc, char** argv) {
         t.push_back(st.gpuMs);
       }
       const double med = median(t);
-      std::printf("%-12s %10.2f %10.2f %8.2f %8.0f %8.0f\n", label, med, vs.w * vs.h / med * 1e-3,
-                  st.stepsMean, st.stepsP95, st.stepsMax);
+      std::printf("%-12s %10.2f %10.2f %8.2f %8.0f %8.0f %8.2f\n", label, med, vs.w * vs.h / med * 1e-3,
+                  st.stepsMean, st.stepsP95, st.stepsMax, st.stepsVectorMean);
       return std::make_pair(med, img);
     };
     const bool first = &vs == &viewSpecs[0];
     std::map<RenderMethod, double> vms;
     for (RenderMethod m : {RenderMethod::Reference, RenderMethod::Nearest, RenderMethod::Bilinear,
                            RenderMethod::Bicubic, RenderMethod::FastBicubic, RenderMethod::Hermite}) {
+      if (!only.empty() && only != toString(m)) continue;
       auto [med, img] = measure(m, MarchPrecision::Float32, toString(m));
       vms[m] = med;
       if (first) {
@@ -203,17 +207,17 @@ int main(int argc, char** argv) {
         t.push_back(st.gpuMs);
       }
       const double med = median(t);
-      std::printf("%-12s %10.2f %10.2f %8.2f %8.0f %8.0f  (streamed, %zu tiles)\n",
+      std::printf("%-12s %10.2f %10.2f %8.2f %8.0f %8.0f %8.2f  (streamed, %zu tiles)\n",
                   (std::string(toString(m)) + "/s").c_str(), med, vs.w * vs.h / med * 1e-3,
-                  st.stepsMean, st.stepsP95, st.stepsMax, st.stream.gpuResident);
+                  st.stepsMean, st.stepsP95, st.stepsMax, st.stepsVectorMean, st.stream.gpuResident);
       return med;
     };
     std::map<RenderMethod, double> sms;
     for (RenderMethod m : {RenderMethod::Bilinear, RenderMethod::Bicubic, RenderMethod::Hermite})
-      sms[m] = measureStreamed(m);
+      if (only.empty() || only == toString(m)) sms[m] = measureStreamed(m);
     // The same Hermite view with the march in double (the fp32 march's comparison).
     double hermite64 = 0;
-    if (ctx.supportsFloat64()) hermite64 = measure(RenderMethod::Hermite, MarchPrecision::Float64, "hermite fp64").first;
+    if (ctx.supportsFloat64() && only.empty()) hermite64 = measure(RenderMethod::Hermite, MarchPrecision::Float64, "hermite fp64").first;
     std::printf("ratios (%s, same run): hermite/bicubic %.3f, hermite/bilinear %.3f, "
                 "hermite/fastbicubic %.3f, hermite/reference %.3f, hermite fp32/fp64 march %.3f\n",
                 vs.name, vms[RenderMethod::Hermite] / vms[RenderMethod::Bicubic],

@@ -67,7 +67,7 @@ TEST(Body, GeodeticRoundTripsOnEveryShippedBody) {
 }
 
 TEST(Body, RadialAndGeodeticHeightsAgreeWithMathTable) {
-  // MATH.md 5: on WGS84 at geodetic latitude 45 deg, a point 1 km above the ellipsoid has radial
+  // docs/math.md 5: on WGS84 at geodetic latitude 45 deg, a point 1 km above the ellipsoid has radial
   // height 5.64 mm more (h delta^2 / 2 (1 - h/a)); on Mars 17.44 mm. Conversions both ways.
   for (const auto& [name, expectMm] : {std::pair{"earth", 5.64}, std::pair{"mars", 17.44}}) {
     const Body& b = shipped(name);

@@ -1,5 +1,5 @@
 // Cube sphere: face table, projections and their inverse, exact Jacobians, sphere gradient and
-// radial normal (MATH.md sections 1, 4, 5).
+// radial normal (docs/math.md sections 1, 4, 5).
 #include <gtest/gtest.h>
 
 #include <array>
@@ -71,7 +71,7 @@ std::vector<glm::dvec2> faceSamples(std::mt19937_64& rng, int randomCount) {
 }
 
 TEST(CubeSphere, FaceTableMatchesMathMd) {
-  // MATH.md section 1, row by row: e_m, e_s, e_t.
+  // docs/math.md section 1, row by row: e_m, e_s, e_t.
   const std::array<std::array<glm::dvec3, 3>, 6> expected = {{
       {{{1, 0, 0}, {0, 0, -1}, {0, -1, 0}}},
       {{{-1, 0, 0}, {0, 0, 1}, {0, -1, 0}}},
@@ -201,7 +201,7 @@ TEST(CubeSphere, TiesFollowXThenYThenZAndLandOnTheEdge) {
       EXPECT_EQ(fc.face, c.face) << toString(p) << " " << c.d.x << " " << c.d.y << " " << c.d.z;
       const bool tie = c.face != 5;
       if (tie) {
-        // On the edge, |U| or |V| is exactly 1 (MATH.md section 1: error 0): gnomonic divides
+        // On the edge, |U| or |V| is exactly 1 (docs/math.md section 1: error 0): gnomonic divides
         // equal numbers; equi-angular rounds (4/pi) * atan2(m, m) = (4/pi) * (pi/4) to 1.
         const double edge = std::max(std::abs(fc.uv.x), std::abs(fc.uv.y));
         EXPECT_EQ(edge, 1.0) << toString(p);

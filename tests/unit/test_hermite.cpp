@@ -140,7 +140,7 @@ Errors measure(const HeightNode& f, const TileKey& key, SampleMethod m, int N, T
 }  // namespace
 
 TEST(Hermite, ConvergenceOrders) {
-  // Smooth field on an equi-angular tile at level 2 (MATH.md 6 table): Hermite with the
+  // Smooth field on an equi-angular tile at level 2 (docs/math.md 6 table): Hermite with the
   // finite-difference twist converges as O(h^4) in value and O(h^3) in gradient; bilinear as
   // O(h^2) in value; the zero twist drops Hermite to O(h^2). Slopes fitted over N = 9..65 must be
   // within kConvergenceSlope of the theory.
@@ -277,7 +277,7 @@ TEST(Hermite, ContinuousAcrossCubeFaceEdgesAndCorners) {
 
 TEST(Hermite, GradientJumpAcrossFaceEdgeShrinksWithN) {
   // Across a face edge the two faces parameterise the surface differently, so the gradient is
-  // continuous only up to interpolation error (MATH.md 6): the jump must fall as N grows.
+  // continuous only up to interpolation error (docs/math.md 6): the jump must fall as N grows.
   const test::SineField f(1000.0, 5.0);
   const Projection pr = Projection::EquiAngular;
   const TileKey ka = TileKey::make(0, 1, 1, 0);

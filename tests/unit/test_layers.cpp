@@ -56,7 +56,7 @@ std::vector<Case> allLayers() {
   c.push_back({"eroded-simplex", makeEroded(ctx, ep), 2e5 / 128});
   WarpParams wp;
   wp.field = noise(NoiseBasis::Perlin, 3, 3e5, 6);
-  wp.field.amplitudeMeters = 0.7 * 3e5;  // strong warp: folds in places (MATH.md 11)
+  wp.field.amplitudeMeters = 0.7 * 3e5;  // strong warp: folds in places (docs/math.md 11)
   c.push_back({"warp", makeWarp(ctx, wp, makeFbm(ctx, noise(NoiseBasis::Perlin, 5, 1e5, 7))),
                1e5 / 16});
   CraterParams cp;

@@ -204,7 +204,7 @@ TEST(Noise, PrecisionAtLatticeCoordinate1e9) {
 TEST(Noise, SplitKeepsOffsetInUnitInterval) {
   const LatticePoint a = splitLattice({-1e-300, 1e9 + 0.25, -3.5});
   EXPECT_GE(a.frac[0], 0.0);
-  EXPECT_LE(a.frac[0], 1.0);  // may be exactly 1 (MATH.md 9)
+  EXPECT_LE(a.frac[0], 1.0);  // may be exactly 1 (docs/math.md 9)
   EXPECT_EQ(a.cell[1], 1000000000);
   EXPECT_EQ(a.frac[1], 0.25);
   EXPECT_EQ(a.cell[2], -4);

@@ -214,7 +214,7 @@ TEST(NoiseSimd, HighWordsAndCarriesMatchScalar) {
       }
     }
   }
-  // Exact lattice points, signed zeros and tiny negatives (offset F rounds to exactly 1, MATH.md
+  // Exact lattice points, signed zeros and tiny negatives (offset F rounds to exactly 1, docs/math.md
   // 9).
   const double special[] = {0.0,
                             -0.0,

@@ -54,7 +54,7 @@ struct RenderSettings {
   // jumped a crossing is taken back, so the surface found is the same.
   double relaxation = 1.6;
   MarchPrecision precision = MarchPrecision::Float32;
-  // The safe step's bound along each ray (MATH.md 7): the gap closes at most at m - w.d, so
+  // The safe step's bound along each ray (docs/math.md 7): the gap closes at most at m - w.d, so
   // grazing rays take longer steps and rays rising faster than any slope stop. false: the plain
   // bound Lambda = sqrt(1 + m^2) for every step (for comparison).
   bool boundAlongRay = true;
@@ -81,6 +81,10 @@ struct GpuStreamStats {
 struct RenderStats {
   double gpuMs = 0;
   double stepsMean = 0, stepsP95 = 0, stepsMax = 0;
+  // Passes of the march loop per 8-lane vector (the most steps among 8 pixels that run
+  // together: a row of an 8x8 workgroup), averaged: what a SIMD driver that runs a loop until its
+  // last lane is done pays for, against stepsMean.
+  double stepsVectorMean = 0;
   std::size_t tiles = 0;
   double bakeMs = 0, uploadMs = 0;
   double lambda = 1;  // the safe-step divisor used

@@ -5,7 +5,7 @@
 // Heights. `heightMeters` is always the *radial* height above the reference surface,
 // h_r = |X| - r0(X / |X|). For a sphere that is the geodetic height too; for an ellipsoid the
 // geodetic height (along the ellipsoid normal, GeographicLib) differs by ~ h delta^2 / 2 (5.6 mm
-// at 1 km on WGS84, MATH.md 5); queries report both. A latitude/longitude query means the radial
+// at 1 km on WGS84, docs/math.md 5); queries report both. A latitude/longitude query means the radial
 // line through the reference-surface point at geodetic (lat, lon, 0).
 //
 // Angles: degrees at this API, radians inside. Longitudes are normalised to [-180, 180).
@@ -78,10 +78,14 @@ struct Source {
 // slope bound, stopping at 1e-6 m of radial height, 200 000 steps). A footprint > 0 marches as the
 // raymarcher does (shaders/raymarch.glsl), step for step: over-relaxed safe steps bounded along
 // the ray, stopping once the gap is below max(t footprint, 1 mm), a probe 4 gaps ahead and
-// bisection, and, out of steps inside the shell, the last point as the hit. The report's CPU
+// false position (Illinois) until the bracket is kRefineWidth of that tolerance wide (at most
+// kRefineMax passes), and, out of steps inside the shell, the last point as the hit. The renderer
+// passes both constants to the shader. The report's CPU
 // reference uses it with the renderer's own slope bound, so that it stops where the GPU methods
 // stop.
 struct MarchRule {
+  static constexpr int kRefineMax = 10;            // refinement passes at most
+  static constexpr double kRefineWidth = 1.0 / 16;  // final bracket, in stopping tolerances
   double footprint = 0;  // stopping tolerance per metre of distance (hit fraction x pixel angle)
   int maxSteps = 200000;
   double slope = 0;       // the slope bound m (|grad_S r| / r); 0: the body's own

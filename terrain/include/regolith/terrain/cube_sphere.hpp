@@ -1,6 +1,6 @@
 #pragma once
 // The cube sphere: one face table, two projections with exact Jacobians, direction <-> face
-// coordinates. Conventions (docs/architecture.md, ../shared MATH.md section 1):
+// coordinates. Conventions (docs/architecture.md, ../shared docs/math.md section 1):
 //  - Body frame right-handed, +Z polar axis, +X through longitude 0. Directions w are unit vectors.
 //  - Face table: the OpenGL major-axis table; face = 2*axis + (component < 0). Every face frame is
 //    left-handed (e_s x e_t = -e_m), so the outward tangent cross product is x_V x x_U.
@@ -25,7 +25,7 @@ struct FaceFrame {
   glm::dvec3 t;      // e_t
 };
 
-// The face table (MATH.md section 1). face in [0, 6).
+// The face table (docs/math.md section 1). face in [0, 6).
 const FaceFrame& faceFrame(int face);
 
 // Gnomonic plane coordinate u from projection coordinate U, and c(u) = du/dU.
@@ -62,11 +62,11 @@ FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV);
 FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv);
 
 // Gradient on the unit sphere (a tangent vector, units of h per radian) from the derivatives of
-// h with respect to the projection coordinates (h_U, h_V) at (face, U, V). MATH.md section 4.
+// h with respect to the projection coordinates (h_U, h_V) at (face, U, V). docs/math.md section 4.
 glm::dvec3 sphereGradientFromFace(Projection p, int face, const glm::dvec2& UV, double hU,
                                   double hV);
 
-// Outward normal of the radial surface x(w) = r(w) w: n ~ r w - grad_S r (MATH.md section 5).
+// Outward normal of the radial surface x(w) = r(w) w: n ~ r w - grad_S r (docs/math.md section 5).
 // Returns a unit vector.
 glm::dvec3 radialNormal(const glm::dvec3& w, double r, const glm::dvec3& gradSr);
 

@@ -1,5 +1,5 @@
 #pragma once
-// Hermite heightfield tiles (DESIGN.md "The numbers behind the tile", MATH.md sections 2, 3, 6).
+// Hermite heightfield tiles (DESIGN.md "The numbers behind the tile", docs/math.md sections 2, 3, 6).
 //
 // Layout: N x N vertex-centred nodes per tile at s_i = i d, d = 1/(N-1), shared with the
 // neighbour tiles (and, at face edges, the neighbour face), plus a padding ring of `pad` nodes on
@@ -22,7 +22,7 @@
 namespace regolith::terrain {
 
 // How the twist h_st is stored. FiniteDifference: the symmetrised difference of the neighbouring
-// analytic gradients (MATH.md 3(b), O(d^2) error, keeps value O(d^4) / gradient O(d^3)).
+// analytic gradients (docs/math.md 3(b), O(d^2) error, keeps value O(d^4) / gradient O(d^3)).
 // Zero: X = 0 (free; value O(d^2), gradient O(d)).
 enum class TwistMode : std::uint8_t { Zero = 0, FiniteDifference = 1 };
 const char* toString(TwistMode m);

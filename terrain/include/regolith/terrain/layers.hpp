@@ -41,7 +41,7 @@ class HeightNode {
   // An upper bound of |H| in metres over the unit sphere (used for bounding shells).
   virtual double maxAbsHeight() const = 0;
   // An upper bound of |dH/dx| in metres per unit x (= per radian on the unit sphere), for safe
-  // raymarch steps (MATH.md 7). Built from per-basis bounds of |grad N| and |Hessian N| that are
+  // raymarch steps (docs/math.md 7). Built from per-basis bounds of |grad N| and |Hessian N| that are
   // measured maxima plus 10 % (test_noise checks them), propagated through each layer's chain
   // rule with the triangle inequality.
   virtual double maxGradient() const = 0;
@@ -120,7 +120,7 @@ struct RidgedParams {
   double ridgeGain = 2.0;  // [0, 8]
 };
 NodePtr makeRidged(const LayerContext& ctx, const RidgedParams& p);
-// Slope-damped ("eroded") fBm, Quilez form written in 3-D (MATH.md section 10), exact gradient
+// Slope-damped ("eroded") fBm, Quilez form written in 3-D (docs/math.md section 10), exact gradient
 // through each octave's Hessian: D_i = D_{i-1} + g_i,  H = A sum_i gain^i n_i / (1 + e |D_i|^2).
 struct ErodedParams {
   NoiseParams noise;
@@ -128,13 +128,13 @@ struct ErodedParams {
 };
 NodePtr makeEroded(const LayerContext& ctx, const ErodedParams& p);
 // Domain warp: H(x) = F(x + (A / R) G(x)), G = three fBm fields (seeds seed, seed+1, seed+2) of
-// unit amplitude; the gradient goes through the warp's Jacobian (MATH.md section 11).
+// unit amplitude; the gradient goes through the warp's Jacobian (docs/math.md section 11).
 struct WarpParams {
   NoiseParams field;  // the displacement fields; amplitudeMeters is the warp distance A
 };
 NodePtr makeWarp(const LayerContext& ctx, const WarpParams& p, NodePtr child);
 
-// Crater field (MATH.md section 8): craters in size classes j = 0..classes-1 with rim radius up
+// Crater field (docs/math.md section 8): craters in size classes j = 0..classes-1 with rim radius up
 // to maxRadius / 2^j, one candidate per cell of a 3-D lattice scaled to each class, kept with
 // probability `density`; radii within a class follow the power law N(>r) ~ r^-slope. Bowl, rim and
 // ejecta profile, C1, analytic gradient.

@@ -26,7 +26,7 @@ inline constexpr double kMaxLatticeCoordinate = 8589934592.0;
 
 struct LatticePoint {
   std::int64_t cell[3];
-  double frac[3];  // in [0, 1] (closed: 1 is possible for tiny negative p, see MATH.md 9)
+  double frac[3];  // in [0, 1] (closed: 1 is possible for tiny negative p, see docs/math.md 9)
 };
 LatticePoint splitLattice(const glm::dvec3& p);
 
