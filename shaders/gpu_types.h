@@ -58,7 +58,8 @@ REGOLITH_STRUCT(TileInfo) {
 // Quadtree page table node (binding 3, storage buffer): nodes 0..5 are the face roots.
 REGOLITH_STRUCT(PageNode) {
   ivec4 child;         // child index per quadrant (qx + 2 qy), -1 where absent
-  ivec4 tile;          // x: atlas layer of this node's tile (-1: none), yzw: unused
+  ivec4 tile;          // x: atlas layer of this node's tile (-1: none), y: parent node (-1: a face root),
+                       // z: the deepest tile at or above this node (-1: none), w: that tile's level
 };
 
 #ifdef __cplusplus

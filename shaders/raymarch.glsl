@@ -59,9 +59,8 @@ struct Blend {
   float a;           // weight of the upper level
 };
 int gUpper = -1, gLower = -1, gNode = -1;
-Blend blendOfWalk(float lambda) {
+Blend blendOfWalk(float lambda, int Lr) {  // Lr: gUpper's level
   Blend B;
-  int Lr = tiles[gUpper].key.y;
   float fade = Lr == 0 ? 1.0 : tiles[gUpper].extra.x;
   float l = min(lambda, float(Lr - 1) + fade);
   float u = clamp(l - float(Lr - 1), 0.0, 1.0);
@@ -171,7 +170,7 @@ Blend findBlend(dvec3 w, double dist, out int face, out dvec2 UV) {
     }
     gNode = node;
   }
-  return blendOfWalk(lambda);
+  return blendOfWalk(lambda, tiles[gUpper].key.y);
 }
 
 // Tile-local (s, t) of face coordinates, formed in double (tile-local addressing).
@@ -297,19 +296,24 @@ vec2 faceOffset(int face, vec3 p) {
 
 // The face holding p, and p's offset on it. The first guess (the major axis of the coarse
 // float point) can be wrong by the float rounding of C, 0.5 m on the Earth, which is a whole
-// tile at level 24; the offset says exactly which side of the edge p lies, so move across.
+// tile at level 24; the offset says exactly which side of the edge p lies, so move across (twice
+// at a corner). Straight-line code, three evaluations, no loop: the driver pays for a loop's
+// bookkeeping on every pass of the march even when no lane moves.
+int faceAcross(int f, vec2 dF) {
+  vec2 fh = frame.faces[5 * f + 3].zw, fl = frame.faces[5 * f + 4].xy;
+  vec2 below = -(fh + (fl + dF)), above = (fh - 1.0) + (fl + dF);  // > 0: beyond that edge
+  vec2 over = max(below, above);
+  bool sAxis = over.x >= over.y;
+  float sgn = (sAxis ? above.x >= below.x : above.y >= below.y) ? 1.0 : -1.0;
+  return max(over.x, over.y) <= 0.0 ? f : faceOfF(sgn * (sAxis ? faceS(f) : faceT(f)));
+}
 int faceAndOffset(vec3 p, out vec2 dF) {
   int f = faceOfF(frame.camDir.xyz * frame.camDir.w + p);
-  for (int k = 0; k < 3; ++k) {
-    dF = faceOffset(f, p);
-    vec2 fh = frame.faces[5 * f + 3].zw, fl = frame.faces[5 * f + 4].xy;
-    vec2 below = -(fh + (fl + dF)), above = (fh - 1.0) + (fl + dF);  // > 0: beyond that edge
-    vec2 over = max(below, above);
-    if (k == 2 || max(over.x, over.y) <= 0.0) break;
-    bool sAxis = over.x >= over.y;
-    float sgn = (sAxis ? above.x >= below.x : above.y >= below.y) ? 1.0 : -1.0;
-    f = faceOfF(sgn * (sAxis ? faceS(f) : faceT(f)));
-  }
+  dF = faceOffset(f, p);
+  f = faceAcross(f, dF);
+  dF = faceOffset(f, p);
+  f = faceAcross(f, dF);
+  dF = faceOffset(f, p);
   return f;
 }
 
@@ -348,47 +352,55 @@ bool holds(int layer, Addr a) {
   return k.x == a.face && k.y <= a.level && all(equal(a.xy >> (a.level - k.y), k.zw));
 }
 
-// A fixed tile set: the deepest resident tile holding the address (the set need not be
-// ancestor-closed, so walk through empty nodes). The last tile is kept: consecutive steps
-// mostly stay in one tile, and the set is a cut, so a hit skips the walk.
-int gLastLayer = -1;
-int findTile(Addr a) {
-  if (gLastLayer >= 0 && holds(gLastLayer, a)) return gLastLayer;
-  int node = a.face, layer = nodes[node].tile.x;
-  for (int l = 0; l < a.level; ++l) {
-    ivec2 q = (a.xy >> (a.level - 1 - l)) & 1;
-    int c = nodes[node].child[q.x + 2 * q.y];
-    if (c < 0) break;
-    node = c;
-    if (nodes[c].tile.x >= 0) layer = nodes[c].tile.x;
+// The page-table walk, kept between steps in registers: the node, its face, level and (x, y).
+// Each lookup goes up from the last node to the common ancestor with the new address and down
+// again (the node's parent is in the table), so a step into the neighbouring tile costs a level or
+// two, not a walk from the root; a step in the same tile costs one pass.
+int gNodeFace = -1, gNodeLevel = 0;
+ivec2 gNodeXY = ivec2(0);
+
+// Moves the kept node to the deepest node on the address's path at most `target` deep (target <=
+// a.level). Streamed sets are ancestor-closed, so every node there holds a tile.
+void walkTo(Addr a, int target) {
+  if (gNodeFace != a.face) {
+    gNode = a.face;
+    gNodeFace = a.face;
+    gNodeLevel = 0;
+    gNodeXY = ivec2(0);
   }
-  gLastLayer = layer;
-  return layer;
+  for (int it = 0; it < 60; ++it) {  // up and down at most 28 levels each
+    bool inside = gNodeLevel <= target && all(equal(a.xy >> (a.level - min(gNodeLevel, a.level)), gNodeXY));
+    ivec2 q = (a.xy >> max(a.level - 1 - gNodeLevel, 0)) & 1;
+    int c = nodes[gNode].child[q.x + 2 * q.y];
+    if (!inside) {
+      gNode = nodes[gNode].tile.y;  // a face root always holds the address: never -1 here
+      gNodeLevel -= 1;
+      gNodeXY >>= 1;
+    } else if (gNodeLevel < target && c >= 0) {
+      gNode = c;
+      gNodeLevel += 1;
+      gNodeXY = 2 * gNodeXY + q;
+    } else {
+      break;
+    }
+  }
+}
+
+// A fixed tile set (setTiles): the deepest resident tile holding the address (the set need not be
+// ancestor-closed: each node knows the deepest tile at or above it, and that tile's level).
+int findTile(Addr a, out int lv) {
+  walkTo(a, a.level);
+  ivec2 t = nodes[gNode].tile.zw;
+  lv = t.y;
+  return t.x;
 }
 
 // Streamed tiles (blendOfWalk above): the deepest tile at or above ceil(lambda) and its parent.
 Blend findBlend(Addr a, float lambda) {
-  bool cached = false;
-  if (gUpper >= 0 && holds(gUpper, a)) {
-    int lv = tiles[gUpper].key.y;
-    ivec4 c = nodes[gNode].child;
-    cached = lv == a.level || (c.x < 0 && c.y < 0 && c.z < 0 && c.w < 0);
-  }
-  if (!cached) {
-    int node = a.face;
-    gUpper = nodes[node].tile.x;
-    gLower = -1;
-    for (int l = 0; l < a.level; ++l) {
-      ivec2 q = (a.xy >> (a.level - 1 - l)) & 1;
-      int c = nodes[node].child[q.x + 2 * q.y];
-      if (c < 0 || nodes[c].tile.x < 0) break;
-      node = c;
-      gLower = gUpper;
-      gUpper = nodes[c].tile.x;
-    }
-    gNode = node;
-  }
-  return blendOfWalk(lambda);
+  walkTo(a, a.level);
+  gUpper = nodes[gNode].tile.x;
+  gLower = gNodeLevel > 0 ? nodes[nodes[gNode].tile.y].tile.x : -1;
+  return blendOfWalk(lambda, gNodeLevel);
 }
 
 // A tile's height reference relative to R_c = R_ref + hc (hc: the camera's own altitude, a
@@ -420,8 +432,8 @@ float heightAt(vec3 p, float dist, bool wantGrad, out vec3 gradS) {
     return h;
   }
   Addr a = addressAt(f, dF, frame.levels.x);
-  int layer = findTile(a);
-  int lv = tiles[layer].key.y;
+  int lv;
+  int layer = findTile(a, lv);
   vec2 st = stAt(a, lv);
   if (wantGrad) {
     vec3 hg = tileValueGrad(kMethod, layer, st);

@@ -202,12 +202,33 @@ static void insertPageNode(std::vector<gpu::PageNode>& nodes, const TileKey& k, 
     const int q = int((k.x >> shift) & 1u) + 2 * int((k.y >> shift) & 1u);
     if (nodes[std::size_t(node)].child.at(q) < 0) {
       const int fresh = int(nodes.size());
-      nodes.push_back({{-1, -1, -1, -1}, {-1, 0, 0, 0}});  // may reallocate: index, not pointer
+      nodes.push_back({{-1, -1, -1, -1}, {-1, node, -1, 0}});  // may reallocate: index, not pointer
       nodes[std::size_t(node)].child.at(q) = fresh;
     }
     node = nodes[std::size_t(node)].child.at(q);
   }
   nodes[std::size_t(node)].tile.x = layer;
+}
+
+// The deepest tile at or above each node (tile.z) and its level (tile.w), parents before
+// children: nodes are appended after their parent, so one pass in index order does it.
+static void inheritTiles(std::vector<gpu::PageNode>& nodes) {
+  std::vector<int> level(nodes.size(), 0);
+  for (std::size_t n = 0; n < nodes.size(); ++n) {
+    gpu::PageNode& v = nodes[n];
+    const int parent = v.tile.y;
+    if (parent >= 0) level[n] = level[std::size_t(parent)] + 1;
+    if (v.tile.x >= 0) {
+      v.tile.z = v.tile.x;
+      v.tile.w = level[n];
+    } else if (parent >= 0) {
+      v.tile.z = nodes[std::size_t(parent)].tile.z;
+      v.tile.w = nodes[std::size_t(parent)].tile.w;
+    } else {
+      v.tile.z = -1;
+      v.tile.w = 0;
+    }
+  }
 }
 
 struct Renderer::Impl {
@@ -317,7 +338,7 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
 
   // Page table: 6 roots, then nodes as needed.
   std::vector<gpu::PageNode> nodes(6);
-  for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, 0, 0, 0}};
+  for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, -1, -1, 0}};
   std::vector<gpu::TileInfo> info(keys.size());
   double maxSlope = 0, lo = 1e300, hi = -1e300;
   impl_->maxLevel = 0;
@@ -333,6 +354,7 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
     impl_->maxLevel = std::max(impl_->maxLevel, k.level);
     insertPageNode(nodes, k, int(i));
   }
+  inheritTiles(nodes);
   for (int f = 0; f < 6; ++f) {
     const gpu::ivec4& c = nodes[f].child;
     if (nodes[f].tile.x < 0 && c.x < 0 && c.y < 0 && c.z < 0 && c.w < 0)
@@ -503,7 +525,7 @@ void Renderer::integrate(const Camera& cam, RenderStats* stats) {
   }
   // Page table and tile records of the drawn set.
   std::vector<gpu::PageNode> nodes(6);
-  for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, 0, 0, 0}};
+  for (auto& n : nodes) n = {{-1, -1, -1, -1}, {-1, -1, -1, 0}};
   auto* info = static_cast<gpu::TileInfo*>(I.tiles.mapped);
   double maxSlope = 0, lo = 1e300, hi = -1e300;
   int maxLevel = 0;
@@ -526,6 +548,7 @@ void Renderer::integrate(const Camera& cam, RenderStats* stats) {
     maxLevel = std::max(maxLevel, k.level);
     insertPageNode(nodes, k, int(g.layer));
   }
+  inheritTiles(nodes);
   I.maxLevel = maxLevel;
   for (int f = 0; f < 6; ++f)
     if (nodes[f].tile.x < 0) throw Error("streaming: the root tile of face " + std::to_string(f) + " is not resident");

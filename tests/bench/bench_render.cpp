@@ -139,7 +139,9 @@ int main(int argc, char** argv) {
     double alt, pitch;
     int w, h;
   };
-  const ViewSpec viewSpecs[] = {{"orbit", 2.0e5, -25.0, 640, 360}, {"near", 3.0e4, -20.0, 320, 180}};
+  // "sky": the orbit camera looking up, no ray meets the shell: the per-pixel cost outside the march.
+  const ViewSpec viewSpecs[] = {{"orbit", 2.0e5, -25.0, 640, 360}, {"near", 3.0e4, -20.0, 320, 180},
+                                {"sky", 2.0e5, 60.0, 640, 360}};
   const int W = 640, H = 360;
   std::vector<std::vector<std::uint32_t>> strip;
   for (const ViewSpec& vs : viewSpecs) {
