@@ -294,25 +294,24 @@ vec2 faceOffset(int face, vec3 p) {
   return 0.5 * du;
 }
 
-// The face holding p, and p's offset on it. The first guess (the major axis of the coarse
-// float point) can be wrong by the float rounding of C, 0.5 m on the Earth, which is a whole
-// tile at level 24; the offset says exactly which side of the edge p lies, so move across (twice
-// at a corner). Straight-line code, three evaluations, no loop: the driver pays for a loop's
-// bookkeeping on every pass of the march even when no lane moves.
-int faceAcross(int f, vec2 dF) {
-  vec2 fh = frame.faces[5 * f + 3].zw, fl = frame.faces[5 * f + 4].xy;
-  vec2 below = -(fh + (fl + dF)), above = (fh - 1.0) + (fl + dF);  // > 0: beyond that edge
-  vec2 over = max(below, above);
-  bool sAxis = over.x >= over.y;
-  float sgn = (sAxis ? above.x >= below.x : above.y >= below.y) ? 1.0 : -1.0;
-  return max(over.x, over.y) <= 0.0 ? f : faceOfF(sgn * (sAxis ? faceS(f) : faceT(f)));
-}
+// The face holding p, and p's offset on it. The face is the major axis of X = C + p, decided on
+// X to about 1e-7 m: s = hi + p rounded, its rounding error exactly (TwoSum, `precise` so the
+// compiler keeps it), plus C's lo part; where two |X| components are close their difference is
+// exact (Sterbenz), so the choice is the double one but for ties within that error. There the
+// offset leaves the face by a rounding, which the pad covers. Straight-line code, one offset
+// evaluation: the driver pays for every loop and branch on every pass of the march.
 int faceAndOffset(vec3 p, out vec2 dF) {
-  int f = faceOfF(frame.camDir.xyz * frame.camDir.w + p);
-  dF = faceOffset(f, p);
-  f = faceAcross(f, dF);
-  dF = faceOffset(f, p);
-  f = faceAcross(f, dF);
+  vec3 hi = frame.cameraHi.xyz;
+  precise vec3 sx = hi + p;
+  precise vec3 bv = sx - hi;
+  precise vec3 ex = ((hi - (sx - bv)) + (p - bv)) + frame.cameraLo.xyz;
+  vec3 sg = vec3(sx.x < 0.0 ? -1.0 : 1.0, sx.y < 0.0 ? -1.0 : 1.0, sx.z < 0.0 ? -1.0 : 1.0);
+  precise vec3 aS = abs(sx);
+  precise vec3 aE = sg * ex;
+  precise float dxy = (aS.x - aS.y) + (aE.x - aE.y);
+  precise float dxz = (aS.x - aS.z) + (aE.x - aE.z);
+  precise float dyz = (aS.y - aS.z) + (aE.y - aE.z);
+  int f = dxy >= 0.0 && dxz >= 0.0 ? (sg.x < 0.0 ? 1 : 0) : dyz >= 0.0 ? (sg.y < 0.0 ? 3 : 2) : (sg.z < 0.0 ? 5 : 4);
   dF = faceOffset(f, p);
   return f;
 }

@@ -447,7 +447,11 @@ TEST(Render, Fp32MarchMatchesTheFp64March) {
   };
   const V views[] = {{&defaultBody(), 10, 20, 2e6, 0, -90},  {&defaultBody(), 10, 20, 2e5, 30, -40},
                      {&defaultBody(), 10, 20, 3000, 60, -8}, {&defaultBody(), 10, 20, 600, 90, -2},
-                     {&earth, 27.0, -81.0, 5.0, 45, -5}};
+                     {&earth, 27.0, -81.0, 5.0, 45, -5},
+                     // On a cube edge (faces +X and +Y) and at a cube corner (+X, +Y, +Z), low,
+                     // looking across them: the fp32 face choice against the fp64 one.
+                     {&defaultBody(), 0.0, 45.0, 50.0, 90, -6},
+                     {&defaultBody(), 35.2643897, 45.0, 50.0, 45, -6}};
   for (const V& v : views) {
     const double ground = v.b->surfaceAtLatLon(v.lat, v.lon, Source::direct()).heightMeters;
     const Camera cam = cameraFromGeodetic(*v.b, v.lat, v.lon, std::max(ground, 0.0) + v.alt, v.heading, v.pitch);
