@@ -277,17 +277,21 @@ vec3 gD;  // ray direction
 // the camera's reference f0 (docs/math.md 2): u - u0 = (A_s + a_s . p) / (A_m + e_m . p), with
 // A = a . C formed in double on the CPU, so both terms are small near the camera.
 vec2 faceOffset(int face, vec3 p) {
-  vec4 A = frame.faces[5 * face], B = frame.faces[5 * face + 1], M = frame.faces[5 * face + 2];
+  // a_s = e_s - u0 e_m and a_t from the face's unit axes (selects, no table reads): e . p is exact,
+  // and so is every component of a_s, so a_s . p rounds as the stored vector's would. Only the
+  // per-face scalars come from the table (a gather per lane each).
+  vec2 u0 = frame.faces[5 * face + 3].xy;
+  float mp = dot(faceMajor(face), p), sp = dot(faceS(face), p), tp = dot(faceT(face), p);
   // The point is in front of the face (e_m . X > 0) when the face is its own; at the body's very
   // centre (X = 0) any face will do. Beyond |u| = 1e6 the point is on another face anyway.
-  float den = max(M.w + dot(M.xyz, p), 1e-30);
-  vec2 du = clamp(vec2(A.w + dot(A.xyz, p), B.w + dot(B.xyz, p)) / den, vec2(-1e6), vec2(1e6));
+  float den = max(frame.faces[5 * face + 2].w + mp, 1e-30);
+  vec2 du = clamp(vec2(frame.faces[5 * face].w + (sp - u0.x * mp), frame.faces[5 * face + 1].w + (tp - u0.y * mp)) / den,
+                  vec2(-1e6), vec2(1e6));
   if (kProjection == 1) {
     // U - U0 = (4/pi)(atan u - atan u0) with u = u0 + du: the argument of
     // (1 - i u0)(1 + i u) = (1 + u0 u) + i du, so one two-argument atan per axis, exact in every
     // quadrant (1 + u0 u <= 0 only at the far corners seen from the opposite edge), with nothing
     // to cancel near the camera where du is small.
-    vec2 u0 = frame.faces[5 * face + 3].xy;
     vec2 q = 1.0 + u0 * (u0 + du);
     du = vec2(atan(du.x, q.x), atan(du.y, q.y)) * (4.0 / kPi);
   }

@@ -51,13 +51,13 @@ float hBicubic(int layer, float x, float y) {
   cellOf(x, -kPad + 1, kN - 3 + kPad, i, a);
   cellOf(y, -kPad + 1, kN - 3 + kPad, j, b);
   vec4 wx = catmullRom(a), wy = catmullRom(b);
-  float sum = 0.0;
-  for (int q = 0; q < 4; ++q) {
-    vec4 row = vec4(texelH(layer, i - 1, j - 1 + q), texelH(layer, i, j - 1 + q),
-                    texelH(layer, i + 1, j - 1 + q), texelH(layer, i + 2, j - 1 + q));
-    sum += wy[q] * dot(wx, row);
-  }
-  return sum;
+  // Written out row by row: a driver that does not unroll loops pays a loop's bookkeeping for
+  // each of the four rows otherwise, which would be a cost of the shader, not of the method.
+  vec4 r0 = vec4(texelH(layer, i - 1, j - 1), texelH(layer, i, j - 1), texelH(layer, i + 1, j - 1), texelH(layer, i + 2, j - 1));
+  vec4 r1 = vec4(texelH(layer, i - 1, j), texelH(layer, i, j), texelH(layer, i + 1, j), texelH(layer, i + 2, j));
+  vec4 r2 = vec4(texelH(layer, i - 1, j + 1), texelH(layer, i, j + 1), texelH(layer, i + 1, j + 1), texelH(layer, i + 2, j + 1));
+  vec4 r3 = vec4(texelH(layer, i - 1, j + 2), texelH(layer, i, j + 2), texelH(layer, i + 1, j + 2), texelH(layer, i + 2, j + 2));
+  return dot(wy, vec4(dot(wx, r0), dot(wx, r1), dot(wx, r2), dot(wx, r3)));
 }
 
 // Cubic B-spline weights folded into 2 bilinear taps per axis (see samplers.cpp).
