@@ -249,7 +249,11 @@ double seaRadius(dvec3 w) {
 // higher), the march's g. The sea is part of the marched surface, so the land/sea decision is
 // made on the same stopping tolerance as the hit.
 // Also w . d there (w the unit radial direction), for the step bound along the ray.
-mreal gap(mreal t, out mreal wd) {
+struct Under {
+  float h;
+};
+mreal gap(mreal t, out mreal wd, out Under u) {
+  u.h = 0.0;
   dvec3 X = gC + t * gD;
   double rho = len64(X);
   dvec3 w = X / rho;
@@ -260,7 +264,7 @@ mreal gap(mreal t, out mreal wd) {
 }
 
 // The surface under C + t d: direction, r - R_ref and grad_S r, for shading.
-void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
+void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
   dvec3 wd = unit64(gC + t * gD);
   double r = radiusAt(wd, t);
   sea = kSea != 0 && seaRadius(wd) > r;
@@ -410,42 +414,57 @@ Blend findBlend(Addr a, float lambda) {
 // float): hi - hc is exact when the two are close (Sterbenz), then the lo part of the double.
 float refAboveRc(int layer) { return (tiles[layer].heights.x - frame.camAlt.y) + tiles[layer].extra.y; }
 
-// r - R_c of the surface under camera-relative p (and grad_S r when asked).
-float heightAt(vec3 p, float dist, bool wantGrad, out vec3 gradS) {
+// The surface under camera-relative p: r - R_c, the face and its (U, V) there, and, when asked,
+// h_U and h_V (blended across levels when streaming). For Hermite the gradient comes from the same
+// four texels as the value, so the march asks for it on every step and keeps the last point's
+// (no second lookup for shading); the other methods take central differences, asked for once.
+struct Under {
+  float h;
+  int face;
+  vec2 UV;
+  vec2 hUV;
+};
+Under underPoint(vec3 p, float dist, bool wantGrad) {
   vec2 dF;
-  int f = faceAndOffset(p, dF);
-  gradS = vec3(0.0);
+  Under u;
+  u.face = faceAndOffset(p, dF);
+  u.hUV = vec2(0.0);
   if (kStreamed != 0) {
     float lambda = frame.lod.y - log2(max(dist, 1e-3));
-    Addr a = addressAt(f, dF, clamp(int(ceil(lambda)), 0, frame.levels.x));
+    Addr a = addressAt(u.face, dF, clamp(int(ceil(lambda)), 0, frame.levels.x));
     Blend B = findBlend(a, lambda);
     vec2 su = stAt(a, B.upperLevel);
-    float h = refAboveRc(B.upper) + tileValue(kMethod, B.upper, su);
-    vec2 sl = vec2(0.0);
-    if (B.lower >= 0) {
-      sl = stAt(a, B.upperLevel - 1);
-      h = mix(refAboveRc(B.lower) + tileValue(kMethod, B.lower, sl), h, B.a);
-    }
+    vec2 sl = stAt(a, max(B.upperLevel - 1, 0));
+    u.UV = faceUV(a);
     if (wantGrad) {
-      vec2 hUV = tileValueGrad(kMethod, B.upper, su).yz * (float(1 << B.upperLevel) * 0.5);
-      if (B.lower >= 0)
-        hUV = mix(tileValueGrad(kMethod, B.lower, sl).yz * (float(1 << (B.upperLevel - 1)) * 0.5), hUV, B.a);
-      gradS = sphereGradientFromFace(f, faceUV(a), hUV.x, hUV.y, kProjection);
+      vec3 gu = tileValueGrad(kMethod, B.upper, su);
+      u.h = refAboveRc(B.upper) + gu.x;
+      u.hUV = gu.yz * (float(1 << B.upperLevel) * 0.5);
+      if (B.lower >= 0) {
+        vec3 gl = tileValueGrad(kMethod, B.lower, sl);
+        u.h = mix(refAboveRc(B.lower) + gl.x, u.h, B.a);
+        u.hUV = mix(gl.yz * (float(1 << max(B.upperLevel - 1, 0)) * 0.5), u.hUV, B.a);
+      }
+    } else {
+      u.h = refAboveRc(B.upper) + tileValue(kMethod, B.upper, su);
+      if (B.lower >= 0) u.h = mix(refAboveRc(B.lower) + tileValue(kMethod, B.lower, sl), u.h, B.a);
     }
-    return h;
+    return u;
   }
-  Addr a = addressAt(f, dF, frame.levels.x);
+  Addr a = addressAt(u.face, dF, frame.levels.x);
   int lv;
   int layer = findTile(a, lv);
   vec2 st = stAt(a, lv);
+  u.UV = faceUV(a);
   if (wantGrad) {
     vec3 hg = tileValueGrad(kMethod, layer, st);
-    float dsdU = float(1 << lv) * 0.5;  // h_U = h_s ds/dU
-    gradS = sphereGradientFromFace(f, faceUV(a), hg.y * dsdU, hg.z * dsdU, kProjection);
+    u.h = refAboveRc(layer) + hg.x;
+    u.hUV = hg.yz * (float(1 << lv) * 0.5);  // h_U = h_s ds/dU
+  } else {
+    u.h = refAboveRc(layer) + tileValue(kMethod, layer, st);
   }
-  return refAboveRc(layer) + tileValue(kMethod, layer, st);
+  return u;
 }
-
 
 // The sea above R_c in the direction of X (camera-relative p plus C, coarse: the sea is smooth):
 // r - R_ref = (sa - R_ref) - sa q w_z^2 / (s (1 + s)), s = sqrt(1 + q w_z^2), without cancellation.
@@ -460,11 +479,13 @@ float seaAboveRc(vec3 X) {
 // float term is small or carries only a relative rounding. rho itself (coarse) is only needed in
 // the denominator; R_c = |C| to float rounding, so that is 0 only for a camera at the centre, at
 // p = 0. Also w . d, for the step bound along the ray.
-mreal gap(mreal t, out mreal wd) {
-  vec3 p = t * gD, g;
+const bool kFusedGradient = kMethod == METHOD_HERMITE;
+mreal gap(mreal t, out mreal wd, out Under u) {
+  vec3 p = t * gD;
   vec3 X = frame.camDir.xyz * frame.camDir.w + p;
   float rho = max(length(X), 1e-30);
-  float h = heightAt(p, t, false, g);
+  u = underPoint(p, t, kFusedGradient);
+  float h = u.h;
   if (kSea != 0) h = max(h, seaAboveRc(X));
   float Cn = frame.camDir.w;
   float num = (frame.camAlt.x + 2.0 * Cn * dot(frame.camDir.xyz, p)) + dot(p, p);
@@ -472,14 +493,17 @@ mreal gap(mreal t, out mreal wd) {
   return num / max(rho + (frame.body.x + frame.camAlt.y), 1e-30) - h;
 }
 
-void surfaceAt(mreal t, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
+// The surface under C + t d for shading: direction, r - R_ref, grad_S r, sea or land; from the
+// march's own sample when it carried the gradient.
+void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
   vec3 p = t * gD;
   vec3 X = frame.camDir.xyz * frame.camDir.w + p;
   w = normalize(X);
-  float h = heightAt(p, t, true, gradS);
+  Under u = kFusedGradient ? kept : underPoint(p, t, true);
+  gradS = sphereGradientFromFace(u.face, u.UV, u.hUV.x, u.hUV.y, kProjection);
   float hs = kSea != 0 ? seaAboveRc(X) : -1e30;
-  sea = hs > h;
-  hRel = (sea ? hs : h) + frame.camAlt.y;
+  sea = hs > u.h;
+  hRel = (sea ? hs : u.h) + frame.camAlt.y;
 }
 #endif  // REGOLITH_DOUBLE
 
@@ -526,6 +550,8 @@ void main() {
   vec4 auxv = vec4(0.0, 0.0, 0.0, -1.0);
   uint n = 0u;
   mreal t = 0.0;
+  Under kept;  // the sample under the point the march ends on (see the loop)
+  kept.h = 0.0;
   if (disc >= 0.0) {
     float sq = sqrt(disc);
     float t1 = -b + sq;
@@ -555,11 +581,14 @@ void main() {
       // exactly the points a march-then-refine loop would, in the same order.
       int mode = 0, i = 0, k = 0, side = -1;
       mreal ta = t, tb = t, ga = 0.0, gb = 0.0, gaTrue = 0.0, gPrev = 0.0, width = 0.0;
+      // The sample of the point the ray will end on if it stops now (the last point kept above
+      // the surface), for shading without a second lookup when the march carries the gradient.
       for (int pass = 0; pass < maxSteps + kRefineMax + 1; ++pass) {
         // The point of this pass: the march's, the probe's, or the false-position point.
         mreal tq = mode == 0 ? t : mode == 1 ? tb : ta + ga * (tb - ta) / (ga - gb);
         mreal wd;
-        mreal g = gap(tq, wd);
+        Under uq;
+        mreal g = gap(tq, wd, uq);
         ++n;
         bool done = false;
         if (mode == 0) {
@@ -568,6 +597,7 @@ void main() {
             // image), or the shell entry's rounding put it just under a surface at the shell.
             if (t == 0.0) inside = true;
             else hit = true;
+            kept = uq;
             break;
           }
           // The new point's root-free radius behind it: g falls going back at most at the opening
@@ -586,6 +616,7 @@ void main() {
             // just beyond a point above the surface: the probe 4 g ahead), then close the bracket
             // by false position (the Illinois rule, docs/math.md 7), keeping the point on the outer side,
             // until it is a sixteenth of the footprint wide.
+            if (g >= 0.0) kept = uq;  // else the last accepted point's, already kept
             ta = g < 0.0 ? tPrev : t;
             ga = g < 0.0 ? gPrev : g;
             tb = g < 0.0 ? t : t + 4.0 * g;
@@ -599,6 +630,7 @@ void main() {
           } else {
             tPrev = t;
             gPrev = g;
+            kept = uq;
             rPrev = g / (alongRay ? min(lam, slopeM - wd) : lam);
             step = omega * rPrev;
             t += step;
@@ -622,6 +654,7 @@ void main() {
           // Illinois: when the same end moves twice, halve the other end's value.
           if (g >= 0.0) {
             ta = tq;
+            kept = uq;
             ga = g;
             gaTrue = g;
             if (side == 0) gb *= 0.5;
@@ -650,7 +683,7 @@ void main() {
       vec3 w, gradS;
       float hRel;
       bool sea;
-      surfaceAt(t, w, hRel, gradS, sea);
+      surfaceAt(t, kept, w, hRel, gradS, sea);
       if (sea) {
         // The sea: the normal of the ellipsoid (sa, sa, sc), X scaled by (1, 1, sa^2 / sc^2).
         vec3 nrm = normalize(w * vec3(1.0, 1.0, 1.0 + frame.seaK.y));
