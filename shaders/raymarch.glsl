@@ -580,7 +580,7 @@ void main() {
       // 1, 2), each lane in its own, with one surface evaluation per pass. Each lane evaluates
       // exactly the points a march-then-refine loop would, in the same order.
       int mode = 0, i = 0, k = 0, side = -1;
-      mreal ta = t, tb = t, ga = 0.0, gb = 0.0, gaTrue = 0.0, gPrev = 0.0, width = 0.0;
+      mreal ta = t, tb = t, ga = 0.0, gb = 0.0, gaTrue = 0.0, gbTrue = 0.0, gPrev = 0.0, width = 0.0;
       // The sample of the point the ray will end on if it stops now (the last point kept above
       // the surface), for shading without a second lookup when the march carries the gradient.
       for (int pass = 0; pass < maxSteps + kRefineMax + 1; ++pass) {
@@ -622,6 +622,7 @@ void main() {
             tb = g < 0.0 ? t : t + 4.0 * g;
             gb = g;
             gaTrue = ga;
+            gbTrue = g;
             width = eps * kRefineWidth;
             mode = g < 0.0 ? 2 : 1;
             done = g == 0.0;
@@ -646,10 +647,12 @@ void main() {
           ++i;
           if (mode == 0 && i >= maxSteps) break;  // the budget spent on a relaxation roll-back
         } else if (mode == 1) {
-          // The probe: no sign change within 4 g, so the point stays where it is.
+          // The probe: no sign change within 4 g, so the point stays where it is; a bracket whose
+          // secant already puts the outer end within the width of the root needs nothing more.
           mode = 2;
           gb = g;
-          done = g >= 0.0;
+          gbTrue = g;
+          done = g >= 0.0 || gaTrue * (tb - ta) <= width * (gaTrue - gbTrue);
         } else {
           // Illinois: when the same end moves twice, halve the other end's value.
           if (g >= 0.0) {
@@ -662,11 +665,14 @@ void main() {
           } else {
             tb = tq;
             gb = g;
+            gbTrue = g;
             if (side == 1) ga *= 0.5;
             side = 1;
           }
           ++k;
-          if (k == kRefineMax || tb - ta <= width || gaTrue == 0.0) {
+          // Done when the outer end is within the width of the root, by the secant of the true
+          // values over the bracket (so at most the bracket's width, and 0 on the surface).
+          if (k == kRefineMax || gaTrue * (tb - ta) <= width * (gaTrue - gbTrue)) {
             t = ta;
             done = true;
           }

@@ -396,7 +396,12 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
           gb = gapAt(tb, nullptr);
           if (gb >= 0) return hitAt(t);
         }
-        double gaTrue = ga;
+        const double width = eps * MarchRule::kRefineWidth;
+        double gaTrue = ga, gbTrue = gb;
+        // Done when the outer end is within the width of the root, by the secant of the true
+        // values over the bracket.
+        auto close = [&] { return gaTrue * (tb - ta) <= width * (gaTrue - gbTrue); };
+        if (close()) return hitAt(ta);
         int side = -1;
         for (int k = 0; k < MarchRule::kRefineMax; ++k) {
           const double tm = ta + ga * (tb - ta) / (ga - gb);
@@ -408,11 +413,11 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
             side = 0;
           } else {
             tb = tm;
-            gb = gm;
+            gb = gbTrue = gm;
             if (side == 1) ga *= 0.5;
             side = 1;
           }
-          if (tb - ta <= eps * MarchRule::kRefineWidth || gaTrue == 0) break;
+          if (close()) break;
         }
         return hitAt(ta);
       }

@@ -78,14 +78,15 @@ struct Source {
 // slope bound, stopping at 1e-6 m of radial height, 200 000 steps). A footprint > 0 marches as the
 // raymarcher does (shaders/raymarch.glsl), step for step: over-relaxed safe steps bounded along
 // the ray, stopping once the gap is below max(t footprint, 1 mm), a probe 4 gaps ahead and
-// false position (Illinois) until the bracket is kRefineWidth of that tolerance wide (at most
+// false position (Illinois) until the outer end is within kRefineWidth of that tolerance of the
+// root, by the secant of the bracket's true values (at most
 // kRefineMax passes), and, out of steps inside the shell, the last point as the hit. The renderer
 // passes both constants to the shader. The report's CPU
 // reference uses it with the renderer's own slope bound, so that it stops where the GPU methods
 // stop.
 struct MarchRule {
   static constexpr int kRefineMax = 10;            // refinement passes at most
-  static constexpr double kRefineWidth = 1.0 / 16;  // final bracket, in stopping tolerances
+  static constexpr double kRefineWidth = 1.0 / 16;  // final distance to the root, in stopping tolerances
   double footprint = 0;  // stopping tolerance per metre of distance (hit fraction x pixel angle)
   int maxSteps = 200000;
   double slope = 0;       // the slope bound m (|grad_S r| / r); 0: the body's own
