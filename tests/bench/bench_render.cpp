@@ -182,7 +182,7 @@ int main(int argc, char** argv) {
         savePng(outDir + "/method_" + toString(m) + ".png", vs.w, vs.h, img.rgba);
         strip.push_back(img.rgba);
       } else {
-        savePng(outDir + "/near_" + toString(m) + ".png", vs.w, vs.h, img.rgba);
+        savePng(outDir + "/" + vs.name + "_" + toString(m) + ".png", vs.w, vs.h, img.rgba);
       }
     }
     // The same view through the streaming quadtree (what worldgen render and the flythrough
