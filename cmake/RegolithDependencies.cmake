@@ -1,4 +1,4 @@
-# Dependency lookups, in the order that avoids the known pitfalls (see ../shared TOOLCHAIN.md):
+# Dependency lookups, in the order that avoids the known pitfalls of Debian 12's packages:
 # Threads before glslang (P2), TBB (CONFIG) before OpenVDB (P1), OpenVDB's Find module scoped.
 find_package(Threads REQUIRED)
 find_package(glm CONFIG REQUIRED)
@@ -47,7 +47,7 @@ endif()
 if(REGOLITH_BUILD_TOOLS OR REGOLITH_BUILD_GPU_TESTS)
   find_package(glfw3 3.3 CONFIG REQUIRED)  # target `glfw`; windows live in tools/ and tests only
   find_package(OpenImageIO CONFIG REQUIRED)
-  # Debian bug: the target lists /usr/include/opencv4, which does not exist (TOOLCHAIN.md P3).
+  # Debian bug: the target lists /usr/include/opencv4, which does not exist.
   get_target_property(_oiio_inc OpenImageIO::OpenImageIO INTERFACE_INCLUDE_DIRECTORIES)
   list(FILTER _oiio_inc EXCLUDE REGEX "opencv4")
   set_target_properties(OpenImageIO::OpenImageIO PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_oiio_inc}")

@@ -1,4 +1,4 @@
-# Dependencies of regolith::engine (see ../shared TOOLCHAIN.md sections 2, 3 and 7), and
+# Dependencies of regolith::engine, and
 # regolith_add_shaders(), the build-time GLSL -> SPIR-V step.
 #
 # Order matters: Threads (found in RegolithDependencies.cmake) before glslang (P2), and

@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 bash scripts/build.sh
 
-# Vulkan/X programs want a private runtime directory (TOOLCHAIN.md section 5).
+# Vulkan/X programs want a private runtime directory (XDG_RUNTIME_DIR).
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d /tmp/regolith-xdg.XXXXXX)}"
 chmod 700 "$XDG_RUNTIME_DIR"
 jobs="$(nproc)"

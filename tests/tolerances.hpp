@@ -28,7 +28,7 @@ inline constexpr double kConvergenceSlope = 0.3;
 inline constexpr double kLatticePrecision = 1e-5;
 
 // SIMD (float offsets, FMA) against the double scalar reference, in units of the noise range:
-// TARGETS.md measured 2.2e-6 for one octave; allow 8x for fBm sums and float gradients.
+// One octave was measured at 2.2e-6 against the double reference; allow 8x for fBm sums and float gradients.
 inline constexpr double kSimdVsScalar = 2e-5;
 
 // Cube sphere and tiles (test_cube_sphere.cpp, test_tile_key.cpp).

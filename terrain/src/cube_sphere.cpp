@@ -1,5 +1,5 @@
 // Cube sphere: face table, gnomonic and equi-angular projections, exact Jacobians, the sphere
-// gradient from face derivatives and the radial-surface normal. Formulas: ../shared docs/math.md
+// gradient from face derivatives and the radial-surface normal. Formulas: docs/math.md
 // sections 1, 4 and 5. Everything is in double; angles in radians; directions are unit vectors
 // unless stated otherwise.
 #include "regolith/terrain/cube_sphere.hpp"

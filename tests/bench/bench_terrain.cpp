@@ -1,5 +1,5 @@
 // regolith::terrain benchmarks (Google Benchmark). They print timings and never fail: compare
-// methods as ratios measured in the same run (TARGETS.md), single thread.
+// methods as ratios measured in the same run, single thread.
 //
 // Names: BM_<Impl>/<function>/<output>[/<target>]
 //   Impl     Scalar (double reference, noise.hpp / fbm.hpp) or Simd (noise_simd.hpp batch path)

@@ -28,7 +28,7 @@ namespace re = regolith::engine;
 
 namespace {
 
-// Vulkan programs want a private runtime dir (TOOLCHAIN.md section 5); scripts/test.sh sets one,
+// Vulkan programs want a private runtime dir (XDG_RUNTIME_DIR); scripts/test.sh sets one,
 // a bare ctest run may not. Returns the folder it made ("" when XDG_RUNTIME_DIR was set).
 std::string ensureRuntimeDir() {
   const char* d = std::getenv("XDG_RUNTIME_DIR");
@@ -118,7 +118,7 @@ TEST_F(Gpu, ContextCreatesOnVulkan13Device) {
   EXPECT_FALSE(ctx().deviceName().empty());
   EXPECT_GT(ctx().timestampPeriodNs(), 0.0);
   if (ctx().isCpuDevice()) {
-    // lavapipe has both (TOOLCHAIN.md section 5).
+    // lavapipe has both.
     EXPECT_TRUE(ctx().supportsFloat64());
     EXPECT_TRUE(ctx().supportsInt64());
   }

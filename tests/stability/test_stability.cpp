@@ -142,7 +142,7 @@ N = 17
 
 TEST(Stability, NormalsFromNearZeroToHalfRadiusRelief) {
   // Relief / radius from 1e-6 to 0.5: the Hermite tile normal against the reference normal stays
-  // below 1e-3 rad (TARGETS.md) where the tile resolves the relief: the layer's wavelength is 64
+  // below 1e-3 rad (the project's normal-error target) where the tile resolves the relief: the layer's wavelength is 64
   // texels at the level used.
   std::mt19937_64 rng(4);
   for (double rel : {1e-6, 1e-4, 1e-2, 0.5}) {

@@ -1,6 +1,6 @@
 #pragma once
 // The cube sphere: one face table, two projections with exact Jacobians, direction <-> face
-// coordinates. Conventions (docs/architecture.md, ../shared docs/math.md section 1):
+// coordinates. Conventions (docs/architecture.md, docs/math.md section 1):
 //  - Body frame right-handed, +Z polar axis, +X through longitude 0. Directions w are unit vectors.
 //  - Face table: the OpenGL major-axis table; face = 2*axis + (component < 0). Every face frame is
 //    left-handed (e_s x e_t = -e_m), so the outward tangent cross product is x_V x x_U.

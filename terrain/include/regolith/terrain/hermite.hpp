@@ -1,5 +1,5 @@
 #pragma once
-// The bicubic Hermite blend of a 2x2 footprint (docs/math.md section 6, PAPER.md section 1.3). One
+// The bicubic Hermite blend of a 2x2 footprint (docs/math.md section 6). One
 // definition for every CPU path; shaders/hermite.glsl is its line-by-line GLSL twin.
 //
 // Corner data p[a][b] = (H, S, T, X) at node (i0 + a, j0 + b), in stored (texel) units:

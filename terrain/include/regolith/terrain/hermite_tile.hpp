@@ -1,5 +1,5 @@
 #pragma once
-// Hermite heightfield tiles (DESIGN.md "The numbers behind the tile", docs/math.md sections 2, 3, 6).
+// Hermite heightfield tiles (docs/architecture.md, docs/math.md sections 2, 3, 6).
 //
 // Layout: N x N vertex-centred nodes per tile at s_i = i d, d = 1/(N-1), shared with the
 // neighbour tiles (and, at face edges, the neighbour face), plus a padding ring of `pad` nodes on

@@ -1,6 +1,6 @@
 #pragma once
-// CPU reconstruction from one tile type, every method the engine compares (DESIGN.md "Methods
-// compared"). Each returns the height (metres) and its derivatives with respect to the tile's
+// CPU reconstruction from one tile type, every method the engine compares
+// (docs/architecture.md). Each returns the height (metres) and its derivatives with respect to the tile's
 // (s, t): analytic for Hermite (from the same 4 texel reads), central finite differences of the
 // sampler itself for the others (step kFdStepTexels texels; 4 extra reconstructions).
 //
