@@ -1,6 +1,7 @@
 // Bodies: geodetic round trips on every shipped body, radial/geodetic heights, ENU frames, tile
 // queries against the reference within a bound derived from N and level, ray hits against height
 // queries (no tunnelling), and the shape model against the mesh's own radii.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -8,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <random>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -259,6 +261,45 @@ TEST(Body, RayHitsAgreeWithHeightQueries) {
       }
     }
   }
+}
+
+// The raymarcher's march (MarchRule with a footprint, the shader's CPU twin) with plain safe steps
+// never passes the first crossing, and its refinement ends just above it: within the stopping
+// tolerance eps = t * footprint of the exact hit always, and typically within eps / 16 (the
+// refinement's target, by the secant estimate).
+TEST(Body, FootprintMarchEndsJustBeforeTheFirstHit) {
+  const Body& b = shipped("default");
+  std::mt19937_64 rng(11);
+  MarchRule rule;
+  rule.footprint = 1e-3;  // a coarse tolerance, so that the refinement has work to do
+  rule.maxSteps = 4096;
+  std::vector<double> rel;
+  int hits = 0, refineSteps = 0;
+  for (int i = 0; i < 200; ++i) {
+    const glm::dvec3 o = 1.5 * b.maxRadius() * randomUnit(rng);
+    const glm::dvec3 d = glm::normalize(0.9 * b.minRadius() * randomUnit(rng) - o);
+    const auto exact = b.raycast(o, d, Source::direct());
+    const auto fp = b.raycast(o, d, Source::direct(), 1e300, rule);
+    ASSERT_EQ(exact.has_value(), fp.has_value()) << "ray " << i;
+    if (!exact) continue;
+    ++hits;
+    const double eps = std::max(fp->distance * rule.footprint, 1e-3);
+    // Not beyond the crossing (the exact march stops within 1e-6 m of height above it).
+    EXPECT_LE(fp->distance, exact->distance + 1e-3) << "ray " << i;
+    EXPECT_LE(exact->distance - fp->distance, eps) << "ray " << i;
+    rel.push_back((exact->distance - fp->distance) / eps);
+    refineSteps += fp->steps;
+  }
+  ASSERT_GT(hits, 150);
+  std::sort(rel.begin(), rel.end());
+  const double median = rel[rel.size() / 2];
+  std::printf("footprint march: %d hits, distance short of the exact hit: median %.4f, max %.4f of the "
+              "tolerance; %.1f evaluations per ray\n",
+              hits, median, rel.back(), double(refineSteps) / hits);
+  EXPECT_LE(median, MarchRule::kRefineWidth);
+  // The secant estimate that stops the refinement is not a bound: 4x its target leaves room for
+  // the curvature of the gap over the last bracket (measured: 0.061 of the tolerance at worst).
+  EXPECT_LE(rel.back(), 4 * MarchRule::kRefineWidth);
 }
 
 TEST(Body, GrazingAndInsideRays) {
