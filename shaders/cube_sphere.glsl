@@ -17,14 +17,6 @@ vec3 faceT(int f) {
   return f == 2 ? vec3(0, 0, 1) : f == 3 ? vec3(0, 0, -1) : vec3(0, -1, 0);
 }
 
-// Float twin of faceOf (the same tie rule), for the camera-relative fp32 march.
-int faceOfF(vec3 d) {
-  vec3 a = abs(d);
-  if (a.x >= a.y && a.x >= a.z) return d.x < 0.0 ? 1 : 0;
-  if (a.y >= a.z) return d.y < 0.0 ? 3 : 2;
-  return d.z < 0.0 ? 5 : 4;
-}
-
 #ifndef REGOLITH_FP32_ONLY
 int faceOf(dvec3 d) {
   dvec3 a = abs(d);

@@ -32,7 +32,7 @@ REGOLITH_STRUCT(FrameParams) {
   vec4 shapeParams;    // x: shape kind (0 sphere, 1 ellipsoid, 2 tiles only), y: a, z: c (polar radius), w: projection (0 gnomonic, 1 equi-angular)
   vec4 tileParams;     // x: N, y: pad, z: stride (N + 2 pad), w: number of tiles
   ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth, bit 1: BGRA), w: unused
-  vec4 lod;            // x: 1 = streamed tiles with the level blend (terrain/streaming.hpp), 0 = deepest tile only;
+  vec4 lod;            // x: unused (streamed or fixed tiles is the pipeline's kStreamed constant);
                        // y: lod bias (lambda = bias - log2(distance)), z: blend start,
                        // w: over-relaxation omega of the march (1: plain safe steps)
   // Camera-relative constants of the fp32 march (raymarch.glsl), formed in double on the CPU.
@@ -43,7 +43,8 @@ REGOLITH_STRUCT(FrameParams) {
                        // y: q = sa^2 / sc^2 - 1, z: sa, w: 1 = there is a sea
   ivec4 levels;        // x: deepest level in the page table, y: 1 = fp64 march, zw: unused
   // Per face f (docs/math.md 2, the tile-local inverse, with the camera's own face point as origin):
-  // [5f] a_s.xyz, A_s = a_s . C;  [5f+1] a_t.xyz, A_t;  [5f+2] e_m.xyz, A_m = e_m . C;
+  // [5f].w A_s = a_s . C with a_s = e_s - u0 e_m;  [5f+1].w A_t;  [5f+2].w A_m = e_m . C (xyz unused:
+  // the shader forms a_s, a_t, e_m from the face's axes and u0, v0);
   // [5f+3] u0, v0 (gnomonic, of the reference point), f0 hi (s, t);  [5f+4] f0 lo (s, t), unused.
   vec4 faces[30];
 };

@@ -23,9 +23,9 @@ layout(constant_id = 4) const int kSea = 0;  // 1: the world has a sea (else its
 // 1: streamed tiles with the level blend (setStreamer), 0: a fixed tile set, the deepest tile
 // only (setTiles). A pipeline of its own each: the driver compiles only the path a frame takes.
 layout(constant_id = 5) const int kStreamed = 0;
-// The refinement after the march stops: false-position passes until the bracket is kRefineWidth
-// of the stopping tolerance wide, at most kRefineMax (terrain::MarchRule's constants, passed by the
-// renderer; Body::raycast with a MarchRule is the CPU twin).
+// The refinement after the march stops: false-position passes until the secant puts the outer end
+// within kRefineWidth of the stopping tolerance of the root, at most kRefineMax (terrain::MarchRule's
+// constants, passed by the renderer; Body::raycast with a MarchRule is the CPU twin).
 layout(constant_id = 6) const int kRefineMax = 10;
 layout(constant_id = 7) const float kRefineWidth = 0.0625;
 
@@ -354,10 +354,6 @@ vec2 stAt(Addr a, int l) {
   return (vec2(a.xy - (x << sh)) + a.s) / float(1 << sh);
 }
 vec2 faceUV(Addr a) { return (vec2(a.xy) + a.s) * (2.0 / float(1 << a.level)) - 1.0; }
-bool holds(int layer, Addr a) {
-  ivec4 k = tiles[layer].key;
-  return k.x == a.face && k.y <= a.level && all(equal(a.xy >> (a.level - k.y), k.zw));
-}
 
 // The page-table walk, kept between steps in registers: the node, its face, level and (x, y).
 // Each lookup goes up from the last node to the common ancestor with the new address and down
@@ -508,6 +504,10 @@ void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out vec3 gradS, 
 #endif  // REGOLITH_DOUBLE
 
 
+// The refinement is done when the outer end ta is within `width` of the root by the secant of
+// the bracket's true gaps ga >= 0 > gb (so at most the bracket's width, and 0 on the surface).
+bool refined(mreal ta, mreal tb, mreal ga, mreal gb, mreal width) { return ga * (tb - ta) <= width * (ga - gb); }
+
 vec3 sky(vec3 d) {
   float s = max(dot(d, frame.sun.xyz), 0.0);
   return vec3(0.02, 0.03, 0.06) + vec3(1.0, 0.9, 0.7) * pow(s, 800.0) * 4.0;
@@ -576,13 +576,11 @@ void main() {
       bool alongRay = slopeM >= 0.0;
       mreal tPrev = t, rPrev = 0.0, step = 0.0;
       // One gap() per iteration: the driver may run every branch of a loop body under masks, so
-      // the march, the probe beyond a near hit and the bisection are phases of one loop (mode 0,
+      // the march, the probe beyond a near hit and the refinement are phases of one loop (mode 0,
       // 1, 2), each lane in its own, with one surface evaluation per pass. Each lane evaluates
       // exactly the points a march-then-refine loop would, in the same order.
       int mode = 0, i = 0, k = 0, side = -1;
       mreal ta = t, tb = t, ga = 0.0, gb = 0.0, gaTrue = 0.0, gbTrue = 0.0, gPrev = 0.0, width = 0.0;
-      // The sample of the point the ray will end on if it stops now (the last point kept above
-      // the surface), for shading without a second lookup when the march carries the gradient.
       for (int pass = 0; pass < maxSteps + kRefineMax + 1; ++pass) {
         // The point of this pass: the march's, the probe's, or the false-position point.
         mreal tq = mode == 0 ? t : mode == 1 ? tb : ta + ga * (tb - ta) / (ga - gb);
@@ -615,7 +613,7 @@ void main() {
             // Refine: bracket the root (between the last point above and this one below, or
             // just beyond a point above the surface: the probe 4 g ahead), then close the bracket
             // by false position (the Illinois rule, docs/math.md 7), keeping the point on the outer side,
-            // until it is a sixteenth of the footprint wide.
+            // until the outer end is within kRefineWidth of the tolerance of the root.
             if (g >= 0.0) kept = uq;  // else the last accepted point's, already kept
             ta = g < 0.0 ? tPrev : t;
             ga = g < 0.0 ? gPrev : g;
@@ -652,7 +650,7 @@ void main() {
           mode = 2;
           gb = g;
           gbTrue = g;
-          done = g >= 0.0 || gaTrue * (tb - ta) <= width * (gaTrue - gbTrue);
+          done = g >= 0.0 || refined(ta, tb, gaTrue, gbTrue, width);
         } else {
           // Illinois: when the same end moves twice, halve the other end's value.
           if (g >= 0.0) {
@@ -670,9 +668,7 @@ void main() {
             side = 1;
           }
           ++k;
-          // Done when the outer end is within the width of the root, by the secant of the true
-          // values over the bracket (so at most the bracket's width, and 0 on the surface).
-          if (k == kRefineMax || gaTrue * (tb - ta) <= width * (gaTrue - gbTrue)) {
+          if (k == kRefineMax || refined(ta, tb, gaTrue, gbTrue, width)) {
             t = ta;
             done = true;
           }

@@ -233,9 +233,18 @@ static void inheritTiles(std::vector<gpu::PageNode>& nodes) {
 
 struct Renderer::Impl {
   std::unique_ptr<ComputePipeline> pipeline;
-  ComputePipelineDesc desc;                 // the pipeline's, kStreamed (constant 5) set per mode
+  ComputePipelineDesc desc;                 // the pipeline's; kStreamed set per mode
   std::vector<std::uint32_t> generated;     // the reference's SPIR-V (desc.spirv points here)
   bool streamed = false;                    // the pipeline's kStreamed
+  static constexpr std::size_t kStreamedConstant = 5;  // constant_id of kStreamed (raymarch.glsl)
+  // Fixed and streamed tiles are pipelines of their own: switch (compiled now, warmed at bindAll).
+  void usePipeline(const Context& ctx, bool streamedTiles) {
+    if (streamed == streamedTiles) return;
+    desc.specialization[kStreamedConstant] = streamedTiles ? 1u : 0u;
+    pipeline = std::make_unique<ComputePipeline>(ctx, desc);
+    streamed = streamedTiles;
+    warmed = false;
+  }
   Buffer frame, tiles, pages, color, aux, steps;
   engine::Image atlas;
   VkSampler sampler = VK_NULL_HANDLE;
@@ -379,12 +388,7 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
   uploadBuffer(ctx_, impl_->pages, nodes.data(), nodes.size() * sizeof(gpu::PageNode));
   impl_->tileCount = keys.size();
   impl_->streamer = nullptr;
-  if (impl_->streamed) {
-    impl_->desc.specialization[5] = 0u;
-    impl_->pipeline = std::make_unique<ComputePipeline>(ctx_, impl_->desc);
-    impl_->streamed = false;
-    impl_->warmed = false;
-  }
+  impl_->usePipeline(ctx_, false);
   bindAll();
   const auto t2 = clock::now();
   impl_->bakeMs = std::chrono::duration<double, std::milli>(t1 - t0).count();
@@ -419,13 +423,7 @@ void Renderer::setStreamer(terrain::TileStreamer& streamer, const GpuStreamSetti
   const std::uint32_t stride = std::uint32_t(ts.N + 2 * ts.pad);
   impl_->streamer = &streamer;
   impl_->gs = g;
-  if (!impl_->streamed) {
-    // The streamed path is a pipeline of its own (kStreamed = 1), compiled and warmed now.
-    impl_->desc.specialization[5] = 1u;
-    impl_->pipeline = std::make_unique<ComputePipeline>(ctx_, impl_->desc);
-    impl_->streamed = true;
-    impl_->warmed = false;
-  }
+  impl_->usePipeline(ctx_, true);
   impl_->atlas = createImage2DArray(ctx_, stride, stride, g.atlasLayers, VK_FORMAT_R32G32B32A32_SFLOAT,
                                     VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_TRANSFER_DST_BIT);
   const std::size_t layerBytes = std::size_t(stride) * stride * 16;
@@ -629,7 +627,7 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   f.size = {impl_->width, impl_->height, (settings_.aux ? 1 : 0) | (settings_.bgra ? 2 : 0), 0};
   f.lod = {0.0f, 0.0f, 0.0f, float(settings_.relaxation)};
   if (impl_->streamer)
-    f.lod = {1.0f, float(impl_->bias), float(impl_->streamer->settings().lod.blendStart),
+    f.lod = {0.0f, float(impl_->bias), float(impl_->streamer->settings().lod.blendStart),
              float(settings_.relaxation)};
   // Camera-relative constants of the fp32 march, in double here and rounded once.
   {
@@ -661,9 +659,10 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
       const double f0t = 0.5 * (terrain::projectionFromPlane(pr, v0) + 1.0);
       const float hs = nearestFloat(f0s), ht = nearestFloat(f0t);
       gpu::vec4* q = &f.faces[5 * face];
-      q[0] = {float(as.x), float(as.y), float(as.z), float(glm::dot(as, C))};
-      q[1] = {float(at.x), float(at.y), float(at.z), float(glm::dot(at, C))};
-      q[2] = {float(F.major.x), float(F.major.y), float(F.major.z), float(m)};
+      // (a_s, a_t and e_m themselves the shader forms from the face's axes and u0, v0.)
+      q[0] = {0, 0, 0, float(glm::dot(as, C))};
+      q[1] = {0, 0, 0, float(glm::dot(at, C))};
+      q[2] = {0, 0, 0, float(m)};
       q[3] = {float(u0), float(v0), hs, ht};
       q[4] = {float(f0s - double(hs)), float(f0t - double(ht)), 0, 0};
     }

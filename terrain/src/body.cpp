@@ -373,7 +373,7 @@ std::optional<RayHit> Body::raycast(const glm::dvec3& o, const glm::dvec3& dir, 
   if (rule.footprint > 0) {
     // The raymarcher's march (shaders/raymarch.glsl), step for step: over-relaxed safe steps with
     // the bound along the ray, taken back when they may have jumped a crossing; stop within the
-    // footprint; refine by a probe and bisection; out of steps, the last point.
+    // footprint; refine by a probe and false position; out of steps, the last point.
     double omega = std::max(rule.relaxation, 1.0), tPrev = t, rPrev = 0, step = 0, gPrev = 0;
     for (int i = 0; i < rule.maxSteps; ++i) {
       double wd;
