@@ -342,6 +342,14 @@ class ErodedNode final : public HeightNode {
       : p_(p), s_(validateNoise(ctx, p.noise, "eroded")) {
     requireRange("eroded.erosion", p.erosion, 0.0, 100.0);
   }
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
+    Soa b(n);
+    b.load(x, n);
+    simd::erodedBatch(s_, p_.erosion, b.x.data(), b.y.data(), b.z.data(), n, b.v.data(),
+                      b.gx.data(), b.gy.data(), b.gz.data());
+    const double a = p_.noise.amplitudeMeters;
+    for (std::size_t i = 0; i < n; ++i) out[i] = {a * b.v[i], a * b.grad(i)};
+  }
   HeightSample eval(const glm::dvec3& x) const override {
     // D accumulates the raw octave gradients (w.r.t. each octave's q); K = dD/dx.
     glm::dvec3 D{0.0};

@@ -49,6 +49,7 @@ struct OctaveParams {
   std::uint32_t seed;  // octaveSeed
   float w;             // gain^i
   float wk;            // gain^i * k (chain rule: d/dx = k d/dp)
+  float kf;            // k in float (the eroded layer's Hessian sum)
 };
 }  // namespace regolith::terrain::simd::detail
 #endif
@@ -477,6 +478,208 @@ HWY_INLINE Out NoiseKernelF(const GradLut& lut, VU seed, const Split& sp) {
   }
 }
 
+// ------------------------------------------------------------------ Hessians (eroded fBm)
+// Value, gradient and the six Hessian terms of one octave with respect to the lattice point, the
+// float twins of perlinHess() and simplexHess() in noise.cpp (docs/math.md section 10).
+struct OutH {
+  VF v, gx, gy, gz;
+  VF hxx, hyy, hzz, hxy, hxz, hyz;
+};
+
+// The quintic fade's second derivative 60 f (f - 1) (2 f - 1), given fm1 = f - 1.
+HWY_INLINE VF Fade2(VF f, VF fm1) {
+  const DF df;
+  return hn::Mul(hn::Mul(hn::Mul(f, hn::Set(df, 60.0f)), fm1),
+                 hn::MulSub(f, hn::Set(df, 2.0f), hn::Set(df, 1.0f)));
+}
+
+// Perlin noise is three nested lerps a = a0 + u(f) (a1 - a0) along x, then y, then z. For each lerp
+// along axis j, with d = a1 - a0:  grad a = lerp(grad a0, grad a1) + u' d e_j  and
+// Hess a = lerp(Hess a0, Hess a1) + u' (e_j dg^T + dg e_j^T) + u'' d e_j e_j^T, dg = grad d.
+// The corner values g . (f - c) have zero Hessians, so an x edge has only its x row, a y face
+// no z-z term; the stages below keep only the terms that can be non-zero.
+struct EdgeX {
+  VF v, gx, gy, gz, hxx, hxy, hxz;
+};
+struct FaceY {
+  VF v, gx, gy, gz, hxx, hyy, hxy, hxz, hyz;
+};
+
+HWY_INLINE EdgeX LerpX(VF vA, VF vB, const G3& gA, const G3& gB, VF u, VF du, VF ddu) {
+  const DF df;
+  const VF d = hn::Sub(vB, vA);
+  const VF dgx = hn::Sub(gB.x, gA.x), dgy = hn::Sub(gB.y, gA.y), dgz = hn::Sub(gB.z, gA.z);
+  const VF du2 = hn::Add(du, du);
+  EdgeX e;
+  e.v = hn::MulAdd(u, d, vA);
+  e.gx = hn::MulAdd(du, d, hn::MulAdd(u, dgx, gA.x));
+  e.gy = hn::MulAdd(u, dgy, gA.y);
+  e.gz = hn::MulAdd(u, dgz, gA.z);
+  e.hxx = hn::MulAdd(ddu, d, hn::Mul(du2, dgx));
+  e.hxy = hn::Mul(du, dgy);
+  e.hxz = hn::Mul(du, dgz);
+  (void)df;
+  return e;
+}
+
+HWY_INLINE FaceY LerpY(const EdgeX& a, const EdgeX& b, VF u, VF du, VF ddu) {
+  auto lerp = [u](VF p, VF q) { return hn::MulAdd(u, hn::Sub(q, p), p); };
+  const VF d = hn::Sub(b.v, a.v);
+  const VF dgx = hn::Sub(b.gx, a.gx), dgy = hn::Sub(b.gy, a.gy), dgz = hn::Sub(b.gz, a.gz);
+  FaceY f;
+  f.v = hn::MulAdd(u, d, a.v);
+  f.gx = hn::MulAdd(u, dgx, a.gx);
+  f.gy = hn::MulAdd(du, d, hn::MulAdd(u, dgy, a.gy));
+  f.gz = hn::MulAdd(u, dgz, a.gz);
+  f.hxx = lerp(a.hxx, b.hxx);
+  f.hxz = lerp(a.hxz, b.hxz);
+  f.hxy = hn::MulAdd(du, dgx, lerp(a.hxy, b.hxy));
+  f.hyy = hn::MulAdd(ddu, d, hn::Mul(hn::Add(du, du), dgy));
+  f.hyz = hn::Mul(du, dgz);
+  return f;
+}
+
+HWY_INLINE OutH LerpZ(const FaceY& a, const FaceY& b, VF u, VF du, VF ddu) {
+  auto lerp = [u](VF p, VF q) { return hn::MulAdd(u, hn::Sub(q, p), p); };
+  const VF d = hn::Sub(b.v, a.v);
+  const VF dgx = hn::Sub(b.gx, a.gx), dgy = hn::Sub(b.gy, a.gy), dgz = hn::Sub(b.gz, a.gz);
+  OutH o;
+  o.v = hn::MulAdd(u, d, a.v);
+  o.gx = hn::MulAdd(u, dgx, a.gx);
+  o.gy = hn::MulAdd(u, dgy, a.gy);
+  o.gz = hn::MulAdd(du, d, hn::MulAdd(u, dgz, a.gz));
+  o.hxx = lerp(a.hxx, b.hxx);
+  o.hyy = lerp(a.hyy, b.hyy);
+  o.hxy = lerp(a.hxy, b.hxy);
+  o.hxz = hn::MulAdd(du, dgx, lerp(a.hxz, b.hxz));
+  o.hyz = hn::MulAdd(du, dgy, lerp(a.hyz, b.hyz));
+  o.hzz = hn::MulAdd(ddu, d, hn::Mul(hn::Add(du, du), dgz));
+  return o;
+}
+
+HWY_INLINE OutH PerlinHessKernel(const GradLut& lut, VU seed, const Split& sp) {
+  const DF df;
+  const DU du;
+  const AxisTerms hx = AxisHash(sp.lox, sp.hix, hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(sp.loy, sp.hiy, hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
+  const VU s0 = hn::Xor(seed, hx.t0), s1 = hn::Xor(seed, hx.t1);
+  const VU a00 = hn::Xor(s0, hy.t0), a10 = hn::Xor(s1, hy.t0), a01 = hn::Xor(s0, hy.t1),
+           a11 = hn::Xor(s1, hy.t1);
+  const VU mix = hn::Set(du, hashc::kMix);
+  const G3 g000 = LookupGrad(lut, hn::Mul(hn::Xor(a00, hz.t0), mix));
+  const G3 g100 = LookupGrad(lut, hn::Mul(hn::Xor(a10, hz.t0), mix));
+  const G3 g010 = LookupGrad(lut, hn::Mul(hn::Xor(a01, hz.t0), mix));
+  const G3 g110 = LookupGrad(lut, hn::Mul(hn::Xor(a11, hz.t0), mix));
+  const G3 g001 = LookupGrad(lut, hn::Mul(hn::Xor(a00, hz.t1), mix));
+  const G3 g101 = LookupGrad(lut, hn::Mul(hn::Xor(a10, hz.t1), mix));
+  const G3 g011 = LookupGrad(lut, hn::Mul(hn::Xor(a01, hz.t1), mix));
+  const G3 g111 = LookupGrad(lut, hn::Mul(hn::Xor(a11, hz.t1), mix));
+
+  const VF one = hn::Set(df, 1.0f);
+  const VF x0 = sp.fx, y0 = sp.fy, z0 = sp.fz;
+  const VF x1 = hn::Sub(x0, one), y1 = hn::Sub(y0, one), z1 = hn::Sub(z0, one);
+  const VF ux = Fade(x0), uy = Fade(y0), uz = Fade(z0);
+  const VF dux = Fade1(x0, x1), duy = Fade1(y0, y1), duz = Fade1(z0, z1);
+  const VF ddux = Fade2(x0, x1), dduy = Fade2(y0, y1), dduz = Fade2(z0, z1);
+  const EdgeX e00 = LerpX(Dot(g000, x0, y0, z0), Dot(g100, x1, y0, z0), g000, g100, ux, dux, ddux);
+  const EdgeX e10 = LerpX(Dot(g010, x0, y1, z0), Dot(g110, x1, y1, z0), g010, g110, ux, dux, ddux);
+  const EdgeX e01 = LerpX(Dot(g001, x0, y0, z1), Dot(g101, x1, y0, z1), g001, g101, ux, dux, ddux);
+  const EdgeX e11 = LerpX(Dot(g011, x0, y1, z1), Dot(g111, x1, y1, z1), g011, g111, ux, dux, ddux);
+  const FaceY f0 = LerpY(e00, e10, uy, duy, dduy);
+  const FaceY f1 = LerpY(e01, e11, uy, duy, dduy);
+  return LerpZ(f0, f1, uz, duz, dduz);
+}
+
+// One simplex corner with its Hessian: with t = R^2 - |d|^2 > 0 and s = g . d, the term t^4 s has
+// gradient t^4 g - 8 t^3 s d and Hessian 48 t^2 s d d^T - 8 t^3 (s I + d g^T + g d^T).
+HWY_INLINE void SimplexCornerH(const GradLut& lut, VU h, VF dx, VF dy, VF dz, OutH& o) {
+  const DF df;
+  const VF d2 = hn::MulAdd(dz, dz, hn::MulAdd(dy, dy, hn::Mul(dx, dx)));
+  const VF t = hn::Max(hn::Sub(hn::Set(df, static_cast<float>(kSimplexR2)), d2), hn::Zero(df));
+  const G3 g = LookupGrad(lut, h);
+  const VF gd = Dot(g, dx, dy, dz);
+  const VF t2 = hn::Mul(t, t);
+  const VF t3 = hn::Mul(t2, t);
+  const VF t4 = hn::Mul(t2, t2);
+  o.v = hn::MulAdd(t4, gd, o.v);
+  const VF c = hn::Mul(t3, hn::Mul(gd, hn::Set(df, -8.0f)));
+  o.gx = hn::MulAdd(t4, g.x, hn::MulAdd(c, dx, o.gx));
+  o.gy = hn::MulAdd(t4, g.y, hn::MulAdd(c, dy, o.gy));
+  o.gz = hn::MulAdd(t4, g.z, hn::MulAdd(c, dz, o.gz));
+  const VF a = hn::Mul(t2, hn::Mul(gd, hn::Set(df, 48.0f)));
+  const VF b = hn::Mul(t3, hn::Set(df, -8.0f));
+  const VF adx = hn::Mul(a, dx), ady = hn::Mul(a, dy), adz = hn::Mul(a, dz);
+  // b (s + 2 d_j g_j) on the diagonal, b (d_j g_k + g_j d_k) off it.
+  o.hxx = hn::MulAdd(adx, dx, hn::MulAdd(b, hn::MulAdd(hn::Add(dx, dx), g.x, gd), o.hxx));
+  o.hyy = hn::MulAdd(ady, dy, hn::MulAdd(b, hn::MulAdd(hn::Add(dy, dy), g.y, gd), o.hyy));
+  o.hzz = hn::MulAdd(adz, dz, hn::MulAdd(b, hn::MulAdd(hn::Add(dz, dz), g.z, gd), o.hzz));
+  o.hxy = hn::MulAdd(adx, dy, hn::MulAdd(b, hn::MulAdd(dx, g.y, hn::Mul(g.x, dy)), o.hxy));
+  o.hxz = hn::MulAdd(adx, dz, hn::MulAdd(b, hn::MulAdd(dx, g.z, hn::Mul(g.x, dz)), o.hxz));
+  o.hyz = hn::MulAdd(ady, dz, hn::MulAdd(b, hn::MulAdd(dy, g.z, hn::Mul(g.y, dz)), o.hyz));
+}
+
+HWY_INLINE OutH SimplexHessKernel(const GradLut& lut, VU seed, const Split& sp) {
+  const DF df;
+  const DU du;
+  const VF d0x = sp.fx, d0y = sp.fy, d0z = sp.fz;
+  const AxisTerms hx = AxisHash(sp.lox, sp.hix, hashc::kPrimeX, hashc::kHiX);
+  const AxisTerms hy = AxisHash(sp.loy, sp.hiy, hashc::kPrimeY, hashc::kHiY);
+  const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
+  const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
+  // The same corner order and hashes as SimplexKernel.
+  const MF xy = hn::Ge(d0x, d0y), yz = hn::Ge(d0y, d0z), xz = hn::Ge(d0x, d0z);
+  const MF i1x = hn::And(xy, xz), i1y = hn::AndNot(xy, yz), i1z = hn::Not(hn::Or(xz, yz));
+  const MF i2x = hn::Or(xy, xz), i2y = hn::Or(hn::Not(xy), yz), i2z = hn::Not(hn::And(xz, yz));
+  const VU mix = hn::Set(du, hashc::kMix);
+  auto sel = [](MF m, VU t1, VU t0) { return hn::IfThenElse(hn::RebindMask(DU(), m), t1, t0); };
+  const VU h0c = hn::Mul(hn::Xor(hn::Xor(seed, tx0), hn::Xor(ty0, tz0)), mix);
+  const VU h1c = hn::Mul(
+      hn::Xor(hn::Xor(seed, sel(i1x, tx1, tx0)), hn::Xor(sel(i1y, ty1, ty0), sel(i1z, tz1, tz0))),
+      mix);
+  const VU h2c = hn::Mul(
+      hn::Xor(hn::Xor(seed, sel(i2x, tx1, tx0)), hn::Xor(sel(i2y, ty1, ty0), sel(i2z, tz1, tz0))),
+      mix);
+  const VU h3c = hn::Mul(hn::Xor(hn::Xor(seed, tx1), hn::Xor(ty1, tz1)), mix);
+  const VF one = hn::Set(df, 1.0f);
+  const VF g3 = hn::Set(df, static_cast<float>(1.0 / 6.0));
+  const VF g3x2 = hn::Set(df, static_cast<float>(2.0 / 6.0));
+  const VF g3x3 = hn::Set(df, 0.5f);
+  OutH o;
+  o.v = o.gx = o.gy = o.gz = hn::Zero(df);
+  o.hxx = o.hyy = o.hzz = o.hxy = o.hxz = o.hyz = hn::Zero(df);
+  SimplexCornerH(lut, h0c, d0x, d0y, d0z, o);
+  SimplexCornerH(lut, h1c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i1x, one)), g3),
+                 hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i1y, one)), g3),
+                 hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i1z, one)), g3), o);
+  SimplexCornerH(lut, h2c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i2x, one)), g3x2),
+                 hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i2y, one)), g3x2),
+                 hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i2z, one)), g3x2), o);
+  SimplexCornerH(lut, h3c, hn::Add(hn::Sub(d0x, one), g3x3), hn::Add(hn::Sub(d0y, one), g3x3),
+                 hn::Add(hn::Sub(d0z, one), g3x3), o);
+  const VF s = hn::Set(df, static_cast<float>(kSimplexScale));
+  o.v = hn::Mul(o.v, s);
+  o.gx = hn::Mul(o.gx, s);
+  o.gy = hn::Mul(o.gy, s);
+  o.gz = hn::Mul(o.gz, s);
+  o.hxx = hn::Mul(o.hxx, s);
+  o.hyy = hn::Mul(o.hyy, s);
+  o.hzz = hn::Mul(o.hzz, s);
+  o.hxy = hn::Mul(o.hxy, s);
+  o.hxz = hn::Mul(o.hxz, s);
+  o.hyz = hn::Mul(o.hyz, s);
+  return o;
+}
+
+template <NoiseBasis kBasis>
+HWY_INLINE OutH NoiseHessKernelF(const GradLut& lut, VU seed, const Split& sp) {
+  if constexpr (kBasis == NoiseBasis::Perlin) {
+    return PerlinHessKernel(lut, seed, sp);
+  } else {
+    return SimplexHessKernel(lut, seed, sp);
+  }
+}
+
 // ------------------------------------------------------------------ batch loops
 // Chunk i covers points [i kN, i kN + kN). A partial last chunk is read from a zero-padded stack
 // copy and written to a stack buffer (then copied out), through the same single copy of the code
@@ -651,6 +854,68 @@ HWY_NOINLINE void FbmLoop(const detail::OctaveParams* oct, int octaves, const do
   }
 }
 
+// Eroded fBm (layers.hpp, docs/math.md section 10): per octave i, with n_i, g_i, H_i the noise,
+// its gradient and Hessian with respect to the octave's lattice point,
+//   D += g_i,  K += k_i H_i,  den = 1 + e |D|^2,
+//   value += w_i n_i / den,  grad += w_i ((k_i / den) g_i - (2 e n_i / den^2) K D),
+// all in float lanes after the double lattice split, as ErodedNode::eval does in double.
+template <NoiseBasis kBasis>
+HWY_NOINLINE void ErodedLoop(const detail::OctaveParams* oct, int octaves, float erosion,
+                             const double* px, const double* py, const double* pz, std::size_t n,
+                             float* value, float* gx, float* gy, float* gz) {
+  const DF df;
+  const DD dd;
+  const DU du;
+  const GradLut lut = LoadGradLut();
+  const VF e = hn::Set(df, erosion), one = hn::Set(df, 1.0f);
+  const VF m2e = hn::Set(df, -2.0f * erosion);
+  TailBuffers tail;
+  for (std::size_t i = 0; i < n; i += kN) {
+    const ChunkIO io = ChunkAt<true>(i, px, py, pz, n, value, gx, gy, gz, tail);
+    PrefetchAhead(io, true);
+    const DP xs = LoadDP(io.x), ys = LoadDP(io.y), zs = LoadDP(io.z);
+    Out acc;
+    acc.v = acc.gx = acc.gy = acc.gz = hn::Zero(df);
+    VF Dx = hn::Zero(df), Dy = Dx, Dz = Dx;
+    VF Kxx = Dx, Kyy = Dx, Kzz = Dx, Kxy = Dx, Kxz = Dx, Kyz = Dx;
+    for (int o = 0; o < octaves; ++o) {
+      const detail::OctaveParams& op = oct[o];
+      const VD k = hn::Set(dd, op.k);
+      const VD ox = hn::Set(dd, op.o[0]), oy = hn::Set(dd, op.o[1]), oz = hn::Set(dd, op.o[2]);
+      const DP qx{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
+      const DP qy{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
+      const DP qz{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
+      const OutH h =
+          NoiseHessKernelF<kBasis>(lut, hn::Set(du, op.seed), NoiseSplit<kBasis>(qx, qy, qz));
+      Dx = hn::Add(Dx, h.gx);
+      Dy = hn::Add(Dy, h.gy);
+      Dz = hn::Add(Dz, h.gz);
+      const VF kf = hn::Set(df, op.kf);
+      Kxx = hn::MulAdd(kf, h.hxx, Kxx);
+      Kyy = hn::MulAdd(kf, h.hyy, Kyy);
+      Kzz = hn::MulAdd(kf, h.hzz, Kzz);
+      Kxy = hn::MulAdd(kf, h.hxy, Kxy);
+      Kxz = hn::MulAdd(kf, h.hxz, Kxz);
+      Kyz = hn::MulAdd(kf, h.hyz, Kyz);
+      const VF inv =
+          hn::Div(one, hn::MulAdd(e, hn::MulAdd(Dz, Dz, hn::MulAdd(Dy, Dy, hn::Mul(Dx, Dx))), one));
+      const VF wn = hn::Mul(hn::Set(df, op.w), h.v);
+      acc.v = hn::MulAdd(wn, inv, acc.v);
+      // K D (K symmetric).
+      const VF kdx = hn::MulAdd(Kxz, Dz, hn::MulAdd(Kxy, Dy, hn::Mul(Kxx, Dx)));
+      const VF kdy = hn::MulAdd(Kyz, Dz, hn::MulAdd(Kyy, Dy, hn::Mul(Kxy, Dx)));
+      const VF kdz = hn::MulAdd(Kzz, Dz, hn::MulAdd(Kyz, Dy, hn::Mul(Kxz, Dx)));
+      const VF a = hn::Mul(hn::Set(df, op.wk), inv);
+      const VF b = hn::Mul(hn::Mul(m2e, wn), hn::Mul(inv, inv));
+      acc.gx = hn::MulAdd(a, h.gx, hn::MulAdd(b, kdx, acc.gx));
+      acc.gy = hn::MulAdd(a, h.gy, hn::MulAdd(b, kdy, acc.gy));
+      acc.gz = hn::MulAdd(a, h.gz, hn::MulAdd(b, kdz, acc.gz));
+    }
+    StoreOut<true>(acc, io);
+    if (HWY_UNLIKELY(i + kN > n)) CopyTailOut<true>(i, n, value, gx, gy, gz, tail);
+  }
+}
+
 // ------------------------------------------------------------------ exported entry points
 void NoiseBatchImpl(NoiseBasis basis, std::uint32_t seed, const double* px, const double* py,
                     const double* pz, std::size_t n, float* value, float* gx, float* gy,
@@ -690,6 +955,16 @@ void FbmBatchImpl(NoiseBasis basis, const detail::OctaveParams* oct, int octaves
   }
 }
 
+void ErodedBatchImpl(NoiseBasis basis, const detail::OctaveParams* oct, int octaves, float erosion,
+                     const double* px, const double* py, const double* pz, std::size_t n,
+                     float* value, float* gx, float* gy, float* gz) {
+  if (basis == NoiseBasis::Perlin) {
+    ErodedLoop<NoiseBasis::Perlin>(oct, octaves, erosion, px, py, pz, n, value, gx, gy, gz);
+  } else {
+    ErodedLoop<NoiseBasis::Simplex>(oct, octaves, erosion, px, py, pz, n, value, gx, gy, gz);
+  }
+}
+
 std::int64_t CurrentTargetImpl() {
   return HWY_TARGET;
 }
@@ -704,6 +979,7 @@ namespace regolith::terrain::simd {
 
 HWY_EXPORT(NoiseBatchImpl);
 HWY_EXPORT(FbmBatchImpl);
+HWY_EXPORT(ErodedBatchImpl);
 HWY_EXPORT(CurrentTargetImpl);
 
 namespace {
@@ -749,31 +1025,49 @@ void noiseBatch(NoiseBasis basis, std::uint32_t seed, const double* px, const do
   HWY_DYNAMIC_DISPATCH(NoiseBatchImpl)(basis, seed, px, py, pz, n, value, gx, gy, gz);
 }
 
+namespace {
+// The octave table of a spec: the same k and w sequences as fbmScalar (repeated multiplication in
+// double). Holds up to kMaxOctaves on the stack.
+struct OctaveTable {
+  detail::OctaveParams stack[kMaxOctaves];
+  std::vector<detail::OctaveParams> heap;
+  detail::OctaveParams* oct = stack;
+  int octaves = 0;
+  explicit OctaveTable(const FbmSpec& spec) : octaves(std::max(spec.octaves, 0)) {
+    if (octaves > kMaxOctaves) {
+      heap.resize(static_cast<std::size_t>(octaves));
+      oct = heap.data();
+    }
+    double k = spec.k0, w = 1.0;
+    for (int i = 0; i < octaves; ++i) {
+      const glm::dvec3 o = octaveOffset(spec.seed, i);
+      const double wi = octaveWeight(spec, i, w);
+      oct[i] = {k,
+                {o.x, o.y, o.z},
+                octaveSeed(spec.seed, i),
+                static_cast<float>(wi),
+                static_cast<float>(wi * k),
+                static_cast<float>(k)};
+      k *= spec.lacunarity;
+      w *= spec.gain;
+    }
+  }
+};
+}  // namespace
+
 void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const double* z, std::size_t n,
               float* value, float* gx, float* gy, float* gz) {
   if (n == 0) return;
-  const int octaves = std::max(spec.octaves, 0);
-  detail::OctaveParams stackOct[kMaxOctaves];
-  std::vector<detail::OctaveParams> heapOct;
-  detail::OctaveParams* oct = stackOct;
-  if (octaves > kMaxOctaves) {
-    heapOct.resize(static_cast<std::size_t>(octaves));
-    oct = heapOct.data();
-  }
-  // The same k and w sequences as fbmScalar (repeated multiplication in double).
-  double k = spec.k0, w = 1.0;
-  for (int i = 0; i < octaves; ++i) {
-    const glm::dvec3 o = octaveOffset(spec.seed, i);
-    const double wi = octaveWeight(spec, i, w);
-    oct[i] = {k,
-              {o.x, o.y, o.z},
-              octaveSeed(spec.seed, i),
-              static_cast<float>(wi),
-              static_cast<float>(wi * k)};
-    k *= spec.lacunarity;
-    w *= spec.gain;
-  }
-  HWY_DYNAMIC_DISPATCH(FbmBatchImpl)(spec.basis, oct, octaves, x, y, z, n, value, gx, gy, gz);
+  const OctaveTable t(spec);
+  HWY_DYNAMIC_DISPATCH(FbmBatchImpl)(spec.basis, t.oct, t.octaves, x, y, z, n, value, gx, gy, gz);
+}
+
+void erodedBatch(const FbmSpec& spec, double erosion, const double* x, const double* y,
+                 const double* z, std::size_t n, float* value, float* gx, float* gy, float* gz) {
+  if (n == 0) return;
+  const OctaveTable t(spec);
+  HWY_DYNAMIC_DISPATCH(ErodedBatchImpl)(spec.basis, t.oct, t.octaves, static_cast<float>(erosion),
+                                        x, y, z, n, value, gx, gy, gz);
 }
 
 }  // namespace regolith::terrain::simd

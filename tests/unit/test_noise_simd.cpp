@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "regolith/terrain/fbm.hpp"
+#include "regolith/terrain/layers.hpp"
 #include "regolith/terrain/noise.hpp"
 #include "regolith/terrain/noise_simd.hpp"
 #include "tolerances.hpp"
@@ -194,6 +195,47 @@ TEST(NoiseSimd, FbmMatchesScalarReference) {
         expectBitwiseEqual(valueOnly.v, withGrad.v, "fbm value-only vs value+gradient");
       }
     }
+  });
+}
+
+// Eroded fBm (the Hessian kernels and the erosion sums) against ErodedNode::eval in double, at
+// the fBm scales, for no, moderate and strong erosion: the same measures and tolerance as fBm.
+TEST(NoiseSimd, ErodedMatchesScalarReference) {
+  ForEachTarget{}([](const simd::Target& t) {
+    const Points x = spherePoints(kPoints, 1.0, 11);
+    std::vector<glm::dvec3> xs(x.size());
+    for (std::size_t i = 0; i < x.size(); ++i) xs[i] = x[i];
+    for (double k : kScales)
+      for (rt::NoiseBasis b : kBases)
+        for (double erosion : {0.0, 1.5, 20.0}) {
+          rt::ErodedParams p;
+          p.noise.basis = b;
+          p.noise.octaves = 8;
+          p.noise.wavelengthMeters = 1.0 / fbmK0(k);
+          p.noise.amplitudeMeters = 1.0;
+          p.noise.seed = kSeed;
+          p.erosion = erosion;
+          const rt::NodePtr node = rt::makeEroded(rt::LayerContext{1.0}, p);
+          std::vector<rt::NoiseSample> ref(x.size());
+          for (std::size_t i = 0; i < x.size(); ++i) {
+            const rt::HeightSample h = node->eval(xs[i]);
+            ref[i] = {h.value, h.grad};
+          }
+          std::vector<rt::HeightSample> out(x.size());
+          node->evalBatch(xs.data(), xs.size(), out.data());
+          Batch got(x.size());
+          for (std::size_t i = 0; i < x.size(); ++i) {
+            got.v[i] = float(out[i].value);
+            got.gx[i] = float(out[i].grad.x);
+            got.gy[i] = float(out[i].grad.y);
+            got.gz[i] = float(out[i].grad.z);
+          }
+          const Errors e = compare(ref, got, true);
+          std::printf("[simd-vs-scalar] %-6s eroded8 %-7s k0=%-9g e=%-4g value %.2e grad %.2e\n",
+                      t.name.c_str(), rt::toString(b), fbmK0(k), erosion, e.value, e.grad);
+          EXPECT_LT(e.value, tol::kSimdVsScalar) << rt::toString(b) << " k0=" << fbmK0(k);
+          EXPECT_LT(e.grad, tol::kSimdVsScalar) << rt::toString(b) << " k0=" << fbmK0(k);
+        }
   });
 }
 

@@ -36,4 +36,10 @@ void noiseBatch(NoiseBasis basis, std::uint32_t seed, const double* px, const do
 void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const double* z,
               std::size_t n, float* value, float* gx, float* gy, float* gz);
 
+// Eroded (slope-damped) fBm per layers.hpp (makeEroded) with erosion e, unit amplitude, at points
+// x: the value and its gradient d/dx, through each octave's Hessian (docs/math.md section 10).
+// value, gx, gy and gz are all required.
+void erodedBatch(const FbmSpec& spec, double erosion, const double* x, const double* y,
+                 const double* z, std::size_t n, float* value, float* gx, float* gy, float* gz);
+
 }  // namespace regolith::terrain::simd
