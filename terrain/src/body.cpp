@@ -79,7 +79,9 @@ class ScalarPath final : public HeightNode {
 // The tile function r(w) - R_ref = (r0(w) - R_ref) + h(w).
 class TileFunction final : public HeightNode {
  public:
-  TileFunction(const BaseShape& s, NodePtr h, double rRef) : s_(s), h_(std::move(h)), rRef_(rRef) {}
+  TileFunction(const BaseShape& s, NodePtr h, double rRef) : s_(s), h_(std::move(h)), rRef_(rRef) {
+    findShared();
+  }
   HeightSample eval(const glm::dvec3& x) const override {
     const glm::dvec3 w = glm::normalize(x);
     glm::dvec3 g;
@@ -87,10 +89,11 @@ class TileFunction final : public HeightNode {
     const HeightSample h = h_->eval(w);
     return {r0 - rRef_ + h.value, g + h.grad};
   }
-  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
-    std::vector<glm::dvec3> w(n);
-    for (std::size_t i = 0; i < n; ++i) w[i] = glm::normalize(x[i]);
-    h_->evalBatch(w.data(), n, out);
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& sc) const override {
+    const std::size_t n = p.n;
+    glm::dvec3* w = sc.take<glm::dvec3>(n);
+    for (std::size_t i = 0; i < n; ++i) w[i] = glm::normalize(p.x[i]);
+    evalChild(*h_, newPoints(w, n, sc), out, sc);
     for (std::size_t i = 0; i < n; ++i) {
       glm::dvec3 g;
       const double r0 = s_.radius(w[i], &g);
@@ -143,7 +146,34 @@ struct Body::Impl {
   mutable std::unordered_map<std::uint64_t, Entry> cache;
   mutable std::size_t bytes = 0;
   std::shared_ptr<const TileStore> store;  // attachStore(); read under mu
+  // Bake scratches, one per bake in flight (a pool, not per thread: a thread waiting inside one
+  // bake's parallel loop may run another bake).
+  mutable std::mutex scratchMu;
+  mutable std::vector<std::unique_ptr<TileBakeScratch>> scratches;
   Impl(double a, double f) : geo(a, f), geod(a, f) {}
+
+  // Bakes with a scratch taken from the pool and returned to it.
+  HermiteTile bake(const HeightNode& f, const TileKey& key, const TileBakeSettings& s,
+                   double rRef) const {
+    std::unique_ptr<TileBakeScratch> sc;
+    {
+      const std::lock_guard<std::mutex> lock(scratchMu);
+      if (!scratches.empty()) {
+        sc = std::move(scratches.back());
+        scratches.pop_back();
+      }
+    }
+    if (!sc) sc = std::make_unique<TileBakeScratch>();
+    struct Return {
+      const Impl& impl;
+      std::unique_ptr<TileBakeScratch>& sc;
+      ~Return() {
+        const std::lock_guard<std::mutex> lock(impl.scratchMu);
+        impl.scratches.push_back(std::move(sc));
+      }
+    } ret{*this, sc};
+    return terrain::bakeTile<float>(f, key, s, rRef, *sc);
+  }
 };
 
 Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) {
@@ -493,7 +523,7 @@ HermiteTile Body::bakeTile(const TileKey& key) const { return bakeTile(key, desc
 HermiteTile Body::bakeTile(const TileKey& key, bool bandLimited) const {
   TileBakeSettings s = desc_.tiles;
   s.threads = opt_.threads;
-  return terrain::bakeTile<float>(bandLimited ? *levelFn_[key.level] : *tileFn_, key, s, rRef_);
+  return impl_->bake(bandLimited ? *levelFn_[key.level] : *tileFn_, key, s, rRef_);
 }
 
 HermiteTile Body::bakeTileOf(const NodePtr& height, const TileKey& key, int N, bool exact) const {
@@ -502,7 +532,7 @@ HermiteTile Body::bakeTileOf(const NodePtr& height, const TileKey& key, int N, b
   s.N = N;
   s.threads = opt_.threads;
   const TileFunction f(*shape_, exact ? std::make_shared<ScalarPath>(height) : height, rRef_);
-  return terrain::bakeTile<float>(f, key, s, rRef_);
+  return impl_->bake(f, key, s, rRef_);
 }
 
 double Body::detailBound(int level) const {

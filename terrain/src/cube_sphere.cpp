@@ -136,20 +136,34 @@ FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV) {
   return faceJacobianFromPlane(face, u, v, planeDerivative(p, u), planeDerivative(p, v));
 }
 
-FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv) {
+namespace {
+template <bool kMixed>
+FaceJacobian jacobianFromPlane(int face, double u, double v, double cu, double cv) {
   const FaceFrame& f = faceFrame(face);
   const glm::dvec3 P = f.major + u * f.s + v * f.t;
   const double rho2 = 1.0 + u * u + v * v;  // = |P|^2 (the frame is orthonormal)
   const double invRho = 1.0 / std::sqrt(rho2);
   const double invRho3 = invRho / rho2;
-  const double invRho5 = invRho3 / rho2;
   FaceJacobian J;
   J.w = P * invRho;
   // w_u = (rho^2 e_s - u P)/rho^3, w_v likewise, w_uv = -(v e_s + u e_t)/rho^3 + 3uv P/rho^5.
   J.wU = cu * ((rho2 * f.s - u * P) * invRho3);
   J.wV = cv * ((rho2 * f.t - v * P) * invRho3);
-  J.wUV = (cu * cv) * (-(v * f.s + u * f.t) * invRho3 + (3.0 * u * v * invRho5) * P);
+  if constexpr (kMixed) {
+    const double invRho5 = invRho3 / rho2;
+    J.wUV = (cu * cv) * (-(v * f.s + u * f.t) * invRho3 + (3.0 * u * v * invRho5) * P);
+  } else {
+    J.wUV = glm::dvec3(0.0);
+  }
   return J;
+}
+}  // namespace
+
+FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv) {
+  return jacobianFromPlane<true>(face, u, v, cu, cv);
+}
+FaceJacobian faceTangentsFromPlane(int face, double u, double v, double cu, double cv) {
+  return jacobianFromPlane<false>(face, u, v, cu, cv);
 }
 
 glm::dvec3 sphereGradientFromFace(Projection p, int face, const glm::dvec2& UV, double hU,

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -30,8 +31,14 @@ namespace {
 struct Grid {
   int M = 0;
   std::vector<double> h, S, T, slope;
-  explicit Grid(int m)
-      : M(m), h(std::size_t(m) * m), S(h.size()), T(h.size()), slope(h.size()) {}
+  void resize(int m) {
+    M = m;
+    const std::size_t n = std::size_t(m) * m;
+    h.resize(n);
+    S.resize(n);
+    T.resize(n);
+    slope.resize(n);
+  }
   std::size_t idx(int gi, int gj) const { return std::size_t(gj) * M + gi; }
 };
 
@@ -53,52 +60,108 @@ Axis axisOf(const TileKey& key, const TileBakeSettings& s, int ext, int M, bool 
   return a;
 }
 
-void bakeRow(const HeightNode& f, const TileKey& key, const TileBakeSettings& s, const Axis& ax,
-             const Axis& ay, int gj, Grid& g) {
+// Per-thread buffers for a block of rows, reused from block to block.
+struct RowScratch {
+  BatchScratch batch;
+  std::vector<glm::dvec3> x, wU, wV;
+  std::vector<HeightSample> out;
+};
+
+// Rows [gj0, gj1) in one batch: small batches waste SIMD lanes on their tails and pay each
+// node's per-call work once per row.
+void bakeRows(const HeightNode& f, const TileKey& key, const TileBakeSettings& s, const Axis& ax,
+              const Axis& ay, int gj0, int gj1, Grid& g, RowScratch& r) {
   const double d = 1.0 / (s.N - 1);
   const double dUds = std::ldexp(1.0, 1 - key.level);
-  std::vector<glm::dvec3> x(g.M), wU(g.M), wV(g.M);
-  std::vector<HeightSample> out(g.M);
-  for (int gi = 0; gi < g.M; ++gi) {
-    const FaceJacobian J = faceJacobianFromPlane(key.face, ax.u[gi], ay.u[gj], ax.c[gi], ay.c[gj]);
-    x[gi] = J.w;
-    wU[gi] = J.wU;
-    wV[gi] = J.wV;
-  }
-  f.evalBatch(x.data(), x.size(), out.data());
-  for (int gi = 0; gi < g.M; ++gi) {
-    const std::size_t k = g.idx(gi, gj);
-    const glm::dvec3 grad = out[gi].grad;
-    g.h[k] = out[gi].value;
-    g.S[k] = d * dUds * glm::dot(grad, wU[gi]);
-    g.T[k] = d * dUds * glm::dot(grad, wV[gi]);
-    const glm::dvec3 gs = grad - glm::dot(grad, x[gi]) * x[gi];  // P_T grad = grad_S h
-    g.slope[k] = glm::length(gs);
-  }
+  const std::size_t n = std::size_t(gj1 - gj0) * g.M;
+  r.x.resize(n);
+  r.wU.resize(n);
+  r.wV.resize(n);
+  r.out.resize(n);
+  std::size_t k = 0;
+  for (int gj = gj0; gj < gj1; ++gj)
+    for (int gi = 0; gi < g.M; ++gi, ++k) {
+      const FaceJacobian J = faceTangentsFromPlane(key.face, ax.u[gi], ay.u[gj], ax.c[gi], ay.c[gj]);
+      r.x[k] = J.w;
+      r.wU[k] = J.wU;
+      r.wV[k] = J.wV;
+    }
+  f.evalBatch(r.x.data(), n, r.out.data(), r.batch);
+  k = 0;
+  for (int gj = gj0; gj < gj1; ++gj)
+    for (int gi = 0; gi < g.M; ++gi, ++k) {
+      const std::size_t t = g.idx(gi, gj);
+      const glm::dvec3 grad = r.out[k].grad;
+      g.h[t] = r.out[k].value;
+      g.S[t] = d * dUds * glm::dot(grad, r.wU[k]);
+      g.T[t] = d * dUds * glm::dot(grad, r.wV[k]);
+      const glm::dvec3 gs = grad - glm::dot(grad, r.x[k]) * r.x[k];  // P_T grad = grad_S h
+      g.slope[t] = glm::length(gs);
+    }
 }
 
+// Points per batch of rows: large enough to amortise the per-call work, small enough to stay in
+// the core's L2 (about 150 bytes per point in flight).
+constexpr int kBatchPoints = 2048;
+
 }  // namespace
+
+struct TileBakeScratch::Impl {
+  Grid grid;
+  RowScratch rows;                                        // serial bakes
+  tbb::enumerable_thread_specific<RowScratch> perThread;  // parallel bakes
+  bool busy = false;
+};
+
+TileBakeScratch::TileBakeScratch() : impl_(std::make_unique<Impl>()) {}
+TileBakeScratch::~TileBakeScratch() = default;
 
 template <class Real>
 BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
                                 const TileBakeSettings& s, double radiusMeters) {
+  TileBakeScratch scratch;
+  return bakeTile<Real>(f, key, s, radiusMeters, scratch);
+}
+
+template <class Real>
+BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
+                                const TileBakeSettings& s, double radiusMeters,
+                                TileBakeScratch& scratch) {
   s.validate();
   requireAbove("radius", radiusMeters, 0.0);
+  TileBakeScratch::Impl& sc = scratch.impl();
+  if (sc.busy) throw Error("bakeTile: this scratch is already in use by a running bake");
+  struct Busy {
+    bool& b;
+    ~Busy() { b = false; }
+  } busy{sc.busy};
+  sc.busy = true;
   const int N = s.N, pad = s.pad;
   const int ext = pad + (s.twist == TwistMode::FiniteDifference ? 1 : 0);
-  Grid g(N + 2 * ext);
+  Grid& g = sc.grid;
+  g.resize(N + 2 * ext);
   const Axis ax = axisOf(key, s, ext, g.M, false), ay = axisOf(key, s, ext, g.M, true);
 
-  auto rows = [&](const tbb::blocked_range<int>& r) {
-    for (int gj = r.begin(); gj != r.end(); ++gj) bakeRow(f, key, s, ax, ay, gj, g);
+  const int rowsPerBlock = std::max(1, kBatchPoints / g.M);
+  const int blocks = (g.M + rowsPerBlock - 1) / rowsPerBlock;
+  auto block = [&](int b, RowScratch& r) {
+    bakeRows(f, key, s, ax, ay, b * rowsPerBlock, std::min(g.M, (b + 1) * rowsPerBlock), g, r);
   };
-  if (s.threads == 1) {
-    rows(tbb::blocked_range<int>(0, g.M));
-  } else if (s.threads == 0) {
-    tbb::parallel_for(tbb::blocked_range<int>(0, g.M), rows);
+  if (s.threads == 1 || blocks == 1) {
+    for (int b = 0; b < blocks; ++b) block(b, sc.rows);
   } else {
-    tbb::task_arena arena(s.threads);
-    arena.execute([&] { tbb::parallel_for(tbb::blocked_range<int>(0, g.M), rows); });
+    auto run = [&] {
+      tbb::parallel_for(tbb::blocked_range<int>(0, blocks, 1), [&](const tbb::blocked_range<int>& r) {
+        RowScratch& rs = sc.perThread.local();
+        for (int b = r.begin(); b != r.end(); ++b) block(b, rs);
+      });
+    };
+    if (s.threads == 0) {
+      run();
+    } else {
+      tbb::task_arena arena(s.threads);
+      arena.execute(run);
+    }
   }
 
   BasicHermiteTile<Real> t;
@@ -141,5 +204,10 @@ template BasicHermiteTile<float> bakeTile<float>(const HeightNode&, const TileKe
                                                  const TileBakeSettings&, double);
 template BasicHermiteTile<double> bakeTile<double>(const HeightNode&, const TileKey&,
                                                    const TileBakeSettings&, double);
+template BasicHermiteTile<float> bakeTile<float>(const HeightNode&, const TileKey&,
+                                                 const TileBakeSettings&, double, TileBakeScratch&);
+template BasicHermiteTile<double> bakeTile<double>(const HeightNode&, const TileKey&,
+                                                   const TileBakeSettings&, double,
+                                                   TileBakeScratch&);
 
 }  // namespace regolith::terrain

@@ -13,15 +13,132 @@
 
 namespace regolith::terrain {
 
-void HeightNode::evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const {
-  for (std::size_t i = 0; i < n; ++i) out[i] = eval(x[i]);
+// ------------------------------------------------------------------ batch evaluation
+struct BatchScratch::Block {
+  std::unique_ptr<std::byte[]> data;
+  std::size_t size = 0, used = 0;
+};
+
+BatchScratch::BatchScratch() = default;
+BatchScratch::~BatchScratch() = default;
+
+void* BatchScratch::bytes(std::size_t size) {
+  constexpr std::size_t kAlign = 64;
+  size = (size + kAlign - 1) / kAlign * kAlign;
+  for (; block_ < blocks_.size(); ++block_) {
+    Block& b = blocks_[block_];
+    if (b.size - b.used >= size) {
+      void* p = b.data.get() + b.used;
+      b.used += size;
+      return p;
+    }
+  }
+  // A new block, at least twice the last: a few per scratch over its lifetime.
+  Block b;
+  b.size = std::max<std::size_t>({size, std::size_t{1} << 16, blocks_.empty() ? 0 : 2 * blocks_.back().size});
+  // operator new[] aligns to __STDCPP_DEFAULT_NEW_ALIGNMENT__ only; over-allocate and align.
+  b.data.reset(new std::byte[b.size + kAlign]);
+  const std::size_t off = (kAlign - reinterpret_cast<std::uintptr_t>(b.data.get()) % kAlign) % kAlign;
+  b.used = off + size;
+  b.size += off;
+  blocks_.push_back(std::move(b));
+  block_ = blocks_.size() - 1;
+  return blocks_.back().data.get() + off;
 }
 
-NodePtr HeightNode::withoutDetailBelow(double) const { return nullptr; }
+void BatchScratch::reset() {
+  // Blocks are kept but emptied (the first one keeps its alignment offset).
+  for (Block& b : blocks_) {
+    const std::size_t off = (64 - reinterpret_cast<std::uintptr_t>(b.data.get()) % 64) % 64;
+    b.used = off;
+  }
+  block_ = 0;
+  memo_.clear();
+  shared_ = nullptr;
+  running_ = false;
+}
+
+void HeightNode::evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const {
+  BatchScratch s;
+  evalBatch(x, n, out, s);
+}
+
+void HeightNode::evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out,
+                           BatchScratch& s) const {
+  if (n == 0) return;
+  if (s.running_) throw Error("evalBatch: this scratch is already in use by a running batch");
+  struct Done {
+    BatchScratch& s;
+    ~Done() { s.reset(); }
+  } done{s};
+  s.running_ = true;
+  s.shared_ = &shared_;
+  evalPoints(newPoints(x, n, s), out, s);
+}
+
+void HeightNode::evalPoints(const PointSet& p, HeightSample* out, BatchScratch&) const {
+  for (std::size_t i = 0; i < p.n; ++i) out[i] = eval(p.x[i]);
+}
+
+void HeightNode::evalChild(const HeightNode& c, const PointSet& p, HeightSample* out,
+                           BatchScratch& s) {
+  const bool shared = s.shared_ && std::find(s.shared_->begin(), s.shared_->end(), &c) != s.shared_->end();
+  if (!shared) {
+    c.evalPoints(p, out, s);
+    return;
+  }
+  for (const BatchScratch::Memo& m : s.memo_)
+    if (m.node == &c && m.set == p.id) {
+      std::copy(m.result, m.result + p.n, out);
+      return;
+    }
+  c.evalPoints(p, out, s);
+  HeightSample* keep = s.take<HeightSample>(p.n);
+  std::copy(out, out + p.n, keep);
+  s.memo_.push_back({&c, p.id, keep});
+}
+
+PointSet HeightNode::newPoints(const glm::dvec3* x, std::size_t n, BatchScratch& s) {
+  return {x, n, ++s.sets_};
+}
+
+void HeightNode::findShared() {
+  // Incoming edges per node reachable from this one (each node's children listed once per visit
+  // of the node, so a node's count is its number of parent edges in the DAG).
+  std::vector<std::pair<const HeightNode*, int>> count;
+  std::vector<const HeightNode*> stack{this};
+  while (!stack.empty()) {
+    const HeightNode* n = stack.back();
+    stack.pop_back();
+    for (const HeightNode* c : n->children()) {
+      auto it = std::find_if(count.begin(), count.end(), [c](const auto& e) { return e.first == c; });
+      if (it == count.end()) {
+        count.emplace_back(c, 1);
+        stack.push_back(c);  // first visit: walk its children once
+      } else {
+        ++it->second;
+      }
+    }
+  }
+  shared_.clear();
+  for (const auto& [node, k] : count)
+    if (k > 1) shared_.push_back(node);
+}
+
+NodePtr HeightNode::withoutDetailBelow(double, BandLimitMemo&) const { return nullptr; }
+
+NodePtr BandLimitMemo::limit(const NodePtr& n, double texel) {
+  for (const auto& [node, limited] : done_)
+    if (node == n.get()) return limited;
+  NodePtr b = n->withoutDetailBelow(texel, *this);
+  done_.emplace_back(n.get(), b);
+  return b;
+}
 
 NodePtr bandLimit(const NodePtr& n, double texel) {
   if (!n) return n;
-  NodePtr b = n->withoutDetailBelow(texel);
+  BandLimitMemo memo;
+  NodePtr b = memo.limit(n, texel);
   return b ? b : n;
 }
 
@@ -139,22 +256,29 @@ std::string noiseDesc(const NoiseParams& p) {
          "m seed=" + std::to_string(p.seed);
 }
 
-// Batch of points in SoA form for the SIMD kernels.
+// A batch of points in SoA form for the SIMD kernels, in the batch's scratch.
 struct Soa {
-  std::vector<double> x, y, z;
-  std::vector<float> v, gx, gy, gz;
-  explicit Soa(std::size_t n) : x(n), y(n), z(n), v(n), gx(n), gy(n), gz(n) {}
-  void load(const glm::dvec3* p, std::size_t n) {
-    for (std::size_t i = 0; i < n; ++i) {
-      x[i] = p[i].x;
-      y[i] = p[i].y;
-      z[i] = p[i].z;
+  double *x, *y, *z;
+  float *v, *gx, *gy, *gz;
+  Soa(const PointSet& p, BatchScratch& s)
+      : x(s.take<double>(p.n)), y(s.take<double>(p.n)), z(s.take<double>(p.n)),
+        v(s.take<float>(p.n)), gx(s.take<float>(p.n)), gy(s.take<float>(p.n)),
+        gz(s.take<float>(p.n)) {
+    for (std::size_t i = 0; i < p.n; ++i) {
+      x[i] = p.x[i].x;
+      y[i] = p.x[i].y;
+      z[i] = p.x[i].z;
     }
   }
-  void run(const FbmSpec& s, std::size_t n) {
-    simd::fbmBatch(s, x.data(), y.data(), z.data(), n, v.data(), gx.data(), gy.data(), gz.data());
+  void fbm(const FbmSpec& s, std::size_t n) { simd::fbmBatch(s, x, y, z, n, v, gx, gy, gz); }
+  void eroded(const FbmSpec& s, double erosion, std::size_t n) {
+    simd::erodedBatch(s, erosion, x, y, z, n, v, gx, gy, gz);
   }
   glm::dvec3 grad(std::size_t i) const { return {gx[i], gy[i], gz[i]}; }
+  // out = a (value, gradient).
+  void scaled(double a, std::size_t n, HeightSample* out) const {
+    for (std::size_t i = 0; i < n; ++i) out[i] = {a * v[i], a * grad(i)};
+  }
 };
 
 class FbmNode final : public HeightNode {
@@ -164,12 +288,10 @@ class FbmNode final : public HeightNode {
     const NoiseSample n = fbmScalar(s_, x);
     return {p_.amplitudeMeters * n.value, p_.amplitudeMeters * n.grad};
   }
-  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
-    Soa b(n);
-    b.load(x, n);
-    b.run(s_, n);
-    const double a = p_.amplitudeMeters;
-    for (std::size_t i = 0; i < n; ++i) out[i] = {a * b.v[i], a * b.grad(i)};
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    Soa b(p, s);
+    b.fbm(s_, p.n);
+    b.scaled(p_.amplitudeMeters, p.n, out);
   }
   double maxAbsHeight() const override { return p_.amplitudeMeters * kNoiseBound * gainSum(s_); }
   double maxGradient() const override {
@@ -184,7 +306,7 @@ class FbmNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailBelow(double texel) const override {
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
     const OctaveCut cut = cutSpec(s_, texel, kBandMargin.fbm);
     if (unchanged(s_, cut)) return nullptr;
     if (cut.octaves == 0) return makeConstant(0.0);
@@ -240,7 +362,7 @@ class BillowNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailBelow(double texel) const override {
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
     const OctaveCut cut = cutSpec(s_, texel, kBandMargin.billow);
     if (unchanged(s_, cut)) return nullptr;
     if (cut.octaves == 0) return makeConstant(0.0);
@@ -320,7 +442,7 @@ class RidgedNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailBelow(double texel) const override {
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
     const OctaveCut cut = cutSpec(s_, texel, kBandMargin.ridged);
     if (unchanged(s_, cut)) return nullptr;
     if (cut.octaves == 0) return makeConstant(0.0);
@@ -342,13 +464,10 @@ class ErodedNode final : public HeightNode {
       : p_(p), s_(validateNoise(ctx, p.noise, "eroded")) {
     requireRange("eroded.erosion", p.erosion, 0.0, 100.0);
   }
-  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
-    Soa b(n);
-    b.load(x, n);
-    simd::erodedBatch(s_, p_.erosion, b.x.data(), b.y.data(), b.z.data(), n, b.v.data(),
-                      b.gx.data(), b.gy.data(), b.gz.data());
-    const double a = p_.noise.amplitudeMeters;
-    for (std::size_t i = 0; i < n; ++i) out[i] = {a * b.v[i], a * b.grad(i)};
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    Soa b(p, s);
+    b.eroded(s_, p_.erosion, p.n);
+    b.scaled(p_.noise.amplitudeMeters, p.n, out);
   }
   HeightSample eval(const glm::dvec3& x) const override {
     // D accumulates the raw octave gradients (w.r.t. each octave's q); K = dD/dx.
@@ -397,7 +516,7 @@ class ErodedNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailBelow(double texel) const override {
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
     const OctaveCut cut = cutSpec(s_, texel, kBandMargin.eroded);
     if (unchanged(s_, cut)) return nullptr;
     if (cut.octaves == 0) return makeConstant(0.0);
@@ -418,6 +537,7 @@ class WarpNode final : public HeightNode {
   WarpNode(const LayerContext& ctx, const WarpParams& p, NodePtr child)
       : p_(p), child_(std::move(child)) {
     if (!child_) throw Error("warp: the warped layer is missing");
+    findShared();
     for (int c = 0; c < 3; ++c) {
       NoiseParams f = p.field;
       f.seed = p.field.seed + static_cast<std::uint32_t>(c);
@@ -434,17 +554,14 @@ class WarpNode final : public HeightNode {
     for (int c = 0; c < 3; ++c) h.grad += (scale_ * f.grad[c]) * g[c].grad;
     return h;
   }
-  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
-    Soa b[3] = {Soa(n), Soa(n), Soa(n)};
-    for (int c = 0; c < 3; ++c) {
-      b[c].load(x, n);
-      b[c].run(s_[c], n);
-    }
-    std::vector<glm::dvec3> q(n);
-    for (std::size_t i = 0; i < n; ++i)
-      q[i] = x[i] + scale_ * glm::dvec3{b[0].v[i], b[1].v[i], b[2].v[i]};
-    child_->evalBatch(q.data(), n, out);
-    for (std::size_t i = 0; i < n; ++i) {
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    Soa b[3] = {Soa(p, s), Soa(p, s), Soa(p, s)};
+    for (int c = 0; c < 3; ++c) b[c].fbm(s_[c], p.n);
+    glm::dvec3* q = s.take<glm::dvec3>(p.n);
+    for (std::size_t i = 0; i < p.n; ++i)
+      q[i] = p.x[i] + scale_ * glm::dvec3{b[0].v[i], b[1].v[i], b[2].v[i]};
+    evalChild(*child_, newPoints(q, p.n, s), out, s);
+    for (std::size_t i = 0; i < p.n; ++i) {
       const glm::dvec3 fg = out[i].grad;
       for (int c = 0; c < 3; ++c) out[i].grad += (scale_ * fg[c]) * b[c].grad(i);
     }
@@ -464,8 +581,8 @@ class WarpNode final : public HeightNode {
   }
   std::vector<const HeightNode*> children() const override { return {child_.get()}; }
 
-  NodePtr withoutDetailBelow(double texel) const override {
-    NodePtr child = child_->withoutDetailBelow(texel);
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
+    NodePtr child = memo.limit(child_, texel);
     OctaveCut cut[3];
     bool changed = child != nullptr, none = true;
     for (int c = 0; c < 3; ++c) {
@@ -477,6 +594,7 @@ class WarpNode final : public HeightNode {
     if (none) return child ? child : child_;  // no displacement left: the (limited) child itself
     auto w = std::make_shared<WarpNode>(*this);
     if (child) w->child_ = std::move(child);
+    w->findShared();
     for (int c = 0; c < 3; ++c) {
       w->s_[c].octaves = cut[c].octaves;
       w->s_[c].fade = cut[c].fade;
@@ -567,7 +685,7 @@ class CraterNode final : public HeightNode {
     return n;
   }
 
-  NodePtr withoutDetailBelow(double texel) const override {
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
     // Class j has rim radius maxRadius / 2^j: its diameter in x units is the "cell" of the cut.
     const OctaveCut cut =
         cutOctaves(R_ / (2.0 * p_.maxRadiusMeters), 2.0, p_.classes, texel, kBandMargin.craters);
@@ -664,6 +782,7 @@ class SumNode final : public HeightNode {
   explicit SumNode(std::vector<NodePtr> c) : c_(std::move(c)) {
     for (const auto& n : c_)
       if (!n) throw Error("sum: a child layer is missing");
+    findShared();
   }
   HeightSample eval(const glm::dvec3& x) const override {
     HeightSample h;
@@ -674,12 +793,12 @@ class SumNode final : public HeightNode {
     }
     return h;
   }
-  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
-    std::fill(out, out + n, HeightSample{});
-    std::vector<HeightSample> tmp(n);
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    std::fill(out, out + p.n, HeightSample{});
+    HeightSample* tmp = s.take<HeightSample>(p.n);
     for (const auto& c : c_) {
-      c->evalBatch(x, n, tmp.data());
-      for (std::size_t i = 0; i < n; ++i) {
+      evalChild(*c, p, tmp, s);
+      for (std::size_t i = 0; i < p.n; ++i) {
         out[i].value += tmp[i].value;
         out[i].grad += tmp[i].grad;
       }
@@ -707,11 +826,11 @@ class SumNode final : public HeightNode {
     return v;
   }
 
-  NodePtr withoutDetailBelow(double texel) const override {
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
     bool changed = false;
     std::vector<NodePtr> v;
     for (const auto& n : c_) {
-      NodePtr b = n->withoutDetailBelow(texel);
+      NodePtr b = memo.limit(n, texel);
       changed = changed || b;
       v.push_back(b ? b : n);
     }
@@ -728,14 +847,15 @@ class AffineNode final : public HeightNode {
     if (!c_) throw Error("scale/offset: the child layer is missing");
     requireFinite("scale", a_);
     requireFinite("offset", b_);
+    findShared();
   }
   HeightSample eval(const glm::dvec3& x) const override {
     const HeightSample s = c_->eval(x);
     return {a_ * s.value + b_, a_ * s.grad};
   }
-  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
-    c_->evalBatch(x, n, out);
-    for (std::size_t i = 0; i < n; ++i) out[i] = {a_ * out[i].value + b_, a_ * out[i].grad};
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    evalChild(*c_, p, out, s);
+    for (std::size_t i = 0; i < p.n; ++i) out[i] = {a_ * out[i].value + b_, a_ * out[i].grad};
   }
   double maxAbsHeight() const override { return std::abs(a_) * c_->maxAbsHeight() + std::abs(b_); }
   double maxGradient() const override { return std::abs(a_) * c_->maxGradient(); }
@@ -749,8 +869,8 @@ class AffineNode final : public HeightNode {
   }
   std::vector<const HeightNode*> children() const override { return {c_.get()}; }
 
-  NodePtr withoutDetailBelow(double texel) const override {
-    NodePtr b = c_->withoutDetailBelow(texel);
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
+    NodePtr b = memo.limit(c_, texel);
     return b ? std::make_shared<AffineNode>(b, a_, b_) : nullptr;
   }
 
@@ -767,15 +887,33 @@ class MaskNode final : public HeightNode {
     requireFinite("mask.low", lo);
     requireFinite("mask.high", hi);
     if (!(hi > lo)) throw Error("mask.high must be > mask.low, got " + fmt(lo) + " and " + fmt(hi));
+    findShared();
   }
   HeightSample eval(const glm::dvec3& x) const override {
-    return combine(c_->eval(x), m_->eval(x));
+    const HeightSample m = m_->eval(x);
+    return weighs(m) ? combine(c_->eval(x), m) : HeightSample{};
   }
-  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const override {
-    std::vector<HeightSample> m(n);
-    c_->evalBatch(x, n, out);
-    m_->evalBatch(x, n, m.data());
-    for (std::size_t i = 0; i < n; ++i) out[i] = combine(out[i], m[i]);
+  // The mask first; the masked layer only where its weight S is not 0 (elsewhere the result is
+  // 0 whatever the layer's value, see combine()), on the compacted subset of the points.
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    HeightSample* m = s.take<HeightSample>(p.n);
+    evalChild(*m_, p, m, s);
+    std::uint32_t* idx = s.take<std::uint32_t>(p.n);
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < p.n; ++i)
+      if (weighs(m[i])) idx[k++] = static_cast<std::uint32_t>(i);
+    if (k == p.n) {
+      evalChild(*c_, p, out, s);
+      for (std::size_t i = 0; i < p.n; ++i) out[i] = combine(out[i], m[i]);
+      return;
+    }
+    std::fill(out, out + p.n, HeightSample{});
+    if (k == 0) return;
+    glm::dvec3* xs = s.take<glm::dvec3>(k);
+    for (std::size_t j = 0; j < k; ++j) xs[j] = p.x[idx[j]];
+    HeightSample* c = s.take<HeightSample>(k);
+    evalChild(*c_, newPoints(xs, k, s), c, s);
+    for (std::size_t j = 0; j < k; ++j) out[idx[j]] = combine(c[j], m[idx[j]]);
   }
   double maxAbsHeight() const override { return c_->maxAbsHeight(); }
   double maxGradient() const override {
@@ -795,16 +933,21 @@ class MaskNode final : public HeightNode {
   }
   std::vector<const HeightNode*> children() const override { return {c_.get(), m_.get()}; }
 
-  NodePtr withoutDetailBelow(double texel) const override {
-    NodePtr c = c_->withoutDetailBelow(texel), m = m_->withoutDetailBelow(texel);
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
+    NodePtr c = memo.limit(c_, texel), m = memo.limit(m_, texel);
     if (!c && !m) return nullptr;
     if (c && isZero(c)) return c;  // nothing left to mask
     return std::make_shared<MaskNode>(c ? c : c_, m ? m : m_, lo_, hi_);
   }
 
  private:
+  // Whether the mask's weight S is not 0 at m (u > 0; false for a NaN mask, like combine()).
+  bool weighs(const HeightSample& m) const { return (m.value - lo_) / (hi_ - lo_) > 0.0; }
+  // Where S = 0 the result is exactly +0 (value and gradient), whatever the masked layer's value:
+  // so the batch path may skip the layer there and stay bit-identical.
   HeightSample combine(const HeightSample& c, const HeightSample& m) const {
     const double u = (m.value - lo_) / (hi_ - lo_);
+    if (!(u > 0.0)) return {};
     double S = 0, dS = 0;
     if (u >= 1.0) {
       S = 1.0;

@@ -334,15 +334,20 @@ void BM_Sampler(benchmark::State& st, SampleMethod m, bool random, bool gradient
   setPerPoint(st, n);
 }
 
-void BM_TileBake(benchmark::State& st, int threads) {
+// With a scratch (what Body and the streamer do) and without one ("fresh": the grid and the
+// batch buffers allocated and first touched again for every tile).
+void BM_TileBake(benchmark::State& st, int threads, bool fresh) {
   const NodePtr g = benchFbm();
   TileBakeSettings s;
   s.N = 256;
   s.pad = 2;
   s.threads = threads;
   std::uint32_t x = 0;
+  TileBakeScratch scratch;
   for (auto _ : st) {
-    const HermiteTile t = bakeTile<float>(*g, TileKey::make(1, 6, x++ % 64, 9), s, 1e6);
+    const TileKey k = TileKey::make(1, 6, x++ % 64, 9);
+    const HermiteTile t =
+        fresh ? bakeTile<float>(*g, k, s, 1e6) : bakeTile<float>(*g, k, s, 1e6, scratch);
     benchmark::DoNotOptimize(t.texels.data());
   }
   st.counters["texels"] = double((s.N + 2 * s.pad + 2) * (s.N + 2 * s.pad + 2));
@@ -359,11 +364,14 @@ void registerSamplerBenchmarks() {
           BM_Sampler(st, m, random, grad);
         });
       }
-  for (int th : {1, 2})
-    benchmark::RegisterBenchmark(("BM_TileBake256/fbm8/threads:" + std::to_string(th)).c_str(),
-                                 [th](benchmark::State& st) { BM_TileBake(st, th); })
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
+  for (bool fresh : {false, true})
+    for (int th : {1, 2})
+      benchmark::RegisterBenchmark(
+          ("BM_TileBake256/fbm8/threads:" + std::to_string(th) + (fresh ? "/fresh" : "/scratch"))
+              .c_str(),
+          [th, fresh](benchmark::State& st) { BM_TileBake(st, th, fresh); })
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime();
 }
 const Registrar samplerRegistrar(registerSamplerBenchmarks);
 

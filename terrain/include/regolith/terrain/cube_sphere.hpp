@@ -60,6 +60,8 @@ FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV);
 // The same from gnomonic plane coordinates (u, v) and c(u), c(v) already computed (the tile bake
 // computes them once per column and row instead of once per texel).
 FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv);
+// The same without the mixed derivative (wUV is left 0): what the tile bake needs.
+FaceJacobian faceTangentsFromPlane(int face, double u, double v, double cu, double cv);
 
 // Gradient on the unit sphere (a tangent vector, units of h per radian) from the derivatives of
 // h with respect to the projection coordinates (h_U, h_V) at (face, U, V). docs/math.md section 4.

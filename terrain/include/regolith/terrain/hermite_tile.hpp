@@ -11,6 +11,7 @@
 // h_s, h_t come from the height graph's analytic gradient by the chain rule through the
 // projection: h_s = 2^(1-L) dH/dx . w_U.
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include <glm/vec4.hpp>
@@ -64,10 +65,32 @@ struct BasicHermiteTile {
 using HermiteTile = BasicHermiteTile<float>;
 using HermiteTileD = BasicHermiteTile<double>;  // for accuracy studies (no storage rounding)
 
+// Memory a tile bake reuses: the evaluation grid and each thread's batch buffers. A bake with a
+// scratch allocates only the tile it returns; one without allocates and first-touches about
+// 80 bytes per node every time (2.2 MB at N = 256), which page faults make the larger part of a
+// bake on machines where a fault is slow. A scratch serves one bake at a time.
+class TileBakeScratch {
+ public:
+  TileBakeScratch();
+  ~TileBakeScratch();
+  TileBakeScratch(const TileBakeScratch&) = delete;
+  TileBakeScratch& operator=(const TileBakeScratch&) = delete;
+  struct Impl;
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
 // Bakes a tile from the height function. radiusMeters is the reference radius used only for the
-// slope figure maxSlopeRad. Deterministic: identical bits for any thread count.
+// slope figure maxSlopeRad. Deterministic: identical bits for any thread count, with or without
+// a scratch.
 template <class Real>
 BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
                                 const TileBakeSettings& settings, double radiusMeters);
+template <class Real>
+BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
+                                const TileBakeSettings& settings, double radiusMeters,
+                                TileBakeScratch& scratch);
 
 }  // namespace regolith::terrain

@@ -8,13 +8,17 @@
 // `radiusMeters` (the LayerContext), so a layer's lattice scale is k = radius / wavelength.
 //
 // eval() is the double-precision reference. evalBatch() is the production path: layers with a
-// SIMD kernel (fBm) use it there (float offsets; see noise_simd.hpp), the rest loop over eval().
+// SIMD kernel (fBm, eroded) use it there (float offsets; see noise_simd.hpp), the rest loop over
+// eval(). A batch evaluates the graph as a DAG: a node reached along several paths (a layer that
+// is also another layer's mask) runs once per batch, a mask runs before the layer it masks, and
+// that layer runs only at the points where the mask's weight is not 0.
 // Construction validates every parameter and throws regolith::Error naming the parameter, the
 // value and the allowed range.
 #include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <glm/vec3.hpp>
@@ -30,14 +34,60 @@ struct HeightSample {
 };
 
 struct NodeSpec;
+class HeightNode;
+class BandLimitMemo;
+
+// Scratch memory for batch evaluation; use one per thread. A bump arena whose blocks are kept
+// from call to call (after the first calls a batch allocates nothing), and the results of the
+// shared nodes for the point sets of the batch in progress.
+class BatchScratch {
+ public:
+  BatchScratch();
+  ~BatchScratch();
+  BatchScratch(const BatchScratch&) = delete;
+  BatchScratch& operator=(const BatchScratch&) = delete;
+  // n uninitialised objects of a trivially copyable T, 64-byte aligned, valid until the top-level
+  // evalBatch() that is running returns.
+  template <class T>
+  T* take(std::size_t n) {
+    return static_cast<T*>(bytes(n * sizeof(T)));
+  }
+
+ private:
+  friend class HeightNode;
+  void* bytes(std::size_t size);
+  void reset();
+  struct Block;
+  std::vector<Block> blocks_;
+  std::size_t block_ = 0;  // the block being filled
+  struct Memo {
+    const HeightNode* node;
+    std::uint64_t set;
+    const HeightSample* result;
+  };
+  std::vector<Memo> memo_;
+  const std::vector<const HeightNode*>* shared_ = nullptr;  // the running root's shared nodes
+  std::uint64_t sets_ = 0;                                  // point sets handed out
+  bool running_ = false;
+};
+
+// Points of one batch; `id` names the set, so that a shared node's result is reused only for the
+// same points.
+struct PointSet {
+  const glm::dvec3* x = nullptr;
+  std::size_t n = 0;
+  std::uint64_t id = 0;
+};
 
 class HeightNode {
  public:
   virtual ~HeightNode() = default;
   virtual HeightSample eval(const glm::dvec3& x) const = 0;
-  // Production path; default loops over eval(). Results may differ from eval() by float
-  // rounding for SIMD layers. Must be deterministic and independent of how a batch is split.
-  virtual void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const;
+  // Production path. Results may differ from eval() by float rounding for SIMD layers; they are
+  // deterministic and independent of how a batch is split. The first form uses a scratch of its
+  // own; pass one (per thread) to make repeated batches allocation-free.
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out) const;
+  void evalBatch(const glm::dvec3* x, std::size_t n, HeightSample* out, BatchScratch& s) const;
   // An upper bound of |H| in metres over the unit sphere (used for bounding shells).
   virtual double maxAbsHeight() const = 0;
   // An upper bound of |dH/dx| in metres per unit x (= per radian on the unit sphere), for safe
@@ -58,14 +108,41 @@ class HeightNode {
   // coarse tile may hold nothing of a layer. The last kept octave or class is faded in with one
   // weight (the value and the gradient alike), from 0 at the margin to 1 where the next one
   // enters, so the tile function changes continuously with the texel size.
-  // Returns nullptr when nothing would change. Use bandLimit() below.
-  virtual std::shared_ptr<const HeightNode> withoutDetailBelow(double texel) const;
+  // Returns nullptr when nothing would change. Composite nodes limit their children through
+  // `memo`, so a node shared in the graph stays one shared node. Use bandLimit() below.
+  virtual std::shared_ptr<const HeightNode> withoutDetailBelow(double texel,
+                                                               BandLimitMemo& memo) const;
+
+ protected:
+  // One node's part of a batch at the points p; children go through evalChild(). The default
+  // calls eval() per point.
+  virtual void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const;
+  // Evaluates child c at p: once per point set when c is shared in the graph being evaluated.
+  static void evalChild(const HeightNode& c, const PointSet& p, HeightSample* out,
+                        BatchScratch& s);
+  // A new point set (its points differ from the caller's: displaced, or a subset).
+  static PointSet newPoints(const glm::dvec3* x, std::size_t n, BatchScratch& s);
+  // Composite nodes call this once their children are set: records the nodes below this one that
+  // are reached along more than one path.
+  void findShared();
+
+ private:
+  std::vector<const HeightNode*> shared_;
 };
 using NodePtr = std::shared_ptr<const HeightNode>;
 
 // n without the detail a tile of texel spacing `texel` (x units) cannot hold (n itself when
 // nothing changes).
 NodePtr bandLimit(const NodePtr& n, double texel);
+
+// One band-limit pass over a graph: limits each node once (nullptr: unchanged).
+class BandLimitMemo {
+ public:
+  NodePtr limit(const NodePtr& n, double texel);
+
+ private:
+  std::vector<std::pair<const HeightNode*, NodePtr>> done_;
+};
 
 // Margins of the band limit: the texels per lattice cell (noise) or per diameter (craters) at
 // which a layer kind's octave enters a tile. Chosen by measurement (bench_bandlimit; the table
