@@ -312,6 +312,27 @@ TEST(Hermite, BakeIsIdenticalOnOneAndTwoThreads) {
   EXPECT_EQ(a.heightRef, b.heightRef);
 }
 
+// A reused scratch (its grid and buffers hold the previous tile's data) bakes the same bits as a
+// fresh bake, serially and on two threads, also when the tile size changes between bakes.
+TEST(Hermite, BakeWithAReusedScratchIsIdentical) {
+  auto g = roughGraph();
+  TileBakeScratch scratch;
+  for (int threads : {1, 2})
+    for (int N : {65, 33, 65}) {
+      TileBakeSettings s = settings(N);
+      s.threads = threads;
+      for (const TileKey& k : {TileKey::make(5, 6, 17, 40), TileKey::make(2, 4, 3, 9)}) {
+        const HermiteTile a = bakeTile<float>(*g, k, s, 1e6);
+        const HermiteTile b = bakeTile<float>(*g, k, s, 1e6, scratch);
+        ASSERT_EQ(a.texels.size(), b.texels.size());
+        EXPECT_EQ(0, std::memcmp(a.texels.data(), b.texels.data(), a.bytes()))
+            << "threads " << threads << " N " << N;
+        EXPECT_EQ(a.heightRef, b.heightRef);
+        EXPECT_EQ(a.maxSlopeRad, b.maxSlopeRad);
+      }
+    }
+}
+
 TEST(Hermite, NormalOfConstantHeightIsRadial) {
   auto g = makeConstant(250.0);
   const HermiteTile t = bakeTile<float>(*g, TileKey::make(1, 4, 3, 9), settings(9), 1e6);

@@ -126,11 +126,96 @@ TEST(Layers, BatchPathMatchesReference) {
     std::vector<HeightSample> out(xs.size());
     c.node->evalBatch(xs.data(), xs.size(), out.data());
     const double scale = std::max(c.node->maxAbsHeight(), 1.0);
+    // Gradients relative to the largest reference gradient of the sample (as in test_noise_simd).
+    // Not for the warp: its float displacement moves the point the child is evaluated at by about
+    // 1e-7 of the warp distance, and the strong warp of this case turns that into 2.1e-5 of the
+    // gradient scale (measured), a property of float displacement rather than of a kernel.
+    const bool checkGrad = c.name != "warp";
+    double gscale = 0;
+    for (const auto& x : xs) gscale = std::max(gscale, glm::length(c.node->eval(x).grad));
     for (std::size_t i = 0; i < xs.size(); ++i) {
       const HeightSample r = c.node->eval(xs[i]);
       ASSERT_NEAR(out[i].value, r.value, tol::kSimdVsScalar * scale) << c.name;
+      if (checkGrad)
+        ASSERT_LE(glm::length(out[i].grad - r.grad), tol::kSimdVsScalar * std::max(gscale, 1.0))
+            << c.name;
     }
   }
+}
+
+// A node that counts the points its batch path is asked for: eval() is a smooth scalar function
+// (no SIMD), so the batch results must equal eval() bit for bit.
+class CountingNode final : public HeightNode {
+ public:
+  explicit CountingNode(double bias) : bias_(bias) {}
+  HeightSample eval(const glm::dvec3& x) const override {
+    return {bias_ + 300.0 * std::sin(7.0 * x.x) * std::cos(5.0 * x.y),
+            {2100.0 * std::cos(7.0 * x.x) * std::cos(5.0 * x.y),
+             -1500.0 * std::sin(7.0 * x.x) * std::sin(5.0 * x.y), 0.0}};
+  }
+  double maxAbsHeight() const override { return std::abs(bias_) + 300.0; }
+  double maxGradient() const override { return 2600.0; }
+  std::string describe() const override { return "counting"; }
+  NodeSpec spec() const override { return {}; }
+  mutable std::size_t calls = 0, points = 0;
+
+ protected:
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch&) const override {
+    ++calls;
+    points += p.n;
+    for (std::size_t i = 0; i < p.n; ++i) out[i] = eval(p.x[i]);
+  }
+
+ private:
+  double bias_;
+};
+
+// The batch path evaluates the graph as a DAG: a layer that is also another layer's mask runs
+// once per batch, the masked layer runs only where the mask's weight is not 0, and the result is
+// bit-identical to eval() (which evaluates the graph as a tree).
+TEST(Layers, BatchEvaluatesSharedNodesOnceAndSkipsMaskedOutPoints) {
+  auto shared = std::make_shared<CountingNode>(-50.0);  // the mask's weight is 0 at about half
+  auto masked = std::make_shared<CountingNode>(10.0);
+  const NodePtr g = makeSum({shared, makeMask(masked, shared, 0.0, 150.0), makeScale(shared, 0.5)});
+  std::mt19937_64 rng(44);
+  std::vector<glm::dvec3> xs(3000);
+  for (auto& x : xs) x = randomUnit(rng);
+  std::size_t weighted = 0;
+  for (const auto& x : xs) weighted += shared->eval(x).value > 0.0 ? 1 : 0;
+  ASSERT_GT(weighted, xs.size() / 5);
+  ASSERT_LT(weighted, xs.size() * 4 / 5);
+  std::vector<HeightSample> out(xs.size());
+  BatchScratch scratch;
+  for (int pass = 0; pass < 2; ++pass) {  // the second pass reuses the scratch
+    shared->calls = shared->points = masked->calls = masked->points = 0;
+    g->evalBatch(xs.data(), xs.size(), out.data(), scratch);
+    EXPECT_EQ(shared->calls, 1u);
+    EXPECT_EQ(shared->points, xs.size());
+    EXPECT_EQ(masked->points, weighted);
+    for (std::size_t i = 0; i < xs.size(); ++i) {
+      const HeightSample r = g->eval(xs[i]);
+      ASSERT_EQ(out[i].value, r.value) << i;
+      ASSERT_EQ(out[i].grad, r.grad) << i;
+    }
+  }
+}
+
+// Band limiting keeps a shared layer shared: the Earth-like pattern (a layer that is also the
+// mask of another), cut at a texel that drops octaves of both.
+TEST(Layers, BandLimitKeepsSharedNodesShared) {
+  const LayerContext ctx{kR};
+  const NodePtr continents = makeFbm(ctx, noise(NoiseBasis::Perlin, 8, 4e5, 1));
+  ErodedParams ep;
+  ep.noise = noise(NoiseBasis::Perlin, 10, 6e4, 2);
+  const NodePtr g = makeSum({continents, makeMask(makeEroded(ctx, ep), continents, 0, 200)});
+  const NodePtr lim = bandLimit(g, 2e-3);  // 2 km texels on a 1000 km body
+  ASSERT_NE(lim, g);
+  const auto top = lim->children();
+  ASSERT_EQ(top.size(), 2u);
+  const auto mask = top[1]->children();
+  ASSERT_EQ(mask.size(), 2u);
+  EXPECT_NE(top[0], continents.get());  // octaves were cut
+  EXPECT_EQ(top[0], mask[1]);           // and the cut layer is still one node
 }
 
 TEST(Layers, BoundsHoldOnSamples) {
