@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -43,12 +44,13 @@ double median(std::vector<double> v) {
 // A scripted descent on the Earth-sized world from 1e7 m to 1 m above the ground at 640x360,
 // tiles produced in the background while frames are drawn: per-frame CPU time (selection,
 // integration, the frame), GPU time, tiles produced and uploaded per frame, and memory.
-void runDescent(const Context& ctx, const std::string& worlds, int frames) {
+void runDescent(const Context& ctx, const std::string& worlds, int frames, int inFlight) {
   const Body b(loadWorld(worlds + "/earth.toml"));
   RenderSettings rs;
   Renderer r(ctx, b, rs);
   StreamSettings ss;
   ss.lod.maxTiles = 1024;
+  if (inFlight > 0) ss.maxInFlight = inFlight;
   TileStreamer st(b, ss);
   GpuStreamSettings g;
   g.atlasLayers = 1024;
@@ -56,7 +58,7 @@ void runDescent(const Context& ctx, const std::string& worlds, int frames) {
   const double lat = 46.5, lon = 8.0;
   const double ground = b.surfaceAtLatLon(lat, lon, Source::direct()).heightMeters;
   std::vector<double> frameMs, gpuMs, integrateMs, updateMs;
-  std::vector<double> uploaded;
+  std::vector<double> uploaded, missing, selected;
   std::size_t producedBefore = 0, maxCpu = 0, maxGpu = 0, atlasBytes = 0;
   std::vector<double> produced;
   using clock = std::chrono::steady_clock;
@@ -74,6 +76,8 @@ void runDescent(const Context& ctx, const std::string& worlds, int frames) {
     integrateMs.push_back(s.stream.integrateMs);
     updateMs.push_back(s.stream.updateMs);
     uploaded.push_back(double(s.stream.uploaded));
+    missing.push_back(double(s.stream.cpu.missing));
+    selected.push_back(double(s.stream.cpu.selected));
     produced.push_back(double(s.stream.cpu.produced - producedBefore));
     producedBefore = s.stream.cpu.produced;
     maxCpu = std::max(maxCpu, s.stream.cpu.cpuBytes);
@@ -88,14 +92,18 @@ void runDescent(const Context& ctx, const std::string& worlds, int frames) {
     std::printf("  %-26s median %8.2f  p99 %8.2f  max %8.2f\n", name, pct(v, 0.5), pct(v, 0.99),
                 pct(v, 1.0));
   };
-  std::printf("descent: earth, 1e7 m -> 1 m above the ground, %d frames at %dx%d, background production\n",
-              frames, rs.width, rs.height);
+  std::printf("descent: earth, 1e7 m -> 1 m above the ground, %d frames at %dx%d, background production, "
+              "%d tiles in flight\n",
+              frames, rs.width, rs.height, ss.maxInFlight);
   row("frame wall ms", frameMs);
   row("GPU ms", gpuMs);
   row("selection + requests ms", updateMs);
   row("integration ms", integrateMs);
   row("tiles produced / frame", produced);
   row("tiles uploaded / frame", uploaded);
+  // Detail starved: selected tiles not yet resident (their nearest resident ancestor stands in).
+  row("selected tiles", selected);
+  row("selected, not resident", missing);
   std::printf("  memory: CPU tiles max %.1f MiB (budget %.0f MiB), GPU atlas %.1f MiB for %u layers, "
               "at most %zu tiles drawn\n\n",
               double(maxCpu) / (1 << 20), double(ss.cpuBudgetBytes) / (1 << 20),
@@ -108,13 +116,15 @@ void runDescent(const Context& ctx, const std::string& worlds, int frames) {
 int main(int argc, char** argv) {
   std::string outDir = "bench_render_out";
   bool quick = false, descent = false;
+  int inFlight = 0;  // --in-flight N: the streamer's maxInFlight in the descent (0: its default)
   std::string only;  // --only METHOD: that method alone, fixed and streamed (quick A/B of a change)
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) quick = true;
     else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) only = argv[++i];
     else if (std::strcmp(argv[i], "--descent") == 0) descent = true;
+    else if (std::strcmp(argv[i], "--in-flight") == 0 && i + 1 < argc) inFlight = std::atoi(argv[++i]);
     else if (argv[i][0] == '-') {
-      std::printf("usage: bench_render [OUT_DIR] [--quick] [--descent] [--only METHOD]\n"
+      std::printf("usage: bench_render [OUT_DIR] [--quick] [--descent [--in-flight N]] [--only METHOD]\n"
                   "  prints GPU ms per method on one 640x360 view, the ratios, and renders of each\n"
                   "  shipped world into OUT_DIR (default bench_render_out); --descent: the streamed\n"
                   "  Earth descent instead\n");
@@ -126,7 +136,7 @@ int main(int argc, char** argv) {
   const Context ctx;
   std::printf("device: %s\n\n", ctx.deviceName().c_str());
   if (descent) {
-    runDescent(ctx, worlds, 30);
+    runDescent(ctx, worlds, 30, inFlight);
     return 0;
   }
 
