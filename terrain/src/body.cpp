@@ -92,7 +92,12 @@ class TileFunction final : public HeightNode {
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& sc) const override {
     const std::size_t n = p.n;
     glm::dvec3* w = sc.take<glm::dvec3>(n);
-    for (std::size_t i = 0; i < n; ++i) w[i] = glm::normalize(p.x[i]);
+    // The bake's points are unit vectors already (to an ulp): normalising them again would only
+    // move them by an ulp, so only points off the sphere by more than that are divided.
+    for (std::size_t i = 0; i < n; ++i) {
+      const double r2 = glm::dot(p.x[i], p.x[i]);
+      w[i] = std::abs(r2 - 1.0) <= 1e-15 ? p.x[i] : p.x[i] / std::sqrt(r2);
+    }
     evalChild(*h_, newPoints(w, n, sc), out, sc);
     for (std::size_t i = 0; i < n; ++i) {
       glm::dvec3 g;

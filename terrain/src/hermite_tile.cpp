@@ -30,7 +30,7 @@ namespace {
 // finite-difference twist of the outermost padding node reads evaluated neighbours.
 struct Grid {
   int M = 0;
-  std::vector<double> h, S, T, slope;
+  std::vector<double> h, S, T, slope;  // slope: |grad_S h|^2
   void resize(int m) {
     M = m;
     const std::size_t n = std::size_t(m) * m;
@@ -96,7 +96,7 @@ void bakeRows(const HeightNode& f, const TileKey& key, const TileBakeSettings& s
       g.S[t] = d * dUds * glm::dot(grad, r.wU[k]);
       g.T[t] = d * dUds * glm::dot(grad, r.wV[k]);
       const glm::dvec3 gs = grad - glm::dot(grad, r.x[k]) * r.x[k];  // P_T grad = grad_S h
-      g.slope[t] = glm::length(gs);
+      g.slope[t] = glm::dot(gs, gs);  // squared: one square root per tile, of the maximum
     }
 }
 
@@ -183,7 +183,7 @@ BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
   t.heightRef = 0.5 * (lo + hi);
   t.minHeight = lo;
   t.maxHeight = hi;
-  t.maxSlopeRad = slope / radiusMeters;
+  t.maxSlopeRad = std::sqrt(slope) / radiusMeters;
   t.texels.resize(std::size_t(stride) * stride);
   for (int j = -pad; j < N + pad; ++j)
     for (int i = -pad; i < N + pad; ++i) {
