@@ -276,27 +276,35 @@ HWY_INLINE Split PerlinSplit(const DP& px, const DP& py, const DP& pz) {
   return sp;
 }
 
-template <bool kGrad>
-HWY_INLINE Out PerlinKernel(const GradLut& lut, VU seed, const Split& sp) {
-  const DF df;
+// The gradients at the eight corners of a chunk's cells, g_{xyz} for the corner (x, y, z).
+struct Corners {
+  G3 g000, g100, g010, g110, g001, g101, g011, g111;
+};
+HWY_INLINE Corners PerlinCorners(const GradLut& lut, VU seed, const Split& sp) {
   const DU du;
   const AxisTerms hx = AxisHash(sp.lox, sp.hix, hashc::kPrimeX, hashc::kHiX);
   const AxisTerms hy = AxisHash(sp.loy, sp.hiy, hashc::kPrimeY, hashc::kHiY);
   const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
-  const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
-  const VU s0 = hn::Xor(seed, tx0), s1 = hn::Xor(seed, tx1);
-  const VU a00 = hn::Xor(s0, ty0), a10 = hn::Xor(s1, ty0), a01 = hn::Xor(s0, ty1),
-           a11 = hn::Xor(s1, ty1);
+  const VU s0 = hn::Xor(seed, hx.t0), s1 = hn::Xor(seed, hx.t1);
+  const VU a00 = hn::Xor(s0, hy.t0), a10 = hn::Xor(s1, hy.t0), a01 = hn::Xor(s0, hy.t1),
+           a11 = hn::Xor(s1, hy.t1);
   const VU mix = hn::Set(du, hashc::kMix);
-  // Corner hashes h_{xyz}.
-  const G3 g000 = LookupGrad(lut, hn::Mul(hn::Xor(a00, tz0), mix));
-  const G3 g100 = LookupGrad(lut, hn::Mul(hn::Xor(a10, tz0), mix));
-  const G3 g010 = LookupGrad(lut, hn::Mul(hn::Xor(a01, tz0), mix));
-  const G3 g110 = LookupGrad(lut, hn::Mul(hn::Xor(a11, tz0), mix));
-  const G3 g001 = LookupGrad(lut, hn::Mul(hn::Xor(a00, tz1), mix));
-  const G3 g101 = LookupGrad(lut, hn::Mul(hn::Xor(a10, tz1), mix));
-  const G3 g011 = LookupGrad(lut, hn::Mul(hn::Xor(a01, tz1), mix));
-  const G3 g111 = LookupGrad(lut, hn::Mul(hn::Xor(a11, tz1), mix));
+  return {LookupGrad(lut, hn::Mul(hn::Xor(a00, hz.t0), mix)),
+          LookupGrad(lut, hn::Mul(hn::Xor(a10, hz.t0), mix)),
+          LookupGrad(lut, hn::Mul(hn::Xor(a01, hz.t0), mix)),
+          LookupGrad(lut, hn::Mul(hn::Xor(a11, hz.t0), mix)),
+          LookupGrad(lut, hn::Mul(hn::Xor(a00, hz.t1), mix)),
+          LookupGrad(lut, hn::Mul(hn::Xor(a10, hz.t1), mix)),
+          LookupGrad(lut, hn::Mul(hn::Xor(a01, hz.t1), mix)),
+          LookupGrad(lut, hn::Mul(hn::Xor(a11, hz.t1), mix))};
+}
+
+template <bool kGrad>
+HWY_INLINE Out PerlinKernel(const GradLut& lut, VU seed, const Split& sp) {
+  const DF df;
+  const Corners c = PerlinCorners(lut, seed, sp);
+  const G3 &g000 = c.g000, &g100 = c.g100, &g010 = c.g010, &g110 = c.g110, &g001 = c.g001,
+           &g101 = c.g101, &g011 = c.g011, &g111 = c.g111;
 
   const VF one = hn::Set(df, 1.0f);
   const VF x0 = sp.fx, y0 = sp.fy, z0 = sp.fz;
@@ -408,8 +416,10 @@ HWY_INLINE Split SimplexSplit(const DP& px, const DP& py, const DP& pz) {
   return sp;
 }
 
-template <bool kGrad>
-HWY_INLINE Out SimplexKernel(const GradLut& lut, VU seed, const Split& sp) {
+// The four corners of a chunk's simplices (noise.cpp simplexImpl, the same order and
+// tie-breaking): calls corner(hash, d) for each, d the point's offset from the corner.
+template <class CornerFn>
+HWY_INLINE void SimplexCorners(VU seed, const Split& sp, CornerFn&& corner) {
   const DF df;
   const DU du;
   const VF d0x = sp.fx, d0y = sp.fy, d0z = sp.fz;
@@ -418,7 +428,7 @@ HWY_INLINE Out SimplexKernel(const GradLut& lut, VU seed, const Split& sp) {
   const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
   const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
 
-  // Corner order (noise.cpp simplexImpl, same tie-breaking): i1 / i2 per axis.
+  // Corner order: i1 / i2 per axis.
   const MF xy = hn::Ge(d0x, d0y), yz = hn::Ge(d0y, d0z), xz = hn::Ge(d0x, d0z);
   const MF i1x = hn::And(xy, xz), i1y = hn::AndNot(xy, yz), i1z = hn::Not(hn::Or(xz, yz));
   const MF i2x = hn::Or(xy, xz), i2y = hn::Or(hn::Not(xy), yz), i2z = hn::Not(hn::And(xz, yz));
@@ -438,18 +448,24 @@ HWY_INLINE Out SimplexKernel(const GradLut& lut, VU seed, const Split& sp) {
   const VF g3 = hn::Set(df, static_cast<float>(1.0 / 6.0));
   const VF g3x2 = hn::Set(df, static_cast<float>(2.0 / 6.0));
   const VF g3x3 = hn::Set(df, 0.5f);
+  corner(h0c, d0x, d0y, d0z);
+  corner(h1c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i1x, one)), g3),
+         hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i1y, one)), g3),
+         hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i1z, one)), g3));
+  corner(h2c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i2x, one)), g3x2),
+         hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i2y, one)), g3x2),
+         hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i2z, one)), g3x2));
+  corner(h3c, hn::Add(hn::Sub(d0x, one), g3x3), hn::Add(hn::Sub(d0y, one), g3x3),
+         hn::Add(hn::Sub(d0z, one), g3x3));
+}
+
+template <bool kGrad>
+HWY_INLINE Out SimplexKernel(const GradLut& lut, VU seed, const Split& sp) {
+  const DF df;
   Out o;
   o.v = hn::Zero(df);
   if constexpr (kGrad) o.gx = o.gy = o.gz = hn::Zero(df);
-  SimplexCorner<kGrad>(lut, h0c, d0x, d0y, d0z, o);
-  SimplexCorner<kGrad>(lut, h1c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i1x, one)), g3),
-                       hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i1y, one)), g3),
-                       hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i1z, one)), g3), o);
-  SimplexCorner<kGrad>(lut, h2c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i2x, one)), g3x2),
-                       hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i2y, one)), g3x2),
-                       hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i2z, one)), g3x2), o);
-  SimplexCorner<kGrad>(lut, h3c, hn::Add(hn::Sub(d0x, one), g3x3), hn::Add(hn::Sub(d0y, one), g3x3),
-                       hn::Add(hn::Sub(d0z, one), g3x3), o);
+  SimplexCorners(seed, sp, [&](VU h, VF dx, VF dy, VF dz) { SimplexCorner<kGrad>(lut, h, dx, dy, dz, o); });
   const VF scale = hn::Set(df, static_cast<float>(kSimplexScale));
   o.v = hn::Mul(o.v, scale);
   if constexpr (kGrad) {
@@ -559,23 +575,9 @@ HWY_INLINE OutH LerpZ(const FaceY& a, const FaceY& b, VF u, VF du, VF ddu) {
 
 HWY_INLINE OutH PerlinHessKernel(const GradLut& lut, VU seed, const Split& sp) {
   const DF df;
-  const DU du;
-  const AxisTerms hx = AxisHash(sp.lox, sp.hix, hashc::kPrimeX, hashc::kHiX);
-  const AxisTerms hy = AxisHash(sp.loy, sp.hiy, hashc::kPrimeY, hashc::kHiY);
-  const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
-  const VU s0 = hn::Xor(seed, hx.t0), s1 = hn::Xor(seed, hx.t1);
-  const VU a00 = hn::Xor(s0, hy.t0), a10 = hn::Xor(s1, hy.t0), a01 = hn::Xor(s0, hy.t1),
-           a11 = hn::Xor(s1, hy.t1);
-  const VU mix = hn::Set(du, hashc::kMix);
-  const G3 g000 = LookupGrad(lut, hn::Mul(hn::Xor(a00, hz.t0), mix));
-  const G3 g100 = LookupGrad(lut, hn::Mul(hn::Xor(a10, hz.t0), mix));
-  const G3 g010 = LookupGrad(lut, hn::Mul(hn::Xor(a01, hz.t0), mix));
-  const G3 g110 = LookupGrad(lut, hn::Mul(hn::Xor(a11, hz.t0), mix));
-  const G3 g001 = LookupGrad(lut, hn::Mul(hn::Xor(a00, hz.t1), mix));
-  const G3 g101 = LookupGrad(lut, hn::Mul(hn::Xor(a10, hz.t1), mix));
-  const G3 g011 = LookupGrad(lut, hn::Mul(hn::Xor(a01, hz.t1), mix));
-  const G3 g111 = LookupGrad(lut, hn::Mul(hn::Xor(a11, hz.t1), mix));
-
+  const Corners c = PerlinCorners(lut, seed, sp);
+  const G3 &g000 = c.g000, &g100 = c.g100, &g010 = c.g010, &g110 = c.g110, &g001 = c.g001,
+           &g101 = c.g101, &g011 = c.g011, &g111 = c.g111;
   const VF one = hn::Set(df, 1.0f);
   const VF x0 = sp.fx, y0 = sp.fy, z0 = sp.fz;
   const VF x1 = hn::Sub(x0, one), y1 = hn::Sub(y0, one), z1 = hn::Sub(z0, one);
@@ -621,42 +623,10 @@ HWY_INLINE void SimplexCornerH(const GradLut& lut, VU h, VF dx, VF dy, VF dz, Ou
 
 HWY_INLINE OutH SimplexHessKernel(const GradLut& lut, VU seed, const Split& sp) {
   const DF df;
-  const DU du;
-  const VF d0x = sp.fx, d0y = sp.fy, d0z = sp.fz;
-  const AxisTerms hx = AxisHash(sp.lox, sp.hix, hashc::kPrimeX, hashc::kHiX);
-  const AxisTerms hy = AxisHash(sp.loy, sp.hiy, hashc::kPrimeY, hashc::kHiY);
-  const AxisTerms hz = AxisHash(sp.loz, sp.hiz, hashc::kPrimeZ, hashc::kHiZ);
-  const VU tx0 = hx.t0, tx1 = hx.t1, ty0 = hy.t0, ty1 = hy.t1, tz0 = hz.t0, tz1 = hz.t1;
-  // The same corner order and hashes as SimplexKernel.
-  const MF xy = hn::Ge(d0x, d0y), yz = hn::Ge(d0y, d0z), xz = hn::Ge(d0x, d0z);
-  const MF i1x = hn::And(xy, xz), i1y = hn::AndNot(xy, yz), i1z = hn::Not(hn::Or(xz, yz));
-  const MF i2x = hn::Or(xy, xz), i2y = hn::Or(hn::Not(xy), yz), i2z = hn::Not(hn::And(xz, yz));
-  const VU mix = hn::Set(du, hashc::kMix);
-  auto sel = [](MF m, VU t1, VU t0) { return hn::IfThenElse(hn::RebindMask(DU(), m), t1, t0); };
-  const VU h0c = hn::Mul(hn::Xor(hn::Xor(seed, tx0), hn::Xor(ty0, tz0)), mix);
-  const VU h1c = hn::Mul(
-      hn::Xor(hn::Xor(seed, sel(i1x, tx1, tx0)), hn::Xor(sel(i1y, ty1, ty0), sel(i1z, tz1, tz0))),
-      mix);
-  const VU h2c = hn::Mul(
-      hn::Xor(hn::Xor(seed, sel(i2x, tx1, tx0)), hn::Xor(sel(i2y, ty1, ty0), sel(i2z, tz1, tz0))),
-      mix);
-  const VU h3c = hn::Mul(hn::Xor(hn::Xor(seed, tx1), hn::Xor(ty1, tz1)), mix);
-  const VF one = hn::Set(df, 1.0f);
-  const VF g3 = hn::Set(df, static_cast<float>(1.0 / 6.0));
-  const VF g3x2 = hn::Set(df, static_cast<float>(2.0 / 6.0));
-  const VF g3x3 = hn::Set(df, 0.5f);
   OutH o;
   o.v = o.gx = o.gy = o.gz = hn::Zero(df);
   o.hxx = o.hyy = o.hzz = o.hxy = o.hxz = o.hyz = hn::Zero(df);
-  SimplexCornerH(lut, h0c, d0x, d0y, d0z, o);
-  SimplexCornerH(lut, h1c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i1x, one)), g3),
-                 hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i1y, one)), g3),
-                 hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i1z, one)), g3), o);
-  SimplexCornerH(lut, h2c, hn::Add(hn::Sub(d0x, hn::IfThenElseZero(i2x, one)), g3x2),
-                 hn::Add(hn::Sub(d0y, hn::IfThenElseZero(i2y, one)), g3x2),
-                 hn::Add(hn::Sub(d0z, hn::IfThenElseZero(i2z, one)), g3x2), o);
-  SimplexCornerH(lut, h3c, hn::Add(hn::Sub(d0x, one), g3x3), hn::Add(hn::Sub(d0y, one), g3x3),
-                 hn::Add(hn::Sub(d0z, one), g3x3), o);
+  SimplexCorners(seed, sp, [&](VU h, VF dx, VF dy, VF dz) { SimplexCornerH(lut, h, dx, dy, dz, o); });
   const VF s = hn::Set(df, static_cast<float>(kSimplexScale));
   o.v = hn::Mul(o.v, s);
   o.gx = hn::Mul(o.gx, s);
