@@ -137,7 +137,7 @@ vec4 simplexGrad(uint seed, dvec3 p) {
 
 float smoothAbs(float n) { return sqrt(n * n + 1e-4) - 0.01; }
 float smoothAbsSlope(float n) { return n / sqrt(n * n + 1e-4); }
-// The septic smoothstep (layers.cpp smoothStep7): C3 masks and crater profiles.
+// The septic smoothstep (terrain/src/layers/common.hpp smoothStep7): C3 masks and crater profiles.
 float smoothStep7(float t) { float t2 = t * t; return t2 * t2 * (35.0 + t * (-84.0 + t * (70.0 - 20.0 * t))); }
 
 #endif

@@ -10,7 +10,12 @@ add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   src/tile_key.cpp
   src/noise.cpp
   src/noise_simd.cpp
-  src/layers.cpp
+  src/layers/graph.cpp
+  src/layers/fractal.cpp
+  src/layers/warp.cpp
+  src/layers/craters.cpp
+  src/layers/compose.cpp
+  src/layers/kinds.cpp
   src/hermite_tile.cpp
   src/samplers.cpp
   src/streaming.cpp

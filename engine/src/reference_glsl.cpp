@@ -151,7 +151,7 @@ struct Gen {
            << "  return vec4(v.x * S, S * v.yzw + (v.x * dS) * m.yzw);\n";
         break;
       case NodeSpec::Kind::Eroded: {
-        // layers.cpp ErodedNode::eval: D sums the octaves' raw gradients, K = dD/dx.
+        // terrain/src/layers/fractal.cpp ErodedNode::eval: D sums the octaves' raw gradients, K = dD/dx.
         const FbmSpec& f = sp.fbm[0];
         if (f.basis != terrain::NoiseBasis::Perlin)
           throw Error("method \"reference\": eroded fBm on simplex noise has no GPU port yet (use a tile method)");
@@ -196,7 +196,7 @@ struct Gen {
 };
 
 const char* kCraterHelper = R"(
-// One crater size class (layers.cpp CraterNode::addClass), value and gradient.
+// One crater size class (terrain/src/layers/craters.cpp CraterNode::addClass), value and gradient.
 float craterUnit(uint h) { return float(h >> 8) * (1.0 / 16777216.0); }
 vec4 craterClass(dvec3 x, double k, uint seed, double rmax, float density, float lo, float slope,
                  float qe, float depthRatio, float rimRatio, double R) {

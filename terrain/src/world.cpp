@@ -15,6 +15,7 @@
 #include <toml++/toml.h>
 
 #include "regolith/terrain/fbm.hpp"
+#include "regolith/terrain/layer_kinds.hpp"
 #include "regolith/terrain/body.hpp"
 #include "regolith/terrain/mesh.hpp"
 
@@ -231,22 +232,34 @@ class Table {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-NoiseParams readNoise(Table& t, bool needAmplitude) {
-  NoiseParams p;
-  p.basis = t.choice("basis", {"perlin", "simplex"}, "perlin") == "simplex" ? NoiseBasis::Simplex
-                                                                            : NoiseBasis::Perlin;
-  p.octaves = static_cast<int>(t.integer("octaves", 1, kMaxOctaves, 8));
-  p.wavelengthMeters = t.requiredNumber("wavelength", 0, kInf, true, false, " m");
-  p.lacunarity = t.number("lacunarity", 1, 8, 2.0, true);
-  p.gain = t.number("gain", 0, 1, 0.5, true);
-  p.amplitudeMeters = needAmplitude ? t.requiredNumber("amplitude", 0, kInf, false, false, " m")
-                                    : t.number("amplitude", 0, kInf, 0.0);
-  p.seed = static_cast<std::uint32_t>(t.integer("seed", 0, 4294967295LL, 0));
-  return p;
+// Reads the parameters of a table (a layer kind's, or the warp's noise keys) with the ranges and
+// defaults of the kind's descriptor (layer_kinds.hpp); errors carry file:line:column.
+LayerValues readParams(Table& t, const std::vector<LayerParam>& params, double radius) {
+  LayerValues v;
+  for (const LayerParam& p : params) {
+    switch (p.type) {
+      case LayerParam::Type::Choice:
+        v.set(p.key, t.choice(p.key, p.choices, p.choices.front()));
+        break;
+      case LayerParam::Type::Integer:
+        v.set(p.key, static_cast<double>(t.integer(p.key, static_cast<std::int64_t>(p.lo),
+                                                   static_cast<std::int64_t>(p.hi),
+                                                   static_cast<std::int64_t>(p.def.value_or(0)))));
+        break;
+      case LayerParam::Type::Number:
+        v.set(p.key, p.def ? t.number(p.key, p.lo, p.upper(radius), *p.def, p.loOpen, p.hiOpen, p.unit.c_str())
+                           : t.requiredNumber(p.key, p.lo, p.upper(radius), p.loOpen, p.hiOpen, p.unit.c_str()));
+        break;
+    }
+  }
+  return v;
 }
 
-const std::vector<std::string> kNoiseKeys = {"basis", "octaves", "wavelength", "lacunarity",
-                                             "gain", "amplitude", "seed"};
+std::vector<std::string> keysOf(const std::vector<LayerParam>& params) {
+  std::vector<std::string> k;
+  for (const LayerParam& p : params) k.push_back(p.key);
+  return k;
+}
 
 struct PendingLayer {
   LayerInfo info;
@@ -259,47 +272,17 @@ struct PendingLayer {
 
 PendingLayer readLayer(Table& t, const LayerContext& ctx, std::set<std::string>& features) {
   PendingLayer L;
-  L.info.type = t.choice("type", {"fbm", "billow", "ridged", "eroded", "craters", "constant"}, "");
+  std::vector<std::string> kinds;
+  for (const LayerKind* k : layerKinds()) kinds.push_back(k->name);
+  L.info.type = t.choice("type", kinds, "");
   L.info.name = t.string("name").value_or("");
   L.info.visible = t.boolean("visible", true);
   std::vector<std::string> allowed = {"type", "name", "visible", "scale", "offset", "mask", "warp"};
+  const LayerKind& kind = *findLayerKind(L.info.type);
   try {
-    if (L.info.type == "fbm" || L.info.type == "billow") {
-      const NoiseParams p = readNoise(t, true);
-      L.node = L.info.type == "fbm" ? makeFbm(ctx, p) : makeBillow(ctx, p);
-      allowed.insert(allowed.end(), kNoiseKeys.begin(), kNoiseKeys.end());
-    } else if (L.info.type == "ridged") {
-      RidgedParams p;
-      p.noise = readNoise(t, true);
-      p.offset = t.number("offset_ridge", 0, 2, 1.0, true);
-      p.ridgeGain = t.number("ridge_gain", 0, 8, 2.0);
-      L.node = makeRidged(ctx, p);
-      allowed.insert(allowed.end(), kNoiseKeys.begin(), kNoiseKeys.end());
-      allowed.insert(allowed.end(), {"offset_ridge", "ridge_gain"});
-    } else if (L.info.type == "eroded") {
-      ErodedParams p;
-      p.noise = readNoise(t, true);
-      p.erosion = t.number("erosion", 0, 100, 1.0);
-      L.node = makeEroded(ctx, p);
-      allowed.insert(allowed.end(), kNoiseKeys.begin(), kNoiseKeys.end());
-      allowed.push_back("erosion");
-    } else if (L.info.type == "craters") {
-      CraterParams p;
-      p.maxRadiusMeters = t.requiredNumber("max_radius", 0, 0.5 * ctx.radiusMeters, true, false, " m");
-      p.classes = static_cast<int>(t.integer("classes", 1, 16, 5));
-      p.density = t.number("density", 0, 1, 0.5, true);
-      p.powerLawSlope = t.number("power_law_slope", 0.5, 4, 2.0);
-      p.depthRatio = t.number("depth_ratio", 0, 1, 0.2);
-      p.rimRatio = t.number("rim_ratio", 0, 1, 0.04);
-      p.ejectaReach = t.number("ejecta_reach", 1, 4, 2.2, true);
-      p.seed = static_cast<std::uint32_t>(t.integer("seed", 0, 4294967295LL, 0));
-      L.node = makeCraters(ctx, p);
-      allowed.insert(allowed.end(), {"max_radius", "classes", "density", "power_law_slope",
-                                     "depth_ratio", "rim_ratio", "ejecta_reach", "seed"});
-    } else {
-      L.node = makeConstant(t.requiredNumber("height", -1e7, 1e7, false, false, " m"));
-      allowed.push_back("height");
-    }
+    L.node = kind.make(ctx, readParams(t, kind.params, ctx.radiusMeters));
+    const auto keys = keysOf(kind.params);
+    allowed.insert(allowed.end(), keys.begin(), keys.end());
   } catch (const WorldError&) {
     throw;
   } catch (const Error& e) {  // a cross-parameter check inside the layer
@@ -308,8 +291,8 @@ PendingLayer readLayer(Table& t, const LayerContext& ctx, std::set<std::string>&
   features.insert("layer:" + L.info.type);
   if (auto w = t.table("warp")) {
     WarpParams wp;
-    wp.field = readNoise(*w, true);
-    w->finish(kNoiseKeys);
+    wp.field = noiseFromValues(readParams(*w, noiseParams(), ctx.radiusMeters), "warp");
+    w->finish(keysOf(noiseParams()));
     try {
       L.node = makeWarp(ctx, wp, L.node);
     } catch (const Error& e) {
@@ -573,13 +556,15 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
   top.finish({"name", "body", "shape", "layers", "sea_level", "tiles", "render"});
 
   w.usedFeatures.assign(features.begin(), features.end());
-  const std::pair<const char*, const char*> optional[] = {
-      {"layer:craters", "crater field"},     {"layer:eroded", "eroded fBm (Hessians)"},
-      {"layer:ridged", "ridged multifractal"}, {"layer:billow", "billow"},
+  std::vector<std::pair<std::string, std::string>> optional;
+  for (const LayerKind* k : layerKinds())
+    if (!k->label.empty()) optional.emplace_back("layer:" + k->name, k->label);
+  for (const auto& [f, what] : std::initializer_list<std::pair<const char*, const char*>>{
       {"warp", "domain warp"},                {"mask", "layer masks"},
       {"sea", "sea level / water"},           {"shape:mesh", "shape model (OpenVDB)"},
       {"shape:sh", "spherical-harmonic shape"},
-      {"shape:ellipsoid", "ellipsoid base shape"}};
+      {"shape:ellipsoid", "ellipsoid base shape"}})
+    optional.emplace_back(f, what);
   for (const auto& [f, what] : optional)
     if (!features.count(f)) w.leftOut.push_back(what);
   return w;

@@ -1,13 +1,17 @@
 // Every layer's analytic gradient against a double-precision central difference at 1e4 random
 // points; batch path against the reference; bad parameters refused with clear messages.
 #include <cmath>
+#include <fstream>
+#include <iterator>
 #include <functional>
 #include <random>
 
 #include <gtest/gtest.h>
 
 #include "regolith/terrain/error.hpp"
+#include "regolith/terrain/layer_kinds.hpp"
 #include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/world.hpp"
 #include "tolerances.hpp"
 
 using namespace regolith;
@@ -283,4 +287,70 @@ TEST(Layers, DescribeGraphListsEveryNode) {
   EXPECT_NE(d.find("sum of 2"), std::string::npos);
   EXPECT_NE(d.find("  fbm perlin octaves=4"), std::string::npos);
   EXPECT_NE(d.find("  constant 3m"), std::string::npos);
+}
+
+// The layer-kind descriptors (layer_kinds.hpp): every kind builds from its table's defaults and
+// required keys, every range of the table is enforced by the C++ API with the kind and key named,
+// and the parameter tables of docs/worlds.md are the ones the descriptors generate.
+namespace {
+// A value inside a parameter's range, for the required keys.
+double inside(const LayerParam& p) {
+  if (p.key == "wavelength") return 1e5;
+  if (p.key == "max_radius") return 2e4;
+  if (std::isinf(p.hi)) return p.lo + 100.0;
+  return 0.5 * (p.lo + p.hi);
+}
+}  // namespace
+
+TEST(LayerKinds, EveryKindBuildsFromItsTable) {
+  const LayerContext ctx{kR};
+  std::mt19937_64 rng(45);
+  for (const LayerKind* k : layerKinds()) {
+    LayerValues v;
+    for (const LayerParam& p : k->params)
+      if (!p.def && p.type != LayerParam::Type::Choice) v.set(p.key, inside(p));
+    const NodePtr n = makeLayer(k->name, ctx, v);
+    ASSERT_TRUE(n) << k->name;
+    for (int i = 0; i < 100; ++i) {
+      const HeightSample h = n->eval(randomUnit(rng));
+      ASSERT_TRUE(std::isfinite(h.value) && std::isfinite(glm::length(h.grad))) << k->name;
+      ASSERT_LE(std::abs(h.value), n->maxAbsHeight()) << k->name;
+    }
+  }
+}
+
+TEST(LayerKinds, RangesOfTheTableAreEnforced) {
+  const LayerContext ctx{kR};
+  for (const LayerKind* k : layerKinds()) {
+    LayerValues base;
+    for (const LayerParam& p : k->params)
+      if (!p.def && p.type != LayerParam::Type::Choice) base.set(p.key, inside(p));
+    for (const LayerParam& p : k->params) {
+      if (p.type == LayerParam::Type::Choice) {
+        LayerValues v = base;
+        v.set(p.key, std::string("no-such-word"));
+        EXPECT_NE(errorOf([&] { makeLayer(k->name, ctx, v); }).find(k->name + "." + p.key + " must be one of"),
+                  std::string::npos);
+        continue;
+      }
+      const double below = p.lo - 1.0;  // every range here has a finite lower end
+      LayerValues v = base;
+      v.set(p.key, below);
+      const std::string e = errorOf([&] { makeLayer(k->name, ctx, v); });
+      EXPECT_EQ(e.rfind(k->name + "." + p.key + " must be", 0), 0u) << k->name << "." << p.key << ": " << e;
+    }
+    LayerValues v = base;
+    v.set("no_such_key", 1.0);
+    EXPECT_EQ(errorOf([&] { makeLayer(k->name, ctx, v); }), k->name + " has no parameter \"no_such_key\"");
+  }
+  EXPECT_NE(errorOf([&] { makeLayer("plateau", ctx, {}); }).find("unknown layer kind \"plateau\""), std::string::npos);
+  EXPECT_EQ(errorOf([&] { makeLayer("fbm", ctx, LayerValues().set("amplitude", 1.0)); }), "fbm.wavelength is required");
+}
+
+TEST(LayerKinds, WorldsDocHoldsTheGeneratedTables) {
+  std::ifstream f(REGOLITH_SOURCE_DIR "/docs/worlds.md");
+  ASSERT_TRUE(f) << "docs/worlds.md";
+  const std::string doc((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  EXPECT_NE(doc.find(layerKindsMarkdown()), std::string::npos)
+      << "docs/worlds.md must hold the output of `worldgen info --kinds` verbatim:\n" << layerKindsMarkdown();
 }

@@ -94,7 +94,7 @@ TEST(Noise, PerlinVanishesAtLatticePoints) {
 }
 
 TEST(Noise, RangeIsBoundedAndUsed) {
-  // Justifies the |N| <= 1.1 bound (layers.cpp kNoiseBound) and checks the scale is not
+  // Justifies the |N| <= 1.1 bound (terrain/src/layers/common.hpp kNoiseBound) and checks the scale is not
   // degenerate: the observed extremes must exceed 0.5.
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> u(-50, 50);
@@ -111,7 +111,7 @@ TEST(Noise, RangeIsBoundedAndUsed) {
 }
 
 TEST(Noise, GradientAndHessianBoundsHold) {
-  // The per-basis bounds behind HeightNode::maxGradient (layers.cpp kGradBound, kHessBound).
+  // The per-basis bounds behind HeightNode::maxGradient (terrain/src/layers/common.hpp kGradBound, kHessBound).
   std::mt19937_64 rng(12);
   std::uniform_real_distribution<double> u(-100, 100);
   const double gb[2] = {3.5, 7.0}, hb[2] = {17.0, 55.0};

@@ -23,6 +23,7 @@
 #endif
 #include "regolith/terrain/body.hpp"
 #include "regolith/terrain/error.hpp"
+#include "regolith/terrain/layer_kinds.hpp"
 #include "regolith/terrain/mesh.hpp"
 #include "regolith/terrain/noise.hpp"
 #include "regolith/terrain/noise_simd.hpp"
@@ -210,6 +211,8 @@ int main(int argc, char** argv) {
   std::string world;
   auto* info = app.add_subcommand("info", "validate a world and print what it uses and leaves out");
   info->add_option("world", world, "world file, shipped world name, or empty for the default");
+  bool kinds = false;
+  info->add_flag("--kinds", kinds, "print every layer kind's parameter table (Markdown) instead");
 
   auto* query = app.add_subcommand("query", "height, normal, point and ENU frame at a lat/lon");
   query->add_option("world", world, "world file, shipped world name, or empty for the default");
@@ -328,6 +331,10 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
+    if (*info && kinds) {
+      std::fputs(layerKindsMarkdown().c_str(), stdout);
+      return 0;
+    }
     if (*mk) {
       const TriangleMesh m = makeBilobe(radius, subdiv, 7);
       saveObj(m, out);

@@ -1,0 +1,262 @@
+// Composition: constant, sum, scale/offset and mask (layers.hpp).
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common.hpp"
+#include "regolith/terrain/layer_kinds.hpp"
+#include "regolith/terrain/layers.hpp"
+
+namespace regolith::terrain {
+
+const LayerKind& constantKind();
+
+namespace {
+using namespace layer_detail;
+
+class ConstantNode final : public HeightNode {
+ public:
+  explicit ConstantNode(double v) : v_(v) { constantKind().param("height").check("constant", v); }
+  HeightSample eval(const glm::dvec3&) const override { return {v_, glm::dvec3(0.0)}; }
+  double maxAbsHeight() const override { return std::abs(v_); }
+  double maxGradient() const override { return 0.0; }
+  std::string describe() const override { return "constant " + fmt(v_) + "m"; }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Constant;
+    n.constant = v_;
+    return n;
+  }
+
+ private:
+  double v_;
+};
+
+class SumNode final : public HeightNode {
+ public:
+  explicit SumNode(std::vector<NodePtr> c) : c_(std::move(c)) {
+    for (const auto& n : c_)
+      if (!n) throw Error("sum: a child layer is missing");
+    findShared();
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    HeightSample h;
+    for (const auto& n : c_) {
+      const HeightSample s = n->eval(x);
+      h.value += s.value;
+      h.grad += s.grad;
+    }
+    return h;
+  }
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    std::fill(out, out + p.n, HeightSample{});
+    HeightSample* tmp = s.take<HeightSample>(p.n);
+    for (const auto& c : c_) {
+      evalChild(*c, p, tmp, s);
+      for (std::size_t i = 0; i < p.n; ++i) {
+        out[i].value += tmp[i].value;
+        out[i].grad += tmp[i].grad;
+      }
+    }
+  }
+  double maxAbsHeight() const override {
+    double s = 0;
+    for (const auto& n : c_) s += n->maxAbsHeight();
+    return s;
+  }
+  double maxGradient() const override {
+    double s = 0;
+    for (const auto& n : c_) s += n->maxGradient();
+    return s;
+  }
+  std::string describe() const override { return "sum of " + std::to_string(c_.size()); }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Sum;
+    return n;
+  }
+  std::vector<const HeightNode*> children() const override {
+    std::vector<const HeightNode*> v;
+    for (const auto& n : c_) v.push_back(n.get());
+    return v;
+  }
+
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
+    bool changed = false;
+    std::vector<NodePtr> v;
+    for (const auto& n : c_) {
+      NodePtr b = memo.limit(n, texel);
+      changed = changed || b;
+      v.push_back(b ? b : n);
+    }
+    return changed ? std::make_shared<SumNode>(std::move(v)) : nullptr;
+  }
+
+ private:
+  std::vector<NodePtr> c_;
+};
+
+class AffineNode final : public HeightNode {
+ public:
+  AffineNode(NodePtr c, double scale, double offset) : c_(std::move(c)), a_(scale), b_(offset) {
+    if (!c_) throw Error("scale/offset: the child layer is missing");
+    requireFinite("scale", a_);
+    requireFinite("offset", b_);
+    findShared();
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    const HeightSample s = c_->eval(x);
+    return {a_ * s.value + b_, a_ * s.grad};
+  }
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    evalChild(*c_, p, out, s);
+    for (std::size_t i = 0; i < p.n; ++i) out[i] = {a_ * out[i].value + b_, a_ * out[i].grad};
+  }
+  double maxAbsHeight() const override { return std::abs(a_) * c_->maxAbsHeight() + std::abs(b_); }
+  double maxGradient() const override { return std::abs(a_) * c_->maxGradient(); }
+  std::string describe() const override { return "scale " + fmt(a_) + " offset " + fmt(b_) + "m"; }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Affine;
+    n.scale = a_;
+    n.constant = b_;
+    return n;
+  }
+  std::vector<const HeightNode*> children() const override { return {c_.get()}; }
+
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
+    NodePtr b = memo.limit(c_, texel);
+    return b ? std::make_shared<AffineNode>(b, a_, b_) : nullptr;
+  }
+
+ private:
+  NodePtr c_;
+  double a_, b_;
+};
+
+class MaskNode final : public HeightNode {
+ public:
+  MaskNode(NodePtr c, NodePtr m, double lo, double hi)
+      : c_(std::move(c)), m_(std::move(m)), lo_(lo), hi_(hi) {
+    if (!c_ || !m_) throw Error("mask: the masked layer or the mask is missing");
+    requireFinite("mask.low", lo);
+    requireFinite("mask.high", hi);
+    if (!(hi > lo)) throw Error("mask.high must be > mask.low, got " + fmt(lo) + " and " + fmt(hi));
+    findShared();
+  }
+  HeightSample eval(const glm::dvec3& x) const override {
+    const HeightSample m = m_->eval(x);
+    return weighs(m) ? combine(c_->eval(x), m) : HeightSample{};
+  }
+  // The mask first; the masked layer only where its weight S is not 0 (elsewhere the result is
+  // 0 whatever the layer's value, see combine()), on the compacted subset of the points.
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    HeightSample* m = s.take<HeightSample>(p.n);
+    evalChild(*m_, p, m, s);
+    std::uint32_t* idx = s.take<std::uint32_t>(p.n);
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < p.n; ++i)
+      if (weighs(m[i])) idx[k++] = static_cast<std::uint32_t>(i);
+    if (k == p.n) {
+      evalChild(*c_, p, out, s);
+      for (std::size_t i = 0; i < p.n; ++i) out[i] = combine(out[i], m[i]);
+      return;
+    }
+    std::fill(out, out + p.n, HeightSample{});
+    if (k == 0) return;
+    glm::dvec3* xs = s.take<glm::dvec3>(k);
+    for (std::size_t j = 0; j < k; ++j) xs[j] = p.x[idx[j]];
+    HeightSample* c = s.take<HeightSample>(k);
+    evalChild(*c_, newPoints(xs, k, s), c, s);
+    for (std::size_t j = 0; j < k; ++j) out[idx[j]] = combine(c[j], m[idx[j]]);
+  }
+  double maxAbsHeight() const override { return c_->maxAbsHeight(); }
+  double maxGradient() const override {
+    // |S grad c + c S' grad m| <= |grad c| + |c| 2.1875 / (hi - lo) |grad m|
+    // (max S7' = 140/64 per unit u, at u = 1/2)
+    return c_->maxGradient() + c_->maxAbsHeight() * 2.1875 / (hi_ - lo_) * m_->maxGradient();
+  }
+  std::string describe() const override {
+    return "mask low=" + fmt(lo_) + "m high=" + fmt(hi_) + "m (first child masked by second)";
+  }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Mask;
+    n.low = lo_;
+    n.high = hi_;
+    return n;
+  }
+  std::vector<const HeightNode*> children() const override { return {c_.get(), m_.get()}; }
+
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
+    NodePtr c = memo.limit(c_, texel), m = memo.limit(m_, texel);
+    if (!c && !m) return nullptr;
+    if (c && isZero(c)) return c;  // nothing left to mask
+    return std::make_shared<MaskNode>(c ? c : c_, m ? m : m_, lo_, hi_);
+  }
+
+ private:
+  // Whether the mask's weight S is not 0 at m (u > 0; false for a NaN mask, like combine()).
+  bool weighs(const HeightSample& m) const { return (m.value - lo_) / (hi_ - lo_) > 0.0; }
+  // Where S = 0 the result is exactly +0 (value and gradient), whatever the masked layer's value:
+  // so the batch path may skip the layer there and stay bit-identical.
+  HeightSample combine(const HeightSample& c, const HeightSample& m) const {
+    const double u = (m.value - lo_) / (hi_ - lo_);
+    if (!(u > 0.0)) return {};
+    double S = 0, dS = 0;
+    if (u >= 1.0) {
+      S = 1.0;
+    } else if (u > 0.0) {
+      S = smoothStep7(u);  // C3, like the crater profile
+      const double v = u * (1.0 - u);
+      dS = 140.0 * v * v * v / (hi_ - lo_);
+    }
+    return {c.value * S, S * c.grad + (c.value * dS) * m.grad};
+  }
+  NodePtr c_, m_;
+  double lo_, hi_;
+};
+
+}  // namespace
+
+NodePtr makeConstant(double h) {
+  return std::make_shared<ConstantNode>(h);
+}
+NodePtr makeSum(std::vector<NodePtr> c) {
+  return std::make_shared<SumNode>(std::move(c));
+}
+NodePtr makeScale(NodePtr c, double f) {
+  return std::make_shared<AffineNode>(std::move(c), f, 0.0);
+}
+NodePtr makeOffset(NodePtr c, double o) {
+  return std::make_shared<AffineNode>(std::move(c), 1.0, o);
+}
+NodePtr makeMask(NodePtr c, NodePtr m, double lo, double hi) {
+  return std::make_shared<MaskNode>(std::move(c), std::move(m), lo, hi);
+}
+
+const LayerKind& constantKind() {
+  static const LayerKind k{
+      "constant",
+      "A constant height.",
+      "",
+      {{"height",
+        LayerParam::Type::Number,
+        -1e7,
+        1e7,
+        false,
+        false,
+        0,
+        std::nullopt,
+        {},
+        " m",
+        "the height"}},
+      [](const LayerContext&, const LayerValues& v) {
+        return makeConstant(v.number(constantKind().param("height"), "constant"));
+      }};
+  return k;
+}
+
+}  // namespace regolith::terrain

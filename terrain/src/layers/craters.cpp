@@ -1,0 +1,258 @@
+// Crater fields (layers.hpp; docs/math.md 8).
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common.hpp"
+#include "regolith/terrain/layer_kinds.hpp"
+#include "regolith/terrain/layers.hpp"
+
+namespace regolith::terrain {
+
+const LayerKind& cratersKind();
+
+namespace {
+using namespace layer_detail;
+
+class CraterNode final : public HeightNode {
+ public:
+  CraterNode(const LayerContext& ctx, const CraterParams& p) : p_(p), R_(ctx.radiusMeters) {
+    requireAbove("radius", ctx.radiusMeters, 0.0);
+    // The ranges of the kind's table (below); max_radius's upper end is half the radius.
+    const LayerKind& k = cratersKind();
+    k.param("max_radius").check("craters", p.maxRadiusMeters);
+    if (p.maxRadiusMeters > 0.5 * ctx.radiusMeters)
+      throw Error("craters.max_radius must be at most half the body radius (" +
+                  fmt(0.5 * ctx.radiusMeters) + " m), got " + fmt(p.maxRadiusMeters));
+    k.param("classes").check("craters", p.classes);
+    k.param("density").check("craters", p.density);
+    k.param("power_law_slope").check("craters", p.powerLawSlope);
+    k.param("depth_ratio").check("craters", p.depthRatio);
+    k.param("rim_ratio").check("craters", p.rimRatio);
+    k.param("ejecta_reach").check("craters", p.ejectaReach);
+    const double finest =
+        R_ / (2.0 * p.ejectaReach * p.maxRadiusMeters / std::pow(2.0, p.classes - 1));
+    if (!(2.0 * finest + 64.0 <= kMaxLatticeCoordinate))
+      throw Error("craters.classes: the smallest craters are too small for this radius");
+  }
+
+  HeightSample eval(const glm::dvec3& x) const override {
+    HeightSample h;
+    for (int j = 0; j + 1 < p_.classes; ++j) addClass(j, x, h);
+    HeightSample last;
+    addClass(p_.classes - 1, x, last);
+    h.value += fade_ * last.value;
+    h.grad += fade_ * last.grad;
+    return h;
+  }
+  // Weight of class j (band limiting fades the last one in).
+  double classWeight(int j) const { return j == p_.classes - 1 ? fade_ : 1.0; }
+  double maxAbsHeight() const override {
+    // At most 8 craters of a class reach any point (see addClass); each contributes a value in
+    // [-depth, rim], so |H| <= 8 max(depth, rim) per class.
+    double sum = 0;
+    for (int j = 0; j < p_.classes; ++j)
+      sum += classWeight(j) * 8.0 * std::max(p_.depthRatio, p_.rimRatio) * 2.0 *
+             p_.maxRadiusMeters / std::pow(2.0, j);
+    return sum;
+  }
+  double maxGradient() const override {
+    // Per crater, in p-space: bowl 8 (Hr + D) (1 - q^2)^3 q / rho <= 1.91 (Hr + D) / rho (max at
+    // q = 1/sqrt 7); ejecta Hr max|S7'| / ((q_e - 1) rho) with max|S7'| = 140/64 at t = 1/2.
+    // rho >= k rmin / (pi/2)
+    // (chord of an arc <= pi R). Times k for d/dx, times 8 overlapping craters per class.
+    double sum = 0;
+    for (int j = 0; j < p_.classes; ++j) {
+      const double rmax = p_.maxRadiusMeters / std::ldexp(1.0, j), rmin = 0.5 * rmax;
+      const double k = R_ / (2.0 * p_.ejectaReach * rmax);
+      const double rho = k * (rmin / R_) * (2.0 / 3.14159265358979);
+      const double D = p_.depthRatio * 2.0 * rmax, Hr = p_.rimRatio * 2.0 * rmax;
+      const double per = std::max(1.91 * (Hr + D), Hr * (140.0 / 64.0) / (p_.ejectaReach - 1.0));
+      sum += classWeight(j) * 8.0 * k * per / rho;
+    }
+    return sum;
+  }
+  std::string describe() const override {
+    return "craters max_radius=" + fmt(p_.maxRadiusMeters) +
+           "m classes=" + std::to_string(p_.classes) + " density=" + fmt(p_.density) +
+           " slope=" + fmt(p_.powerLawSlope) + " depth_ratio=" + fmt(p_.depthRatio) +
+           " rim_ratio=" + fmt(p_.rimRatio) + " ejecta_reach=" + fmt(p_.ejectaReach) +
+           " seed=" + std::to_string(p_.seed);
+  }
+  NodeSpec spec() const override {
+    NodeSpec n;
+    n.kind = NodeSpec::Kind::Craters;
+    n.craters = p_;
+    n.radius = R_;
+    n.lastClassFade = fade_;
+    return n;
+  }
+
+  NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
+    // Class j has rim radius maxRadius / 2^j: its diameter in x units is the "cell" of the cut.
+    const OctaveCut cut =
+        cutOctaves(R_ / (2.0 * p_.maxRadiusMeters), 2.0, p_.classes, texel, kBandMargin.craters);
+    if (cut.octaves >= p_.classes && cut.fade >= 1.0) return nullptr;
+    if (cut.octaves == 0) return makeConstant(0.0);
+    auto c = std::make_shared<CraterNode>(*this);
+    c->p_.classes = cut.octaves;
+    c->fade_ = cut.fade;
+    return c;
+  }
+
+ private:
+  static double unit(std::uint32_t h) { return (h >> 8) * (1.0 / 16777216.0); }
+
+  // Class j: rim radii in [rmax/2, rmax], rmax = maxRadius / 2^j; lattice cell = 2 reach rmax,
+  // so every crater's ejecta (chord q_e rho <= 1/2 cell) reaches only points within half a cell
+  // of its centre: the 2x2x2 block of cells nearest x holds every crater that can reach x, and
+  // at most 8 craters of a class overlap anywhere.
+  void addClass(int j, const glm::dvec3& x, HeightSample& h) const {
+    const double rmax = p_.maxRadiusMeters / std::ldexp(1.0, j);
+    const double rmin = 0.5 * rmax;
+    const double k = R_ / (2.0 * p_.ejectaReach * rmax);  // lattice units per unit x
+    const std::uint32_t seed = octaveSeed(p_.seed ^ 0xC3A7E125u, j);
+    const glm::dvec3 p = k * x;
+    // First cell of the 2x2x2 block covering [p - 1/2, p + 1/2] on each axis.
+    const std::int64_t c0[3] = {static_cast<std::int64_t>(std::floor(p.x - 0.5)),
+                                static_cast<std::int64_t>(std::floor(p.y - 0.5)),
+                                static_cast<std::int64_t>(std::floor(p.z - 0.5))};
+    const double qe = p_.ejectaReach;
+    const double lo = std::pow(rmin / rmax, p_.powerLawSlope);
+    for (int dz = 0; dz <= 1; ++dz)
+      for (int dy = 0; dy <= 1; ++dy)
+        for (int dx = 0; dx <= 1; ++dx) {
+          const std::int64_t cx = c0[0] + dx, cy = c0[1] + dy, cz = c0[2] + dz;
+          const std::uint32_t h0 = latticeHash(seed, cx, cy, cz);
+          if (unit(h0) >= p_.density) continue;
+          const std::uint32_t h1 = latticeHash(h0, cx, cy, cz), h2 = latticeHash(h1, cx, cy, cz),
+                              h3 = latticeHash(h2, cx, cy, cz), h4 = latticeHash(h3, cx, cy, cz);
+          const glm::dvec3 pc{double(cx) + unit(h1), double(cy) + unit(h2), double(cz) + unit(h3)};
+          // Power law N(>r) ~ r^-b truncated to [rmin, rmax], by inverse CDF.
+          const double u = unit(h4);
+          const double r = rmin * std::pow(1.0 - u * (1.0 - lo), -1.0 / p_.powerLawSlope);
+          const double rho = k * 2.0 * std::sin(r / (2.0 * R_));  // rim radius as a chord
+          const glm::dvec3 d = p - pc;
+          const double q2 = glm::dot(d, d) / (rho * rho);
+          if (q2 >= qe * qe) continue;
+          const double D = p_.depthRatio * 2.0 * r, Hr = p_.rimRatio * 2.0 * r;
+          // C3 profile: the bowl Hr - (Hr + D) (1 - q^2)^4 and the ejecta Hr (1 - S7(t)) both
+          // have their first three derivatives zero at the rim (q = 1), and the ejecta at its
+          // outer edge, so the height has continuous derivatives up to the third everywhere
+          // (what a Hermite tile's order of convergence needs).
+          if (q2 <= 1.0) {
+            const double a = 1.0 - q2, a2 = a * a;
+            h.value += Hr - (Hr + D) * a2 * a2;
+            h.grad += (k * 8.0 * (Hr + D) * a2 * a / (rho * rho)) * d;
+          } else {
+            const double q = std::sqrt(q2);
+            const double t = (q - 1.0) / (qe - 1.0);
+            const double om = 1.0 - t;
+            h.value += Hr * (1.0 - smoothStep7(t));
+            const double dE = -140.0 * t * t * t * om * om * om;
+            h.grad += (k * Hr * dE / ((qe - 1.0) * rho * rho * q)) * d;
+          }
+        }
+  }
+
+  CraterParams p_;
+  double R_;
+  double fade_ = 1.0;  // weight of the last class
+};
+
+}  // namespace
+
+NodePtr makeCraters(const LayerContext& ctx, const CraterParams& p) {
+  return std::make_shared<CraterNode>(ctx, p);
+}
+
+const LayerKind& cratersKind() {
+  using T = LayerParam::Type;
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  static const LayerKind k{
+      "craters",
+      "Craters in size classes j = 0..classes-1 of rim radius up to max_radius / 2^j, one "
+      "candidate per "
+      "lattice cell kept with probability density, radii by the power law N(>r) ~ r^-slope; a C3 "
+      "bowl, rim "
+      "and ejecta profile (docs/math.md 8).",
+      "crater field",
+      {{"max_radius",
+        T::Number,
+        0,
+        inf,
+        true,
+        false,
+        0.5,
+        std::nullopt,
+        {},
+        " m",
+        "rim radius of the largest class, at most half the reference radius R"},
+       {"classes",
+        T::Integer,
+        1,
+        16,
+        false,
+        false,
+        0,
+        5.0,
+        {},
+        "",
+        "size classes, each halving the radius"},
+       {"density",
+        T::Number,
+        0,
+        1,
+        true,
+        false,
+        0,
+        0.5,
+        {},
+        "",
+        "probability that a cell holds a crater"},
+       {"power_law_slope",
+        T::Number,
+        0.5,
+        4,
+        false,
+        false,
+        0,
+        2.0,
+        {},
+        "",
+        "N(>r) ~ r^-slope within a class"},
+       {"depth_ratio", T::Number, 0, 1, false, false, 0, 0.2, {}, "", "bowl depth / diameter"},
+       {"rim_ratio", T::Number, 0, 1, false, false, 0, 0.04, {}, "", "rim height / diameter"},
+       {"ejecta_reach",
+        T::Number,
+        1,
+        4,
+        true,
+        false,
+        0,
+        2.2,
+        {},
+        "",
+        "ejecta outer radius / rim radius"},
+       {"seed", T::Integer, 0, 4294967295.0, false, false, 0, 0.0, {}, "", "random seed"}},
+      [](const LayerContext& ctx, const LayerValues& v) {
+        const LayerKind& k = cratersKind();
+        CraterParams p;
+        p.maxRadiusMeters = v.number(k.param("max_radius"), "craters");
+        p.classes = static_cast<int>(v.number(k.param("classes"), "craters"));
+        p.density = v.number(k.param("density"), "craters");
+        p.powerLawSlope = v.number(k.param("power_law_slope"), "craters");
+        p.depthRatio = v.number(k.param("depth_ratio"), "craters");
+        p.rimRatio = v.number(k.param("rim_ratio"), "craters");
+        p.ejectaReach = v.number(k.param("ejecta_reach"), "craters");
+        p.seed = static_cast<std::uint32_t>(v.number(k.param("seed"), "craters"));
+        return makeCraters(ctx, p);
+      }};
+  return k;
+}
+
+}  // namespace regolith::terrain
