@@ -1,6 +1,8 @@
 # regolith::terrain - the embeddable core. No Vulkan, no window, no CLI.
 # Shared by default so an installed regolith::terrain carries its private dependencies (toml++,
 # GeographicLib, OpenVDB, Highway, TBB) itself and consumers need only GLM.
+# The height layers, one file per group of kinds (a new kind is a new file here, docs/worlds.md).
+file(GLOB REGOLITH_LAYER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/layers/*.cpp)
 add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   src/body.cpp
   src/mesh.cpp
@@ -10,12 +12,7 @@ add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   src/tile_key.cpp
   src/noise.cpp
   src/noise_simd.cpp
-  src/layers/graph.cpp
-  src/layers/fractal.cpp
-  src/layers/warp.cpp
-  src/layers/craters.cpp
-  src/layers/compose.cpp
-  src/layers/kinds.cpp
+  ${REGOLITH_LAYER_SOURCES}
   src/hermite_tile.cpp
   src/samplers.cpp
   src/streaming.cpp
