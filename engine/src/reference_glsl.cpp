@@ -129,6 +129,16 @@ struct Gen {
         os << "  return acc;\n";
         break;
       }
+      case NodeSpec::Kind::Terrace: {
+        // terrain/src/layers/terrace.cpp: H = A T(n), grad H = A S7'(frac(s n)) grad n.
+        const std::string f = fbmField(sp.fbm[0], 1.0);
+        os << "  vec4 n = " << f << "(x);\n"
+           << "  float su = " << fl(sp.steps) << " * n.x, m = floor(su), t = su - m, om = 1.0 - t;\n"
+           << "  float dT = 140.0 * t * t * t * om * om * om;\n"
+           << "  return vec4(" << fl(sp.amplitude) << " * (m + smoothStep7(t)) / " << fl(sp.steps) << ", "
+           << fl(sp.amplitude) << " * dT * n.yzw);\n";
+        break;
+      }
       case NodeSpec::Kind::Constant:
         os << "  return vec4(" << fl(sp.constant) << ", 0.0, 0.0, 0.0);\n";
         break;

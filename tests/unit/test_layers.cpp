@@ -77,6 +77,9 @@ std::vector<Case> allLayers() {
                         makeConstant(12.0)}),
                2.0 * 5e4 / 8});
   c.push_back({"constant", makeConstant(7.0), 1e5});
+  c.push_back({"terrace", makeLayer("terrace", ctx, LayerValues().set("octaves", 5).set("wavelength", 2e5)
+                                                    .set("amplitude", 400.0).set("steps", 3.0).set("seed", 11)),
+               2e5 / 64});
   return c;
 }
 
@@ -353,4 +356,32 @@ TEST(LayerKinds, WorldsDocHoldsTheGeneratedTables) {
   const std::string doc((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   EXPECT_NE(doc.find(layerKindsMarkdown()), std::string::npos)
       << "docs/worlds.md must hold the output of `worldgen info --kinds` verbatim:\n" << layerKindsMarkdown();
+}
+
+// A world file with the terrace kind reads through the same table (defaults and ranges), and its
+// height is the layer makeLayer builds from the same values.
+TEST(LayerKinds, TerraceReadsFromAWorldFile) {
+  const WorldDesc w = parseWorld(R"(
+[shape]
+type = "sphere"
+radius = 1.0e6
+[[layers]]
+type = "terrace"
+wavelength = 2.0e5
+amplitude = 400.0
+steps = 3.0
+seed = 11
+)");
+  const NodePtr ref = makeLayer("terrace", LayerContext{1e6}, LayerValues().set("wavelength", 2e5)
+                                                                  .set("amplitude", 400.0).set("steps", 3.0).set("seed", 11));
+  std::mt19937_64 rng(46);
+  for (int i = 0; i < 50; ++i) {
+    const glm::dvec3 x = randomUnit(rng);
+    EXPECT_EQ(w.height->eval(x).value, ref->eval(x).value);
+  }
+  EXPECT_NE(errorOf([] {
+              parseWorld("[shape]\ntype = \"sphere\"\nradius = 1.0e6\n[[layers]]\ntype = \"terrace\"\n"
+                         "wavelength = 2.0e5\namplitude = 400.0\nsteps = 0.0\n");
+            }).find("layers[0].steps must be in (0, 100]"),
+            std::string::npos);
 }

@@ -104,6 +104,11 @@ amplitude = 1.0
 [[layers]]
 type = "constant"
 height = 2.5
+[[layers]]
+type = "terrace"
+wavelength = 20.0
+amplitude = 2.0
+steps = 3.0
 [tiles]
 N = 33
 padding = 3
@@ -117,7 +122,7 @@ camera = { lat = 10.0, lon = -170.0, alt = 500.0, heading = 45.0, pitch = -20.0 
   EXPECT_EQ(w.body, BodyKind::Asteroid);
   EXPECT_EQ(w.shape.kind, ShapeKind::Ellipsoid);
   EXPECT_DOUBLE_EQ(w.shape.flattening, 0.1);
-  ASSERT_EQ(w.layers.size(), 6u);
+  ASSERT_EQ(w.layers.size(), 7u);
   EXPECT_FALSE(w.layers[0].visible);
   EXPECT_EQ(*w.seaLevelMeters, -3.0);
   EXPECT_EQ(w.tiles.N, 33);

@@ -17,13 +17,14 @@ const LayerKind& fbmKind();
 const LayerKind& billowKind();
 const LayerKind& ridgedKind();
 const LayerKind& erodedKind();
+const LayerKind& terraceKind();
 const LayerKind& cratersKind();
 const LayerKind& constantKind();
 
 const std::vector<const LayerKind*>& layerKinds() {
   static const std::vector<const LayerKind*> kinds = {
       &fbmKind(),     &billowKind(),   &ridgedKind(), &erodedKind(),
-      &cratersKind(), &constantKind()};
+      &cratersKind(), &constantKind(), &terraceKind()};
   return kinds;
 }
 

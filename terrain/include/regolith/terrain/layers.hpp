@@ -237,11 +237,12 @@ NodePtr makeMask(NodePtr child, NodePtr mask, double lo, double hi);
 
 // A node's kind and parameters as plain data. `children` as in HeightNode::children().
 struct NodeSpec {
-  enum class Kind { Fbm, Billow, Ridged, Eroded, Warp, Craters, Constant, Sum, Affine, Mask, Other };
+  enum class Kind { Fbm, Billow, Ridged, Eroded, Terrace, Warp, Craters, Constant, Sum, Affine, Mask, Other };
   Kind kind = Kind::Other;
-  FbmSpec fbm[3];          // Fbm/Billow/Ridged/Eroded: fbm[0]; Warp: the three displacement fields
+  FbmSpec fbm[3];          // Fbm/Billow/Ridged/Eroded/Terrace: fbm[0]; Warp: the three displacement fields
   double amplitude = 0;    // metres (noise layers); Warp: displacement scale A / R (x units)
   double offset = 0, ridgeGain = 0, erosion = 0;  // Ridged / Eroded parameters
+  double steps = 0;        // Terrace: terraces per unit of the noise value
   CraterParams craters;
   double radius = 0;       // LayerContext radius (Craters)
   double constant = 0;     // Constant value; Affine: offset
