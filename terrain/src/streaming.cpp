@@ -3,6 +3,7 @@
 #include "regolith/terrain/streaming.hpp"
 
 #include <algorithm>
+#include <deque>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -186,6 +187,14 @@ struct TileStreamer::Impl {
   std::vector<std::shared_ptr<const HermiteTile>> done;
   std::unordered_set<std::uint64_t> inFlight;  // requested, not yet collected (incl. done)
   std::unordered_set<std::uint64_t> failed;
+  // The last selection's tiles that are not resident: a worker that finishes a tile goes on with
+  // its children among them, without waiting for the next update() (guarded by mu).
+  std::unordered_set<std::uint64_t> wanted;
+  // Wanted children of finished tiles, waiting for a free slot, coarse first (FIFO: a child is
+  // queued when its parent finishes).
+  std::deque<TileKey> ready;
+  std::size_t producing = 0;  // tiles being produced now (the maxInFlight budget)
+  bool stopping = false;      // the destructor runs: no more continuations
   double produceMsSum = 0;
   // Frame-thread state.
   struct Entry {
@@ -220,6 +229,7 @@ TileStreamer::TileStreamer(const Body& body, StreamSettings s)
 
 TileStreamer::~TileStreamer() {
   std::unique_lock<std::mutex> lk(impl_->mu);
+  impl_->stopping = true;
   impl_->cv.wait(lk, [&] { return impl_->inFlight.size() == impl_->done.size(); });
 }
 
@@ -287,6 +297,13 @@ const Selection& TileStreamer::update(const View& view) {
   collect();
   sel_ = selectTiles(body_, view, s_.lod, range);
   std::vector<TileKey> want = scan(true);
+  if (!s_.wait) {
+    std::lock_guard<std::mutex> lk(impl_->mu);
+    impl_->wanted.clear();
+    for (const auto& k : sel_.tiles)
+      if (!impl_->resident.count(k.pack())) impl_->wanted.insert(k.pack());
+    std::erase_if(impl_->ready, [&](const TileKey& k) { return !impl_->wanted.count(k.pack()); });
+  }
   if (s_.wait) {
     // Deterministic mode: select and produce until the selection is resident, level by level,
     // on the calling thread's arena (all cores), after anything already in flight.
@@ -358,33 +375,70 @@ void TileStreamer::request(const std::vector<TileKey>& keys) {
   {
     std::lock_guard<std::mutex> lk(impl_->mu);
     for (const auto& k : keys) {
-      if (impl_->inFlight.size() >= std::size_t(s_.maxInFlight)) break;
+      if (impl_->producing >= std::size_t(s_.maxInFlight)) break;
       if (impl_->failed.count(k.pack())) continue;
-      if (impl_->inFlight.insert(k.pack()).second) go.push_back(k);
-    }
-  }
-  // enqueue: fire and forget, so the frame thread never waits for a worker.
-  for (const auto& k : go)
-    impl_->arena.enqueue([this, k] {
-      const auto t0 = std::chrono::steady_clock::now();
-      std::shared_ptr<const HermiteTile> t;
-      try {
-        t = body_.tile(k);
-      } catch (...) {
-        t = nullptr;  // cannot be produced: stays missing, its parent keeps standing in
+      if (impl_->inFlight.insert(k.pack()).second) {
+        ++impl_->producing;
+        go.push_back(k);
       }
-      const double ms =
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    }
+    const auto more = takeReady();
+    go.insert(go.end(), more.begin(), more.end());
+  }
+  for (const auto& k : go) produce(k);
+}
+
+// Under mu: queued children for the free slots, counted as in flight.
+std::vector<TileKey> TileStreamer::takeReady() {
+  std::vector<TileKey> go;
+  while (!impl_->stopping && impl_->producing < std::size_t(s_.maxInFlight) && !impl_->ready.empty()) {
+    const TileKey k = impl_->ready.front();
+    impl_->ready.pop_front();
+    if (!impl_->inFlight.insert(k.pack()).second) continue;
+    ++impl_->producing;
+    go.push_back(k);
+  }
+  return go;
+}
+
+// Enqueues the production of k (already counted in inFlight and producing): fire and forget, so
+// the frame thread never waits for a worker. When k is done, its children that the last
+// selection wants are produced next, within the in-flight budget, so a descent goes down several
+// levels between two frames instead of one.
+void TileStreamer::produce(const TileKey& key) {
+  impl_->arena.enqueue([this, key] {
+    const auto t0 = std::chrono::steady_clock::now();
+    std::shared_ptr<const HermiteTile> t;
+    try {
+      t = body_.tile(key);
+    } catch (...) {
+      t = nullptr;  // cannot be produced: stays missing, its parent keeps standing in
+    }
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    std::vector<TileKey> next;
+    {
       std::lock_guard<std::mutex> lk(impl_->mu);
+      --impl_->producing;
       if (t) {
         impl_->done.push_back(std::move(t));
         impl_->produceMsSum += ms;
+        if (!impl_->stopping && key.level < kMaxTileLevel)
+          for (int q = 0; q < 4; ++q) {
+            const TileKey c = key.child(q);
+            const std::uint64_t id = c.pack();
+            if (impl_->wanted.count(id) && !impl_->failed.count(id) && !impl_->inFlight.count(id))
+              impl_->ready.push_back(c);
+          }
       } else {
-        impl_->failed.insert(k.pack());
-        impl_->inFlight.erase(k.pack());
+        impl_->failed.insert(key.pack());
+        impl_->inFlight.erase(key.pack());
       }
+      next = takeReady();
       impl_->cv.notify_all();
-    });
+    }
+    for (const auto& c : next) produce(c);
+  });
 }
 
 void TileStreamer::waitIdle() {

@@ -143,9 +143,10 @@ TEST(Layers, BatchPathMatchesReference) {
     for (std::size_t i = 0; i < xs.size(); ++i) {
       const HeightSample r = c.node->eval(xs[i]);
       ASSERT_NEAR(out[i].value, r.value, tol::kSimdVsScalar * scale) << c.name;
-      if (checkGrad)
+      if (checkGrad) {
         ASSERT_LE(glm::length(out[i].grad - r.grad), tol::kSimdVsScalar * std::max(gscale, 1.0))
             << c.name;
+      }
     }
   }
 }

@@ -258,6 +258,29 @@ TEST(Streamer, BackgroundProductionConvergesWithoutBlocking) {
   EXPECT_GT(common, st2.selection().tiles.size() / 2);
 }
 
+// A worker that finishes a tile goes on with the children the last selection wants, without
+// waiting for the next update(): one update() and the production it starts reach several
+// levels, and everything produced is a tile of that selection.
+TEST(Streamer, AFinishedTileGoesOnWithItsWantedChildren) {
+  const Body& b = body();
+  StreamSettings s;
+  s.maxInFlight = 8;
+  TileStreamer st(b, s);
+  st.update(viewAt(b, 40, -60, 500.0, 10, -20));
+  st.waitIdle();
+  int deepest = -1;
+  std::size_t found = 0;
+  for (const auto& k : st.selection().tiles)
+    if (st.find(k)) {
+      ++found;
+      deepest = std::max(deepest, k.level);
+    }
+  std::printf("one update: %zu of %zu selected tiles produced, deepest level %d\n", found,
+              st.selection().tiles.size(), deepest);
+  EXPECT_GE(deepest, 3);
+  EXPECT_EQ(st.stats().produced, found);
+}
+
 // Height along the ground from below the camera outwards, through several level boundaries
 // (located by bisection to 0.1 mm). With the blend the surface is continuous there; with the
 // deepest tile alone (no blend) it steps by the octaves the coarser level leaves out.

@@ -79,7 +79,8 @@ struct StreamSettings {
   LodSettings lod;
   std::size_t cpuBudgetBytes = std::size_t(192) << 20;  // resident CPU tiles, bytes
   int threads = 0;            // producer threads (0: all cores)
-  int maxInFlight = 32;       // tiles being produced at once
+  int maxInFlight = 32;       // tiles being produced at once (a finished tile's wanted children
+                              // are produced next, without waiting for the next update())
   bool wait = false;          // update() blocks until the selection is resident (deterministic)
 };
 
@@ -119,6 +120,8 @@ class TileStreamer {
   struct Impl;
   void collect();
   void request(const std::vector<TileKey>& keys);
+  void produce(const TileKey& key);
+  std::vector<TileKey> takeReady();
   const Body& body_;
   StreamSettings s_;
   Selection sel_;
