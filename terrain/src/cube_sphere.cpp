@@ -140,20 +140,14 @@ namespace {
 template <bool kMixed>
 FaceJacobian jacobianFromPlane(int face, double u, double v, double cu, double cv) {
   const FaceFrame& f = faceFrame(face);
-  const glm::dvec3 P = f.major + u * f.s + v * f.t;
-  const double rho2 = 1.0 + u * u + v * v;  // = |P|^2 (the frame is orthonormal)
-  const double invRho = 1.0 / std::sqrt(rho2);
-  const double invRho3 = invRho / rho2;
-  FaceJacobian J;
-  J.w = P * invRho;
-  // w_u = (rho^2 e_s - u P)/rho^3, w_v likewise, w_uv = -(v e_s + u e_t)/rho^3 + 3uv P/rho^5.
-  J.wU = cu * ((rho2 * f.s - u * P) * invRho3);
-  J.wV = cv * ((rho2 * f.t - v * P) * invRho3);
+  FaceJacobian J = faceTangentsFromPlane(f, u, v, cu, cv);
   if constexpr (kMixed) {
+    // w_uv = -(v e_s + u e_t)/rho^3 + 3uv P/rho^5.
+    const glm::dvec3 P = f.major + u * f.s + v * f.t;
+    const double rho2 = 1.0 + u * u + v * v;
+    const double invRho3 = (1.0 / std::sqrt(rho2)) / rho2;
     const double invRho5 = invRho3 / rho2;
     J.wUV = (cu * cv) * (-(v * f.s + u * f.t) * invRho3 + (3.0 * u * v * invRho5) * P);
-  } else {
-    J.wUV = glm::dvec3(0.0);
   }
   return J;
 }

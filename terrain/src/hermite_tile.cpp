@@ -79,9 +79,10 @@ void bakeRows(const HeightNode& f, const TileKey& key, const TileBakeSettings& s
   r.wV.resize(n);
   r.out.resize(n);
   std::size_t k = 0;
+  const FaceFrame& frame = faceFrame(key.face);
   for (int gj = gj0; gj < gj1; ++gj)
     for (int gi = 0; gi < g.M; ++gi, ++k) {
-      const FaceJacobian J = faceTangentsFromPlane(key.face, ax.u[gi], ay.u[gj], ax.c[gi], ay.c[gj]);
+      const FaceJacobian J = faceTangentsFromPlane(frame, ax.u[gi], ay.u[gj], ax.c[gi], ay.c[gj]);
       r.x[k] = J.w;
       r.wU[k] = J.wU;
       r.wV[k] = J.wV;

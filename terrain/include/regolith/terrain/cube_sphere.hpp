@@ -1,4 +1,5 @@
 #pragma once
+#include <cmath>
 // The cube sphere: one face table, two projections with exact Jacobians, direction <-> face
 // coordinates. Conventions (docs/architecture.md, docs/math.md section 1):
 //  - Body frame right-handed, +Z polar axis, +X through longitude 0. Directions w are unit vectors.
@@ -62,6 +63,20 @@ FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV);
 FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv);
 // The same without the mixed derivative (wUV is left 0): what the tile bake needs.
 FaceJacobian faceTangentsFromPlane(int face, double u, double v, double cu, double cv);
+// The same for a face frame already looked up (inline: the bake calls it once per node).
+inline FaceJacobian faceTangentsFromPlane(const FaceFrame& f, double u, double v, double cu,
+                                          double cv) {
+  const glm::dvec3 P = f.major + u * f.s + v * f.t;
+  const double rho2 = 1.0 + u * u + v * v;  // = |P|^2 (the frame is orthonormal)
+  const double invRho = 1.0 / std::sqrt(rho2);
+  const double invRho3 = invRho / rho2;
+  FaceJacobian J;
+  J.w = P * invRho;
+  J.wU = cu * ((rho2 * f.s - u * P) * invRho3);
+  J.wV = cv * ((rho2 * f.t - v * P) * invRho3);
+  J.wUV = glm::dvec3(0.0);
+  return J;
+}
 
 // Gradient on the unit sphere (a tangent vector, units of h per radian) from the derivatives of
 // h with respect to the projection coordinates (h_U, h_V) at (face, U, V). docs/math.md section 4.
