@@ -26,6 +26,7 @@ class ConstantNode final : public HeightNode {
   NodeSpec spec() const override {
     NodeSpec n;
     n.kind = NodeSpec::Kind::Constant;
+    n.layer = &constantKind();
     n.constant = v_;
     return n;
   }
@@ -237,6 +238,12 @@ NodePtr makeMask(NodePtr c, NodePtr m, double lo, double hi) {
   return std::make_shared<MaskNode>(std::move(c), std::move(m), lo, hi);
 }
 
+namespace {
+void constantGlsl(const NodeSpec& sp, GlslWriter&, std::ostream& os) {
+  os << "  return vec4(" << GlslWriter::f(sp.constant) << ", 0.0, 0.0, 0.0);\n";
+}
+}  // namespace
+
 const LayerKind& constantKind() {
   static const LayerKind k{
       "constant",
@@ -255,7 +262,7 @@ const LayerKind& constantKind() {
         "the height"}},
       [](const LayerContext&, const LayerValues& v) {
         return makeConstant(v.number(constantKind().param("height"), "constant"));
-      }};
+      }, constantGlsl};
   return k;
 }
 

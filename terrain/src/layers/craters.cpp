@@ -86,6 +86,7 @@ class CraterNode final : public HeightNode {
   NodeSpec spec() const override {
     NodeSpec n;
     n.kind = NodeSpec::Kind::Craters;
+    n.layer = &cratersKind();
     n.craters = p_;
     n.radius = R_;
     n.lastClassFade = fade_;
@@ -170,6 +171,69 @@ NodePtr makeCraters(const LayerContext& ctx, const CraterParams& p) {
   return std::make_shared<CraterNode>(ctx, p);
 }
 
+// ------------------------------------------------------------------ GLSL twin
+namespace {
+// One crater size class (CraterNode::addClass above), value and gradient.
+const char* const kCraterGlsl = R"(
+// One crater size class (terrain/src/layers/craters.cpp CraterNode::addClass), value and gradient.
+float craterUnit(uint h) { return float(h >> 8) * (1.0 / 16777216.0); }
+vec4 craterClass(dvec3 x, double k, uint seed, double rmax, float density, float lo, float slope,
+                 float qe, float depthRatio, float rimRatio, double R) {
+  dvec3 p = k * x;
+  dvec3 c0 = floor(p - 0.5);
+  vec4 acc = vec4(0.0);
+  for (int dz = 0; dz <= 1; ++dz)
+  for (int dy = 0; dy <= 1; ++dy)
+  for (int dx = 0; dx <= 1; ++dx) {
+    dvec3 cc = c0 + dvec3(dx, dy, dz);
+    Cell cell = cellOf(cc);
+    uint h0 = latticeHash(seed, cell);
+    if (craterUnit(h0) >= density) continue;
+    uint h1 = latticeHash(h0, cell), h2 = latticeHash(h1, cell), h3 = latticeHash(h2, cell),
+         h4 = latticeHash(h3, cell);
+    dvec3 pc = cc + dvec3(craterUnit(h1), craterUnit(h2), craterUnit(h3));
+    float u = craterUnit(h4);
+    double rmin = 0.5 * rmax;
+    double r = rmin * double(pow(1.0 - u * (1.0 - lo), -1.0 / slope));
+    double rho = k * 2.0 * double(sin(float(r / (2.0 * R))));
+    vec3 d = vec3(p - pc);
+    float q2 = float(dot(p - pc, p - pc) / (rho * rho));
+    if (q2 >= qe * qe) continue;
+    float D = depthRatio * 2.0 * float(r), Hr = rimRatio * 2.0 * float(r);
+    float kr = float(k / (rho * rho));
+    if (q2 <= 1.0) {
+      float a = 1.0 - q2, a2 = a * a;
+      acc += vec4(Hr - (Hr + D) * a2 * a2, (kr * 8.0 * (Hr + D) * a2 * a) * d);
+    } else {
+      float q = sqrt(q2);
+      float t = (q - 1.0) / (qe - 1.0), om = 1.0 - t;
+      float dE = -140.0 * t * t * t * om * om * om;
+      acc += vec4(Hr * (1.0 - smoothStep7(t)), (kr * Hr * dE / ((qe - 1.0) * q)) * d);
+    }
+  }
+  return acc;
+}
+)";
+
+void cratersGlsl(const NodeSpec& sp, GlslWriter& w, std::ostream& os) {
+  const auto& fl = GlslWriter::f;
+  const auto& lf = GlslWriter::d;
+  w.helper("craterClass", kCraterGlsl);
+  const auto& p = sp.craters;
+  os << "  vec4 acc = vec4(0.0);\n";
+  for (int j = 0; j < p.classes; ++j) {
+    const double rmax = p.maxRadiusMeters / std::ldexp(1.0, j);
+    const double k = sp.radius / (2.0 * p.ejectaReach * rmax);
+    const std::uint32_t seed = octaveSeed(p.seed ^ 0xC3A7E125u, j);
+    const double weight = j == p.classes - 1 ? sp.lastClassFade : 1.0;
+    os << "  acc += " << fl(weight) << " * craterClass(x, " << lf(k) << ", " << seed << "u, " << lf(rmax) << ", "
+       << fl(p.density) << ", " << fl(std::pow(0.5, p.powerLawSlope)) << ", " << fl(p.powerLawSlope) << ", "
+       << fl(p.ejectaReach) << ", " << fl(p.depthRatio) << ", " << fl(p.rimRatio) << ", " << lf(sp.radius) << ");\n";
+  }
+  os << "  return acc;\n";
+}
+}  // namespace
+
 const LayerKind& cratersKind() {
   using T = LayerParam::Type;
   constexpr double inf = std::numeric_limits<double>::infinity();
@@ -251,7 +315,7 @@ const LayerKind& cratersKind() {
         p.ejectaReach = v.number(k.param("ejecta_reach"), "craters");
         p.seed = static_cast<std::uint32_t>(v.number(k.param("seed"), "craters"));
         return makeCraters(ctx, p);
-      }};
+      }, cratersGlsl};
   return k;
 }
 

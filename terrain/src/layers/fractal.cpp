@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -11,6 +12,8 @@
 
 namespace regolith::terrain {
 
+const LayerKind& fbmKind();
+const LayerKind& billowKind();
 const LayerKind& ridgedKind();
 const LayerKind& erodedKind();
 
@@ -38,6 +41,7 @@ class FbmNode final : public FractalNode<FbmNode, NoiseParams> {
   NodeSpec spec() const override {
     NodeSpec n;
     n.kind = NodeSpec::Kind::Fbm;
+    n.layer = &fbmKind();
     n.fbm[0] = s_;
     n.amplitude = p_.amplitudeMeters;
     return n;
@@ -66,6 +70,7 @@ class BillowNode final : public FractalNode<BillowNode, NoiseParams> {
   NodeSpec spec() const override {
     NodeSpec n;
     n.kind = NodeSpec::Kind::Billow;
+    n.layer = &billowKind();
     n.fbm[0] = s_;
     n.amplitude = p_.amplitudeMeters;
     return n;
@@ -128,6 +133,7 @@ class RidgedNode final : public FractalNode<RidgedNode, RidgedParams> {
   NodeSpec spec() const override {
     NodeSpec n;
     n.kind = NodeSpec::Kind::Ridged;
+    n.layer = &ridgedKind();
     n.fbm[0] = s_;
     n.amplitude = p_.noise.amplitudeMeters;
     n.offset = p_.offset;
@@ -189,6 +195,7 @@ class ErodedNode final : public FractalNode<ErodedNode, ErodedParams> {
   NodeSpec spec() const override {
     NodeSpec n;
     n.kind = NodeSpec::Kind::Eroded;
+    n.layer = &erodedKind();
     n.fbm[0] = s_;
     n.amplitude = p_.noise.amplitudeMeters;
     n.erosion = p_.erosion;
@@ -211,6 +218,75 @@ NodePtr makeEroded(const LayerContext& ctx, const ErodedParams& p) {
   return std::make_shared<ErodedNode>(ctx, p);
 }
 
+// ------------------------------------------------------------------ GLSL twins
+namespace {
+const auto& fl = GlslWriter::f;
+const auto& lf = GlslWriter::d;
+
+void fbmGlsl(const NodeSpec& sp, GlslWriter& w, std::ostream& os) {
+  os << "  return " << w.fbmField(sp.fbm[0], sp.amplitude) << "(x);\n";
+}
+
+void billowGlsl(const NodeSpec& sp, GlslWriter&, std::ostream& os) {
+  os << "  vec4 n, acc = vec4(0.0);\n";
+  GlslWriter::octaves(os, sp.fbm[0], [&](int, const std::string& n, double w, double k) {
+    os << "  acc += vec4(" << fl(w) << " * (2.0 * smoothAbs(" << n << ".x) - 1.0), " << fl(2.0 * w * k)
+       << " * smoothAbsSlope(" << n << ".x) * " << n << ".yzw);\n";
+  });
+  os << "  return " << fl(sp.amplitude) << " * acc;\n";
+}
+
+void ridgedGlsl(const NodeSpec& sp, GlslWriter&, std::ostream& os) {
+  os << "  vec4 n, acc = vec4(0.0);\n  float weight = 1.0; vec3 gw = vec3(0.0);\n";
+  GlslWriter::octaves(os, sp.fbm[0], [&](int, const std::string& n, double w, double k) {
+    os << "  { float a = " << fl(sp.offset) << " - smoothAbs(" << n << ".x);\n"
+       << "    vec3 ga = -smoothAbsSlope(" << n << ".x) * " << fl(k) << " * " << n << ".yzw;\n"
+       << "    float s = a * a * weight; vec3 gs = (2.0 * a * weight) * ga + (a * a) * gw;\n"
+       << "    acc += " << fl(w) << " * vec4(s, gs);\n"
+       << "    float wn = s * " << fl(sp.ridgeGain) << ";\n"
+       << "    if (wn >= 1.0) { weight = 1.0; gw = vec3(0.0); }\n"
+       << "    else { weight = wn * (2.0 - wn); gw = (2.0 - 2.0 * wn) * " << fl(sp.ridgeGain) << " * gs; } }\n";
+  });
+  os << "  return " << fl(sp.amplitude) << " * acc;\n";
+}
+
+// ErodedNode::eval: D sums the octaves' raw gradients, K = dD/dx.
+void erodedGlsl(const NodeSpec& sp, GlslWriter&, std::ostream& os) {
+  const FbmSpec& f = sp.fbm[0];
+  if (f.basis != NoiseBasis::Perlin)
+    throw Error("method \"reference\": eroded fBm on simplex noise has no GPU port yet (use a tile method)");
+  // One loop over constant tables (not unrolled): the octave body with its Hessian is large, and
+  // an unrolled copy per octave makes the driver's compile take minutes.
+  std::ostringstream seeds, ks, offs, ws;
+  double k = f.k0, w = 1.0;
+  for (int i = 0; i < f.octaves; ++i) {
+    const glm::dvec3 o = octaveOffset(f.seed, i);
+    const char* sep = i ? ", " : "";
+    seeds << sep << octaveSeed(f.seed, i) << "u";
+    ks << sep << lf(k);
+    offs << sep << "dvec3(" << lf(o.x) << ", " << lf(o.y) << ", " << lf(o.z) << ")";
+    ws << sep << fl(octaveWeight(f, i, w));
+    k *= f.lacunarity;
+    w *= f.gain;
+  }
+  const std::string no = std::to_string(f.octaves);
+  os << "  const uint seeds[" << no << "] = uint[" << no << "](" << seeds.str() << ");\n"
+     << "  const double ks[" << no << "] = double[" << no << "](" << ks.str() << ");\n"
+     << "  const dvec3 offs[" << no << "] = dvec3[" << no << "](" << offs.str() << ");\n"
+     << "  const float ws[" << no << "] = float[" << no << "](" << ws.str() << ");\n"
+     << "  vec3 D = vec3(0.0); mat3 K = mat3(0.0); mat3 H; vec4 acc = vec4(0.0);\n"
+     << "  for (int i = 0; i < " << no << "; ++i) {\n"
+     << "    vec4 n = perlinHess(seeds[i], ks[i] * x + offs[i], H);\n"
+     << "    float k = float(ks[i]);\n"
+     << "    D += n.yzw; K += k * H;\n"
+     << "    float den = 1.0 + " << fl(sp.erosion) << " * dot(D, D);\n"
+     << "    acc += ws[i] * vec4(n.x / den, (k / den) * n.yzw - (2.0 * " << fl(sp.erosion)
+     << " * n.x / (den * den)) * (K * D));\n"
+     << "  }\n";
+  os << "  return " << fl(sp.amplitude) << " * acc;\n";
+}
+}  // namespace
+
 // ------------------------------------------------------------------ descriptors
 namespace {
 using T = LayerParam::Type;
@@ -226,7 +302,7 @@ const LayerKind& fbmKind() {
   static const LayerKind k{"fbm", "Fractal Brownian motion: H = A sum_i gain^i N_i.", "",
                            withNoise({}), [](const LayerContext& ctx, const LayerValues& v) {
                              return makeFbm(ctx, noiseFromValues(v, "fbm"));
-                           }};
+                           }, fbmGlsl};
   return k;
 }
 
@@ -235,7 +311,7 @@ const LayerKind& billowKind() {
       "billow", "Billowy fBm: H = A sum_i gain^i (2 |N_i| - 1), |.| the smooth absolute value.",
       "billow", withNoise({}), [](const LayerContext& ctx, const LayerValues& v) {
         return makeBillow(ctx, noiseFromValues(v, "billow"));
-      }};
+      }, billowGlsl};
   return k;
 }
 
@@ -264,7 +340,7 @@ const LayerKind& ridgedKind() {
         p.offset = v.number(ridgedKind().param("offset_ridge"), "ridged");
         p.ridgeGain = v.number(ridgedKind().param("ridge_gain"), "ridged");
         return makeRidged(ctx, p);
-      }};
+      }, ridgedGlsl};
   return k;
 }
 
@@ -291,7 +367,7 @@ const LayerKind& erodedKind() {
         p.noise = noiseFromValues(v, "eroded");
         p.erosion = v.number(erodedKind().param("erosion"), "eroded");
         return makeEroded(ctx, p);
-      }};
+      }, erodedGlsl};
   return k;
 }
 

@@ -8,6 +8,7 @@
 
 #include "common.hpp"
 #include "regolith/terrain/error.hpp"
+#include "regolith/terrain/layer_glsl.hpp"
 #include "regolith/terrain/layer_kinds.hpp"
 
 namespace regolith::terrain {
@@ -250,6 +251,35 @@ std::string layerKindsMarkdown() {
     if (from < k->params.size()) paramTable(os, k->params, from);
   }
   return os.str();
+}
+
+// ------------------------------------------------------------------ GLSL helpers
+std::string GlslWriter::d(double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%.17glf", v);
+  std::string s = b;
+  if (s.find_first_of(".e") == std::string::npos) s.insert(s.size() - 2, ".0");
+  return s;
+}
+std::string GlslWriter::f(double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%.9g", v);
+  std::string s = b;
+  if (s.find_first_of(".e") == std::string::npos) s += ".0";
+  return s;
+}
+void GlslWriter::octaves(std::ostream& os, const FbmSpec& s,
+                         const std::function<void(int, const std::string&, double, double)>& body) {
+  const char* noise = s.basis == NoiseBasis::Perlin ? "perlinGrad" : "simplexGrad";
+  double k = s.k0, w = 1.0;
+  for (int i = 0; i < s.octaves; ++i) {
+    const glm::dvec3 o = octaveOffset(s.seed, i);
+    os << "  n = " << noise << "(" << octaveSeed(s.seed, i) << "u, " << d(k) << " * x + dvec3(" << d(o.x)
+       << ", " << d(o.y) << ", " << d(o.z) << "));\n";
+    body(i, "n", octaveWeight(s, i, w), k);
+    k *= s.lacunarity;
+    w *= s.gain;
+  }
 }
 
 }  // namespace regolith::terrain

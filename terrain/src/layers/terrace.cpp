@@ -46,8 +46,9 @@ class TerraceNode final : public FractalNode<TerraceNode, TerraceParams> {
   }
   std::string describe() const override { return describeNoise() + " steps=" + fmt(p_.steps); }
   NodeSpec spec() const override {
-    NodeSpec n = noiseSpec(NodeSpec::Kind::Terrace);
-    n.steps = p_.steps;
+    NodeSpec n = noiseSpec(NodeSpec::Kind::Other);
+    n.layer = &terraceKind();
+    n.params = {p_.steps};
     return n;
   }
 
@@ -58,6 +59,17 @@ class TerraceNode final : public FractalNode<TerraceNode, TerraceParams> {
     return {amp() * (m + smoothStep7(t)) / p_.steps, (amp() * dT) * n.grad};
   }
 };
+
+// The GLSL twin: the same steps on the fBm field.
+void terraceGlsl(const NodeSpec& sp, GlslWriter& w, std::ostream& os) {
+  const auto& fl = GlslWriter::f;
+  const double steps = sp.params.at(0);
+  os << "  vec4 n = " << w.fbmField(sp.fbm[0], 1.0) << "(x);\n"
+     << "  float su = " << fl(steps) << " * n.x, m = floor(su), t = su - m, om = 1.0 - t;\n"
+     << "  float dT = 140.0 * t * t * t * om * om * om;\n"
+     << "  return vec4(" << fl(sp.amplitude) << " * (m + smoothStep7(t)) / " << fl(steps) << ", "
+     << fl(sp.amplitude) << " * dT * n.yzw);\n";
+}
 
 }  // namespace
 
@@ -87,7 +99,7 @@ const LayerKind& terraceKind() {
                              p.noise = noiseFromValues(v, "terrace");
                              p.steps = v.number(terraceKind().param("steps"), "terrace");
                              return std::make_shared<TerraceNode>(ctx, p);
-                           }};
+                           }, terraceGlsl};
   return k;
 }
 

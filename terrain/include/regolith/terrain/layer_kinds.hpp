@@ -1,7 +1,7 @@
 #pragma once
 // Layer kinds: one descriptor per kind of leaf layer (fbm, billow, ridged, eroded, terrace,
 // craters, constant). A descriptor holds the kind's name, its formula in one line, its parameter
-// table (key, type, range, default, unit, meaning) and its factory. The world reader, the C++
+// table (key, type, range, default, unit, meaning), its factory and its GLSL twin. The world reader, the C++
 // API's validation (a kind's constructor checks its values against the same table),
 // `worldgen info --kinds` and the parameter tables of docs/worlds.md all walk these descriptors,
 // so a range is written once. Each kind lives in one file under terrain/src/layers/, with its node
@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "regolith/terrain/layer_glsl.hpp"
 #include "regolith/terrain/layers.hpp"
 
 namespace regolith::terrain {
@@ -63,6 +64,10 @@ struct LayerKind {
   // Builds the layer; values are checked against `params` (and by the node's own cross-parameter
   // checks), throwing Error with the kind, key, range and value.
   NodePtr (*make)(const LayerContext& ctx, const LayerValues& values);
+  // The GLSL twin (layer_glsl.hpp): writes the body of `vec4 f(dvec3 x)` for a node of this kind
+  // from its spec; throws Error where the kind has no GPU port for those parameters. nullptr: no
+  // port at all.
+  void (*glsl)(const NodeSpec& spec, GlslWriter& w, std::ostream& body) = nullptr;
   const LayerParam& param(const std::string& key) const;  // throws Error for an unknown key
 };
 

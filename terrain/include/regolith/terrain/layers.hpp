@@ -36,6 +36,7 @@ struct HeightSample {
 struct NodeSpec;
 class HeightNode;
 class BandLimitMemo;
+struct LayerKind;
 
 // Scratch memory for batch evaluation; use one per thread. A bump arena whose blocks are kept
 // from call to call (after the first calls a batch allocates nothing), and the results of the
@@ -237,12 +238,15 @@ NodePtr makeMask(NodePtr child, NodePtr mask, double lo, double hi);
 
 // A node's kind and parameters as plain data. `children` as in HeightNode::children().
 struct NodeSpec {
-  enum class Kind { Fbm, Billow, Ridged, Eroded, Terrace, Warp, Craters, Constant, Sum, Affine, Mask, Other };
+  enum class Kind { Fbm, Billow, Ridged, Eroded, Warp, Craters, Constant, Sum, Affine, Mask, Other };
   Kind kind = Kind::Other;
-  FbmSpec fbm[3];          // Fbm/Billow/Ridged/Eroded/Terrace: fbm[0]; Warp: the three displacement fields
+  // A leaf layer's kind (layer_kinds.hpp), whose GLSL twin writes it; null for composition nodes.
+  const LayerKind* layer = nullptr;
+  // Parameters a leaf kind keeps for its GLSL twin beyond the fields below, in its own order.
+  std::vector<double> params;
+  FbmSpec fbm[3];          // noise kinds: fbm[0]; Warp: the three displacement fields
   double amplitude = 0;    // metres (noise layers); Warp: displacement scale A / R (x units)
   double offset = 0, ridgeGain = 0, erosion = 0;  // Ridged / Eroded parameters
-  double steps = 0;        // Terrace: terraces per unit of the noise value
   CraterParams craters;
   double radius = 0;       // LayerContext radius (Craters)
   double constant = 0;     // Constant value; Affine: offset
