@@ -304,16 +304,16 @@ const LayerKind& cratersKind() {
         "ejecta outer radius / rim radius"},
        {"seed", T::Integer, 0, 4294967295.0, false, false, 0, 0.0, {}, "", "random seed"}},
       [](const LayerContext& ctx, const LayerValues& v) {
-        const LayerKind& k = cratersKind();
+        const LayerKind& kind = cratersKind();
         CraterParams p;
-        p.maxRadiusMeters = v.number(k.param("max_radius"), "craters");
-        p.classes = static_cast<int>(v.number(k.param("classes"), "craters"));
-        p.density = v.number(k.param("density"), "craters");
-        p.powerLawSlope = v.number(k.param("power_law_slope"), "craters");
-        p.depthRatio = v.number(k.param("depth_ratio"), "craters");
-        p.rimRatio = v.number(k.param("rim_ratio"), "craters");
-        p.ejectaReach = v.number(k.param("ejecta_reach"), "craters");
-        p.seed = static_cast<std::uint32_t>(v.number(k.param("seed"), "craters"));
+        p.maxRadiusMeters = v.number(kind.param("max_radius"), "craters");
+        p.classes = static_cast<int>(v.number(kind.param("classes"), "craters"));
+        p.density = v.number(kind.param("density"), "craters");
+        p.powerLawSlope = v.number(kind.param("power_law_slope"), "craters");
+        p.depthRatio = v.number(kind.param("depth_ratio"), "craters");
+        p.rimRatio = v.number(kind.param("rim_ratio"), "craters");
+        p.ejectaReach = v.number(kind.param("ejecta_reach"), "craters");
+        p.seed = static_cast<std::uint32_t>(v.number(kind.param("seed"), "craters"));
         return makeCraters(ctx, p);
       }, cratersGlsl};
   return k;
