@@ -136,28 +136,16 @@ FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV) {
   return faceJacobianFromPlane(face, u, v, planeDerivative(p, u), planeDerivative(p, v));
 }
 
-namespace {
-template <bool kMixed>
-FaceJacobian jacobianFromPlane(int face, double u, double v, double cu, double cv) {
+FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv) {
   const FaceFrame& f = faceFrame(face);
   FaceJacobian J = faceTangentsFromPlane(f, u, v, cu, cv);
-  if constexpr (kMixed) {
-    // w_uv = -(v e_s + u e_t)/rho^3 + 3uv P/rho^5.
-    const glm::dvec3 P = f.major + u * f.s + v * f.t;
-    const double rho2 = 1.0 + u * u + v * v;
-    const double invRho3 = (1.0 / std::sqrt(rho2)) / rho2;
-    const double invRho5 = invRho3 / rho2;
-    J.wUV = (cu * cv) * (-(v * f.s + u * f.t) * invRho3 + (3.0 * u * v * invRho5) * P);
-  }
+  // w_uv = -(v e_s + u e_t)/rho^3 + 3uv P/rho^5.
+  const glm::dvec3 P = f.major + u * f.s + v * f.t;
+  const double rho2 = 1.0 + u * u + v * v;
+  const double invRho3 = (1.0 / std::sqrt(rho2)) / rho2;
+  const double invRho5 = invRho3 / rho2;
+  J.wUV = (cu * cv) * (-(v * f.s + u * f.t) * invRho3 + (3.0 * u * v * invRho5) * P);
   return J;
-}
-}  // namespace
-
-FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv) {
-  return jacobianFromPlane<true>(face, u, v, cu, cv);
-}
-FaceJacobian faceTangentsFromPlane(int face, double u, double v, double cu, double cv) {
-  return jacobianFromPlane<false>(face, u, v, cu, cv);
 }
 
 glm::dvec3 sphereGradientFromFace(Projection p, int face, const glm::dvec2& UV, double hU,

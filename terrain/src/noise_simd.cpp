@@ -522,7 +522,6 @@ struct FaceY {
 };
 
 HWY_INLINE EdgeX LerpX(VF vA, VF vB, const G3& gA, const G3& gB, VF u, VF du, VF ddu) {
-  const DF df;
   const VF d = hn::Sub(vB, vA);
   const VF dgx = hn::Sub(gB.x, gA.x), dgy = hn::Sub(gB.y, gA.y), dgz = hn::Sub(gB.z, gA.z);
   const VF du2 = hn::Add(du, du);
@@ -534,7 +533,6 @@ HWY_INLINE EdgeX LerpX(VF vA, VF vB, const G3& gA, const G3& gB, VF u, VF du, VF
   e.hxx = hn::MulAdd(ddu, d, hn::Mul(du2, dgx));
   e.hxy = hn::Mul(du, dgy);
   e.hxz = hn::Mul(du, dgz);
-  (void)df;
   return e;
 }
 
@@ -784,13 +782,24 @@ HWY_NOINLINE void NoiseLoop(std::uint32_t seed, const double* px, const double* 
   }
 }
 
+// Octave op's lattice point (k x) + o in double, as fbmScalar forms it (the compiler may fuse
+// it: a difference of an ulp of p). Results through references, as in CellWords.
+HWY_INLINE void OctavePoint(const detail::OctaveParams& op, const DP& xs, const DP& ys, const DP& zs,
+                            DP& qx, DP& qy, DP& qz) {
+  const DD dd;
+  const VD k = hn::Set(dd, op.k);
+  const VD ox = hn::Set(dd, op.o[0]), oy = hn::Set(dd, op.o[1]), oz = hn::Set(dd, op.o[2]);
+  qx = DP{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
+  qy = DP{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
+  qz = DP{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
+}
+
 // fBm: the octave loop inside a chunk already gives independent work.
 template <NoiseBasis kBasis, bool kGrad>
 HWY_NOINLINE void FbmLoop(const detail::OctaveParams* oct, int octaves, const double* px,
                           const double* py, const double* pz, std::size_t n, float* value,
                           float* gx, float* gy, float* gz) {
   const DF df;
-  const DD dd;
   const DU du;
   const GradLut lut = LoadGradLut();
   TailBuffers tail;
@@ -803,12 +812,8 @@ HWY_NOINLINE void FbmLoop(const detail::OctaveParams* oct, int octaves, const do
     if constexpr (kGrad) acc.gx = acc.gy = acc.gz = hn::Zero(df);
     for (int o = 0; o < octaves; ++o) {
       const detail::OctaveParams& op = oct[o];
-      const VD k = hn::Set(dd, op.k);
-      const VD ox = hn::Set(dd, op.o[0]), oy = hn::Set(dd, op.o[1]), oz = hn::Set(dd, op.o[2]);
-      // (k x) + o as fbmScalar (the compiler may fuse it: a difference of an ulp of p).
-      const DP qx{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
-      const DP qy{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
-      const DP qz{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
+      DP qx, qy, qz;
+      OctavePoint(op, xs, ys, zs, qx, qy, qz);
       const Out nv =
           NoiseKernelF<kBasis, kGrad>(lut, hn::Set(du, op.seed), NoiseSplit<kBasis>(qx, qy, qz));
       acc.v = hn::MulAdd(hn::Set(df, op.w), nv.v, acc.v);
@@ -834,7 +839,6 @@ HWY_NOINLINE void ErodedLoop(const detail::OctaveParams* oct, int octaves, float
                              const double* px, const double* py, const double* pz, std::size_t n,
                              float* value, float* gx, float* gy, float* gz) {
   const DF df;
-  const DD dd;
   const DU du;
   const GradLut lut = LoadGradLut();
   const VF e = hn::Set(df, erosion), one = hn::Set(df, 1.0f);
@@ -850,11 +854,8 @@ HWY_NOINLINE void ErodedLoop(const detail::OctaveParams* oct, int octaves, float
     VF Kxx = Dx, Kyy = Dx, Kzz = Dx, Kxy = Dx, Kxz = Dx, Kyz = Dx;
     for (int o = 0; o < octaves; ++o) {
       const detail::OctaveParams& op = oct[o];
-      const VD k = hn::Set(dd, op.k);
-      const VD ox = hn::Set(dd, op.o[0]), oy = hn::Set(dd, op.o[1]), oz = hn::Set(dd, op.o[2]);
-      const DP qx{hn::Add(hn::Mul(k, xs.a), ox), hn::Add(hn::Mul(k, xs.b), ox)};
-      const DP qy{hn::Add(hn::Mul(k, ys.a), oy), hn::Add(hn::Mul(k, ys.b), oy)};
-      const DP qz{hn::Add(hn::Mul(k, zs.a), oz), hn::Add(hn::Mul(k, zs.b), oz)};
+      DP qx, qy, qz;
+      OctavePoint(op, xs, ys, zs, qx, qy, qz);
       const OutH h =
           NoiseHessKernelF<kBasis>(lut, hn::Set(du, op.seed), NoiseSplit<kBasis>(qx, qy, qz));
       Dx = hn::Add(Dx, h.gx);

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "regolith/terrain/error.hpp"
@@ -185,15 +186,14 @@ class FractalNode : public HeightNode {
   }
 
  protected:
-  static NoiseParams& noise(NoiseParams& p) { return p; }
-  static const NoiseParams& noise(const NoiseParams& p) { return p; }
+  // The noise parameters inside P (P itself, or its .noise).
   template <class Q>
-  static NoiseParams& noise(Q& q) {
-    return q.noise;
-  }
-  template <class Q>
-  static const NoiseParams& noise(const Q& q) {
-    return q.noise;
+  static auto& noise(Q& q) {
+    if constexpr (std::is_same_v<std::remove_const_t<Q>, NoiseParams>) {
+      return q;
+    } else {
+      return q.noise;
+    }
   }
   double amp() const { return noise(p_).amplitudeMeters; }
   std::string describeNoise() const { return std::string(kind_) + " " + noiseDesc(noise(p_)); }

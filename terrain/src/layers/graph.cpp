@@ -17,6 +17,7 @@ namespace regolith::terrain {
 struct BatchScratch::Block {
   std::unique_ptr<std::byte[]> data;
   std::size_t size = 0, used = 0;
+  std::size_t start = 0;  // offset of the first 64-byte aligned byte
 };
 
 BatchScratch::BatchScratch() = default;
@@ -41,6 +42,7 @@ void* BatchScratch::bytes(std::size_t size) {
   b.data.reset(new std::byte[b.size + kAlign]);
   const std::size_t off =
       (kAlign - reinterpret_cast<std::uintptr_t>(b.data.get()) % kAlign) % kAlign;
+  b.start = off;
   b.used = off + size;
   b.size += off;
   blocks_.push_back(std::move(b));
@@ -49,11 +51,7 @@ void* BatchScratch::bytes(std::size_t size) {
 }
 
 void BatchScratch::reset() {
-  // Blocks are kept but emptied (the first one keeps its alignment offset).
-  for (Block& b : blocks_) {
-    const std::size_t off = (64 - reinterpret_cast<std::uintptr_t>(b.data.get()) % 64) % 64;
-    b.used = off;
-  }
+  for (Block& b : blocks_) b.used = b.start;  // kept, emptied
   block_ = 0;
   memo_.clear();
   shared_ = nullptr;

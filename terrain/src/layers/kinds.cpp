@@ -76,22 +76,25 @@ void LayerParam::check(const std::string& layer, double v, double radiusMeters) 
               (hiOpen ? ")" : "]") + ", got " + num(v));
 }
 
-LayerValues& LayerValues::set(const std::string& key, double v) {
-  for (auto& [k, x] : num_)
+namespace {
+// Sets key's value in a list of (key, value), replacing an earlier one.
+template <class V>
+void upsert(std::vector<std::pair<std::string, V>>& list, const std::string& key, const V& v) {
+  for (auto& [k, x] : list)
     if (k == key) {
       x = v;
-      return *this;
+      return;
     }
-  num_.emplace_back(key, v);
+  list.emplace_back(key, v);
+}
+}  // namespace
+
+LayerValues& LayerValues::set(const std::string& key, double v) {
+  upsert(num_, key, v);
   return *this;
 }
 LayerValues& LayerValues::set(const std::string& key, const std::string& word) {
-  for (auto& [k, x] : str_)
-    if (k == key) {
-      x = word;
-      return *this;
-    }
-  str_.emplace_back(key, word);
+  upsert(str_, key, word);
   return *this;
 }
 bool LayerValues::has(const std::string& key) const {
