@@ -4,6 +4,7 @@
 include(RegolithEngineDeps)
 
 add_library(regolith_engine ${REGOLITH_LIBRARY_TYPE}
+  src/atmosphere.cpp
   src/context.cpp
   src/glsl.cpp
   src/presenter.cpp

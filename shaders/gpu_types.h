@@ -63,6 +63,31 @@ REGOLITH_STRUCT(PageNode) {
                        // z: the deepest tile at or above this node (-1: none), w: that tile's level
 };
 
+// The look (binding 7, uniform buffer, written once per renderer): the atmosphere in the units of
+// shaders/atmosphere.h, the light, the water and the material rules (terrain/look.hpp).
+REGOLITH_STRUCT(MaterialGpu) {
+  vec4 albedo;         // xyz: linear albedo, w: roughness
+  vec4 height;         // x: low, y: high, z: fade (m), w: latitude lift (m)
+  vec4 slope;          // x: low, y: high, z: fade (degrees), w: noise amplitude (m)
+  vec4 latitude;       // x: low, y: high, z: fade (degrees of |latitude|), w: noise wavelength (m)
+};
+#define REGOLITH_MAX_MATERIALS 8
+REGOLITH_STRUCT(LookParams) {
+  vec4 radii;          // x: bottom radius, y: top radius (m), z: body-frame z scale into the
+                       // atmosphere frame (a / c: the ellipsoid becomes a sphere), w: Mie g
+  vec4 rayleigh;       // xyz: scattering at the ground (1/m), w: scale height (m)
+  vec4 mieScattering;  // xyz: (1/m), w: scale height (m)
+  vec4 mieExtinction;  // xyz: (1/m), w: ozone peak altitude (m)
+  vec4 ozone;          // xyz: absorption at the peak (1/m), w: half width (m; 0: none)
+  vec4 groundAlbedo;   // xyz: for multiple scattering, w: unused
+  vec4 sun;            // xyz: the sun's illuminance times the exposure (linear RGB), w: angular radius (rad)
+  vec4 misc;           // x: number of material rules, y: fill light (fraction of the sun, airless bodies), zw: unused
+  vec4 waterShallow;   // xyz: albedo, w: depth scale (m)
+  vec4 waterDeep;      // xyz: albedo, w: glint roughness
+  vec4 waterShore;     // x: shore width (m), yzw: unused
+  MaterialGpu materials[REGOLITH_MAX_MATERIALS];
+};
+
 #ifdef __cplusplus
 }  // namespace regolith::engine::gpu
 #endif

@@ -8,6 +8,7 @@ add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   src/mesh.cpp
   src/shape_model.cpp
   src/world.cpp
+  src/look.cpp
   src/cube_sphere.cpp
   src/tile_key.cpp
   src/noise.cpp

@@ -152,6 +152,24 @@ class Table {
                    "], got " + std::to_string(v));
     return v;
   }
+  // One number (the same for all three) or [r, g, b], each in [lo, hi].
+  std::optional<glm::dvec3> rgb(const std::string& k, double lo, double hi, const char* unit = "") {
+    const toml::node* n = get(k);
+    if (!n) return std::nullopt;
+    auto check = [&](const toml::node& e) {
+      const auto d = e.value<double>();
+      if (!d || !e.is_number()) fail(e, key(k) + " must be a number or an array of 3 numbers, got " + typeName(e));
+      if (!std::isfinite(*d) || *d < lo || *d > hi)
+        fail(e, key(k) + " must be in [" + num(lo) + ", " + num(hi) + "]" + unit + ", got " + num(*d));
+      return *d;
+    };
+    if (const auto* a = n->as_array()) {
+      if (a->size() != 3) fail(*n, key(k) + " must be an array of 3 numbers (r, g, b), got " + std::to_string(a->size()));
+      return glm::dvec3(check((*a)[0]), check((*a)[1]), check((*a)[2]));
+    }
+    const double v = check(*n);
+    return glm::dvec3(v);
+  }
   std::optional<std::string> string(const std::string& k) {
     const toml::node* n = get(k);
     if (!n) return std::nullopt;
@@ -322,6 +340,105 @@ PendingLayer readLayer(Table& t, const LayerContext& ctx, std::set<std::string>&
   return L;
 }
 
+}  // namespace
+
+namespace {
+
+// The body-frame direction of (azimuth clockwise from north, elevation) at geodetic (lat, lon).
+glm::dvec3 localDirection(double latDeg, double lonDeg, double azDeg, double elDeg) {
+  const double k = std::numbers::pi / 180.0;
+  const double la = latDeg * k, lo = lonDeg * k, az = azDeg * k, el = elDeg * k;
+  const glm::dvec3 up(std::cos(la) * std::cos(lo), std::cos(la) * std::sin(lo), std::sin(la));
+  const glm::dvec3 east(-std::sin(lo), std::cos(lo), 0.0);
+  const glm::dvec3 north(-std::sin(la) * std::cos(lo), -std::sin(la) * std::sin(lo), std::cos(la));
+  return std::cos(el) * (std::sin(az) * east + std::cos(az) * north) + std::sin(el) * up;
+}
+
+// [atmosphere], [[materials]] and [water] (look.hpp).
+void readLook(Table& top, WorldDesc& w, std::set<std::string>& features) {
+  if (auto a = top.table("atmosphere")) {
+    AtmosphereDesc d;
+    if (auto p = a->string("preset")) {
+      auto pre = atmospherePreset(*p);
+      if (!pre) {
+        std::string list;
+        for (const auto& n : atmospherePresetNames()) list += (list.empty() ? "" : ", ") + ("\"" + n + "\"");
+        a->fail(*a->get("preset"), "atmosphere.preset must be one of " + list + ", got \"" + *p + "\"" +
+                                       Table::hint(*p, atmospherePresetNames()));
+      }
+      d = *pre;
+    } else {
+      for (const char* k : {"rayleigh_scattering", "mie_scattering"})
+        if (!a->has(k)) a->failHere(std::string("[atmosphere] without a preset needs atmosphere.") + k);
+    }
+    const double R = w.shape.referenceRadius();
+    d.thicknessMeters = a->number("thickness", 1.0, 10.0 * R, d.thicknessMeters, false, false, " m");
+    d.rayleighScattering = a->rgb("rayleigh_scattering", 0, 1e-2, " 1/m").value_or(d.rayleighScattering);
+    d.rayleighScaleHeight = a->number("rayleigh_scale_height", 1.0, d.thicknessMeters, d.rayleighScaleHeight, false, false, " m");
+    d.mieScattering = a->rgb("mie_scattering", 0, 1e-2, " 1/m").value_or(d.mieScattering);
+    d.mieAbsorption = a->rgb("mie_absorption", 0, 1e-2, " 1/m").value_or(d.mieAbsorption);
+    d.mieScaleHeight = a->number("mie_scale_height", 1.0, d.thicknessMeters, d.mieScaleHeight, false, false, " m");
+    d.mieG = a->number("mie_g", -0.99, 0.99, d.mieG, false, false);
+    d.ozoneAbsorption = a->rgb("ozone_absorption", 0, 1e-2, " 1/m").value_or(d.ozoneAbsorption);
+    d.ozoneCentreMeters = a->number("ozone_centre", 0, d.thicknessMeters, d.ozoneCentreMeters, false, false, " m");
+    d.ozoneHalfWidthMeters = a->number("ozone_half_width", 0, d.thicknessMeters, d.ozoneHalfWidthMeters, false, false, " m");
+    d.groundAlbedo = a->rgb("ground_albedo", 0, 1).value_or(d.groundAlbedo);
+    a->finish({"preset", "thickness", "rayleigh_scattering", "rayleigh_scale_height", "mie_scattering",
+               "mie_absorption", "mie_scale_height", "mie_g", "ozone_absorption", "ozone_centre",
+               "ozone_half_width", "ground_albedo"});
+    w.look.atmosphere = d;
+    features.insert("atmosphere");
+  }
+  if (const toml::node* m = top.get("materials")) {
+    const auto* arr = m->as_array();
+    if (!arr || !arr->is_array_of_tables()) top.fail(*m, "materials must be an array of tables ([[materials]])");
+    if (arr->size() > kMaxMaterials)
+      top.fail(*m, "at most " + std::to_string(kMaxMaterials) + " [[materials]], got " + std::to_string(arr->size()));
+    for (std::size_t i = 0; i < arr->size(); ++i) {
+      Table t(top.ctx(), *(*arr)[i].as_table(), "materials[" + std::to_string(i) + "]");
+      MaterialRule r;
+      r.name = t.string("name").value_or("material " + std::to_string(i));
+      r.albedo = t.rgb("albedo", 0, 1).value_or(r.albedo);
+      r.roughness = t.number("roughness", 0.02, 1.0, r.roughness);
+      auto band = [&](const char* key, double lo, double hi, double& a, double& b, const char* unit) {
+        if (const toml::node* n = t.get(key)) {
+          const auto* v = n->as_array();
+          if (!v || v->size() != 2) t.fail(*n, t.key(key) + " must be [low, high]");
+          for (int j = 0; j < 2; ++j) {
+            const auto d = (*v)[std::size_t(j)].value<double>();
+            if (!d || !std::isfinite(*d) || *d < lo || *d > hi)
+              t.fail(*n, t.key(key) + " must hold two numbers in [" + num(lo) + ", " + num(hi) + "]" + unit);
+            (j == 0 ? a : b) = *d;
+          }
+          if (!(a <= b)) t.fail(*n, t.key(key) + " must have low <= high, got [" + num(a) + ", " + num(b) + "]");
+        }
+      };
+      band("height", -1e7, 1e7, r.heightLo, r.heightHi, " m");
+      band("slope", 0, 90, r.slopeLo, r.slopeHi, " deg");
+      band("latitude", 0, 90, r.latitudeLo, r.latitudeHi, " deg");
+      r.heightFade = t.number("height_fade", 0, 1e6, r.heightFade, false, false, " m");
+      r.slopeFade = t.number("slope_fade", 0, 45, r.slopeFade, false, false, " deg");
+      r.latitudeFade = t.number("latitude_fade", 0, 45, r.latitudeFade, false, false, " deg");
+      r.latitudeLift = t.number("latitude_lift", -1e6, 1e6, r.latitudeLift, false, false, " m");
+      r.noise = t.number("noise", 0, 1e6, r.noise, false, false, " m");
+      r.noiseWavelength = t.number("noise_wavelength", 1.0, 1e7, r.noiseWavelength, false, false, " m");
+      t.finish({"name", "albedo", "roughness", "height", "slope", "latitude", "height_fade", "slope_fade",
+                "latitude_fade", "latitude_lift", "noise", "noise_wavelength"});
+      w.look.materials.push_back(r);
+    }
+    features.insert("materials");
+  }
+  if (auto wt = top.table("water")) {
+    if (!w.seaLevelMeters) wt->failHere("[water] needs sea_level (a world without a sea has no water)");
+    WaterDesc& d = w.look.water;
+    d.shallow = wt->rgb("shallow", 0, 1).value_or(d.shallow);
+    d.deep = wt->rgb("deep", 0, 1).value_or(d.deep);
+    d.depthScale = wt->number("depth_scale", 1e-3, 1e5, d.depthScale, false, false, " m");
+    d.roughness = wt->number("roughness", 0.02, 1.0, d.roughness);
+    d.shoreWidth = wt->number("shore_width", 0, 1e4, d.shoreWidth, false, false, " m");
+    wt->finish({"shallow", "deep", "depth_scale", "roughness", "shore_width"});
+  }
+}
 }  // namespace
 
 WorldDesc parseWorld(std::string_view text, const std::string& file, const std::string& baseDir) {
@@ -551,9 +668,22 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
       w.camera.pitchDeg = cam->number("pitch", -90, 90, -90.0, false, false, " deg");
       cam->finish({"lat", "lon", "alt", "heading", "pitch"});
     }
-    r->finish({"sun", "camera"});
+    // The sun as azimuth (degrees clockwise from north) and elevation above the horizon at the
+    // default camera's latitude and longitude.
+    if (auto sl = r->table("sun_local")) {
+      if (r->has("sun")) sl->failHere("give render.sun or render.sun_local, not both");
+      const double az = sl->requiredNumber("azimuth", -360, 360, false, false, " deg");
+      const double el = sl->requiredNumber("elevation", -90, 90, false, false, " deg");
+      sl->finish({"azimuth", "elevation"});
+      w.sunDirection = localDirection(w.camera.latDeg, w.camera.lonDeg, az, el);
+    }
+    w.look.sunIlluminanceLux = r->number("sun_illuminance", 1e-3, 1e7, 120000.0, false, false, " lux");
+    w.look.exposureEv100 = r->number("exposure", -10, 25, 15.0, false, false, " EV100");
+    r->finish({"sun", "sun_local", "camera", "sun_illuminance", "exposure"});
   }
-  top.finish({"name", "body", "shape", "layers", "sea_level", "tiles", "render"});
+  readLook(top, w, features);
+  top.finish({"name", "body", "shape", "layers", "sea_level", "tiles", "render", "atmosphere",
+              "materials", "water"});
 
   w.usedFeatures.assign(features.begin(), features.end());
   std::vector<std::pair<std::string, std::string>> optional;
@@ -563,7 +693,8 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
       {"warp", "domain warp"},                {"mask", "layer masks"},
       {"sea", "sea level / water"},           {"shape:mesh", "shape model (OpenVDB)"},
       {"shape:sh", "spherical-harmonic shape"},
-      {"shape:ellipsoid", "ellipsoid base shape"}})
+      {"shape:ellipsoid", "ellipsoid base shape"},
+      {"atmosphere", "atmosphere (scattering LUTs)"}, {"materials", "material rules"}})
     optional.emplace_back(f, what);
   for (const auto& [f, what] : optional)
     if (!features.count(f)) w.leftOut.push_back(what);

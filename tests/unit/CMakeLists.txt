@@ -10,10 +10,13 @@ add_executable(unit_tests
   test_streaming.cpp
   test_tile_store.cpp
   test_sh.cpp
+  test_atmosphere.cpp
 )
 target_compile_definitions(unit_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_link_libraries(unit_tests PRIVATE regolith::terrain GTest::gtest_main regolith_warnings)
+# The atmosphere's CPU twin lives in the engine library (no device is created).
+target_link_libraries(unit_tests PRIVATE regolith::engine)
 # test_tile_store.cpp edits store files behind the store's back to test corruption.
 target_link_libraries(unit_tests PRIVATE SQLite::SQLite3)
 gtest_discover_tests(unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)

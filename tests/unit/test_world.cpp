@@ -118,6 +118,40 @@ twist = "zero"
 [render]
 sun = [0.0, 3.0, 4.0]
 camera = { lat = 10.0, lon = -170.0, alt = 500.0, heading = 45.0, pitch = -20.0 }
+sun_illuminance = 100000.0
+exposure = 14.0
+[atmosphere]
+preset = "earth"
+thickness = 500.0
+rayleigh_scattering = [5e-6, 1.2e-5, 3e-5]
+rayleigh_scale_height = 100.0
+mie_scattering = 4e-6
+mie_absorption = 4e-7
+mie_scale_height = 50.0
+mie_g = 0.7
+ozone_absorption = [6e-7, 1.8e-6, 8e-8]
+ozone_centre = 200.0
+ozone_half_width = 100.0
+ground_albedo = [0.3, 0.3, 0.25]
+[[materials]]
+name = "snow"
+albedo = 0.9
+roughness = 0.5
+height = [1.0, 100.0]
+slope = [0.0, 40.0]
+latitude = [0.0, 90.0]
+height_fade = 2.0
+slope_fade = 3.0
+latitude_fade = 1.0
+latitude_lift = 10.0
+noise = 1.0
+noise_wavelength = 30.0
+[water]
+shallow = [0.0, 0.2, 0.2]
+deep = [0.0, 0.0, 0.1]
+depth_scale = 10.0
+roughness = 0.3
+shore_width = 1.0
 )");
   EXPECT_EQ(w.body, BodyKind::Asteroid);
   EXPECT_EQ(w.shape.kind, ShapeKind::Ellipsoid);
@@ -132,6 +166,22 @@ camera = { lat = 10.0, lon = -170.0, alt = 500.0, heading = 45.0, pitch = -20.0 
   EXPECT_EQ(w.maxLevel, 10);
   EXPECT_NEAR(w.sunDirection.y, 0.6, 1e-15);
   EXPECT_EQ(w.camera.lonDeg, -170.0);
+  EXPECT_EQ(w.look.sunIlluminanceLux, 100000.0);
+  EXPECT_EQ(w.look.exposureEv100, 14.0);
+  ASSERT_TRUE(w.look.atmosphere);
+  EXPECT_EQ(w.look.atmosphere->preset, "earth");
+  EXPECT_EQ(w.look.atmosphere->thicknessMeters, 500.0);
+  EXPECT_EQ(w.look.atmosphere->mieScattering, glm::dvec3(4e-6));
+  EXPECT_EQ(w.look.atmosphere->ozoneAbsorption.y, 1.8e-6);
+  EXPECT_EQ(w.look.atmosphere->groundAlbedo.z, 0.25);
+  EXPECT_EQ(w.look.atmosphere->mieG, 0.7);
+  ASSERT_EQ(w.look.materials.size(), 1u);
+  EXPECT_EQ(w.look.materials[0].name, "snow");
+  EXPECT_EQ(w.look.materials[0].heightHi, 100.0);
+  EXPECT_EQ(w.look.materials[0].slopeHi, 40.0);
+  EXPECT_EQ(w.look.materials[0].noiseWavelength, 30.0);
+  EXPECT_EQ(w.look.water.depthScale, 10.0);
+  EXPECT_EQ(w.look.water.shallow, glm::dvec3(0.0, 0.2, 0.2));
   EXPECT_TRUE(w.leftOut.size() <= 3);  // only the other base shapes
   for (const auto& l : w.leftOut) EXPECT_TRUE(l.find("shape model") != std::string::npos ||
                                               l.find("sphere") != std::string::npos ||

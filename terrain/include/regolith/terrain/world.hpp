@@ -13,6 +13,7 @@
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/hermite_tile.hpp"
 #include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/look.hpp"
 #include "regolith/terrain/sh.hpp"
 
 namespace regolith::terrain {
@@ -78,6 +79,7 @@ struct WorldDesc {
   bool bandLimit = true;               // [tiles] band_limit: tiles leave out what their texels cannot hold
   glm::dvec3 sunDirection{1, 0, 0};    // unit, towards the sun, body frame
   CameraDesc camera;
+  LookDesc look;                       // atmosphere, materials, water, light (look.hpp)
   std::vector<std::string> usedFeatures;  // e.g. "layer:craters", "sea", "shape:mesh"
   std::vector<std::string> leftOut;       // what the world does not need, and is left out
 };

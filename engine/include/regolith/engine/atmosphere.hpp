@@ -1,0 +1,57 @@
+#pragma once
+// The atmosphere on the CPU: the model the renderer shades with (shaders/atmosphere.h, compiled
+// here as C++), on LUTs built by the same code the GPU's compute passes run. For tests (it is
+// what the GPU must reproduce, and what is held against a brute-force integral) and for users who
+// want sky values without a GPU. docs/atmosphere.md derives the model.
+#include <memory>
+#include <vector>
+
+#include <glm/vec3.hpp>
+#include <glm/vec4.hpp>
+
+#include "regolith/terrain/look.hpp"
+
+namespace regolith::engine {
+
+struct AtmosphereLutSizes {
+  int transmittanceW, transmittanceH, multiScattering, irradianceW, irradianceH;
+  int viewSamples;  // samples along each view ray in the renderer
+};
+AtmosphereLutSizes atmosphereLutSizes();
+
+class Atmosphere {
+ public:
+  // bottomRadius: the ground's radius (m) in the atmosphere frame (the body's reference radius).
+  Atmosphere(const terrain::AtmosphereDesc& desc, double bottomRadius);
+  ~Atmosphere();
+  Atmosphere(const Atmosphere&) = delete;
+  Atmosphere& operator=(const Atmosphere&) = delete;
+
+  double bottomRadius() const;
+  double topRadius() const;
+  // The LUTs as the GPU builds them: rows of RGBA floats (A = 1), x fastest.
+  const std::vector<glm::vec4>& transmittanceTable() const;
+  const std::vector<glm::vec4>& multiScatteringTable() const;
+  const std::vector<glm::vec4>& irradianceTable() const;
+
+  // The transmittance from radius r with view cosine mu to the top, from the LUT (bilinear).
+  glm::vec3 transmittance(double r, double mu) const;
+  // The same computed directly (the LUT texel's integral at any (r, mu)).
+  glm::vec3 transmittanceDirect(double r, double mu) const;
+  // The light scattered towards x (atmosphere frame, metres from the centre) along the ray
+  // x + t v, t in [0, tMax], per unit sun illuminance, the sun in direction s (unit); the ray's
+  // transmittance in *T when given. Single scattering only when multiple is false. Not for
+  // concurrent calls on one object.
+  glm::vec3 scattering(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
+                       int samples, glm::vec3* T = nullptr, bool multiple = true) const;
+  // The sky's irradiance on a horizontal surface at radius r, sun at cosine muS, from the LUT.
+  glm::vec3 skyIrradiance(double r, double muS) const;
+  // Where the ray x + t v is inside the atmosphere: false when it misses.
+  bool segment(const glm::dvec3& x, const glm::dvec3& v, double& t0, double& t1) const;
+
+ private:
+  struct Model;
+  std::unique_ptr<Model> m_;
+};
+
+}  // namespace regolith::engine

@@ -1,0 +1,149 @@
+// The CPU twin of the atmosphere: shaders/atmosphere.h compiled as member functions of Model, on
+// LUTs built texel for texel as atmosphere_lut.comp builds them, sampled as the GPU's linear
+// filter samples them (texel centres, clamp to edge).
+#include "regolith/engine/atmosphere.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <glm/common.hpp>
+#include <glm/exponential.hpp>
+#include <glm/geometric.hpp>
+#include <glm/trigonometric.hpp>
+#include <glm/vec2.hpp>
+
+namespace regolith::engine {
+
+namespace shaderside {
+using glm::abs;
+using glm::clamp;
+using glm::cos;
+using glm::dot;
+using glm::exp;
+using glm::length;
+using glm::max;
+using glm::min;
+using glm::mix;
+using glm::step;
+using glm::sin;
+using glm::sqrt;
+using glm::vec2;
+using glm::vec3;
+using glm::vec4;
+
+struct Model {
+  std::vector<vec4> trans, ms, irr;
+  bool withMultiple = true;
+
+  static vec3 sample(const std::vector<vec4>& t, int W, int H, vec2 uv) {
+    const float x = uv.x * float(W) - 0.5f, y = uv.y * float(H) - 0.5f;
+    const float fx = std::floor(x), fy = std::floor(y);
+    const float ax = x - fx, ay = y - fy;
+    auto at = [&](int i, int j) {
+      i = std::clamp(i, 0, W - 1);
+      j = std::clamp(j, 0, H - 1);
+      const vec4& v = t[std::size_t(j) * std::size_t(W) + std::size_t(i)];
+      return vec3(v.x, v.y, v.z);
+    };
+    const int i = int(fx), j = int(fy);
+    return (at(i, j) * (1 - ax) + at(i + 1, j) * ax) * (1 - ay) + (at(i, j + 1) * (1 - ax) + at(i + 1, j + 1) * ax) * ay;
+  }
+  vec3 transmittanceLut(float r, float mu) { return sample(trans, kTransmittanceW, kTransmittanceH, transmittanceUv(r, mu)); }
+  vec3 multiScatteringLut(float r, float muS) {
+    if (!withMultiple) return vec3(0.0f);
+    return sample(ms, kMultiScatteringSize, kMultiScatteringSize, multiScatteringUv(r, muS));
+  }
+
+#include "atmosphere.h"
+
+  Medium gMedium;
+};
+}  // namespace shaderside
+
+struct Atmosphere::Model : shaderside::Model {};
+
+AtmosphereLutSizes atmosphereLutSizes() {
+  using M = shaderside::Model;
+  return {M::kTransmittanceW, M::kTransmittanceH, M::kMultiScatteringSize, M::kIrradianceW, M::kIrradianceH, M::kViewSamples};
+}
+
+Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std::make_unique<Model>()) {
+  using glm::vec3;
+  auto& g = m_->gMedium;
+  g.bottom = float(bottom);
+  g.top = float(bottom + d.thicknessMeters);
+  g.rayleighScattering = vec3(d.rayleighScattering);
+  g.rayleighHeight = float(d.rayleighScaleHeight);
+  g.mieScattering = vec3(d.mieScattering);
+  g.mieHeight = float(d.mieScaleHeight);
+  g.mieExtinction = vec3(d.mieScattering + d.mieAbsorption);
+  g.mieG = float(d.mieG);
+  g.ozoneAbsorption = vec3(d.ozoneAbsorption);
+  g.ozoneCentre = float(d.ozoneCentreMeters);
+  g.ozoneHalfWidth = float(d.ozoneHalfWidthMeters);
+  g.groundAlbedo = vec3(d.groundAlbedo);
+  Model& m = *m_;
+  // As atmosphere_lut.comp: each texel from its centre's coordinates.
+  auto build = [&](int W, int H, std::vector<glm::vec4>& out, auto&& texel) {
+    out.resize(std::size_t(W) * std::size_t(H));
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const glm::vec2 uv((float(x) + 0.5f) / float(W), (float(y) + 0.5f) / float(H));
+        out[std::size_t(y) * std::size_t(W) + std::size_t(x)] = glm::vec4(texel(uv, W, H), 1.0f);
+      }
+  };
+  build(Model::kTransmittanceW, Model::kTransmittanceH, m.trans, [&](glm::vec2 uv, int, int) {
+    const glm::vec2 rmu = m.transmittanceRMu(uv);
+    return m.integrateTransmittance(rmu.x, rmu.y);
+  });
+  auto rMuS = [&](glm::vec2 uv, int W, int H) {
+    const float muS = 2.0f * m.atmoUnitFromTexel(uv.x, W) - 1.0f;
+    const float r = g.bottom + m.atmoUnitFromTexel(uv.y, H) * (g.top - g.bottom);
+    return glm::vec2(r, muS);
+  };
+  build(Model::kMultiScatteringSize, Model::kMultiScatteringSize, m.ms, [&](glm::vec2 uv, int W, int H) {
+    const glm::vec2 p = rMuS(uv, W, H);
+    return m.integrateMultiScattering(p.x, p.y);
+  });
+  build(Model::kIrradianceW, Model::kIrradianceH, m.irr, [&](glm::vec2 uv, int W, int H) {
+    const glm::vec2 p = rMuS(uv, W, H);
+    return m.integrateSkyIrradiance(p.x, p.y);
+  });
+}
+
+Atmosphere::~Atmosphere() = default;
+
+double Atmosphere::bottomRadius() const { return m_->gMedium.bottom; }
+double Atmosphere::topRadius() const { return m_->gMedium.top; }
+const std::vector<glm::vec4>& Atmosphere::transmittanceTable() const { return m_->trans; }
+const std::vector<glm::vec4>& Atmosphere::multiScatteringTable() const { return m_->ms; }
+const std::vector<glm::vec4>& Atmosphere::irradianceTable() const { return m_->irr; }
+
+glm::vec3 Atmosphere::transmittance(double r, double mu) const { return m_->transmittanceLut(float(r), float(mu)); }
+glm::vec3 Atmosphere::transmittanceDirect(double r, double mu) const {
+  return m_->integrateTransmittance(float(r), float(mu));
+}
+
+glm::vec3 Atmosphere::scattering(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
+                                 int samples, glm::vec3* T, bool multiple) const {
+  m_->withMultiple = multiple;
+  glm::vec3 t;
+  const glm::vec3 L = m_->integrateScattering(glm::vec3(x), glm::vec3(v), float(tMax), glm::vec3(s), samples, t);
+  m_->withMultiple = true;
+  if (T) *T = t;
+  return L;
+}
+
+glm::vec3 Atmosphere::skyIrradiance(double r, double muS) const {
+  return Model::sample(m_->irr, Model::kIrradianceW, Model::kIrradianceH, m_->irradianceUv(float(r), float(muS)));
+}
+
+bool Atmosphere::segment(const glm::dvec3& x, const glm::dvec3& v, double& t0, double& t1) const {
+  float a = 0, b = 0;
+  const bool hit = m_->atmosphereSegment(glm::vec3(x), glm::vec3(v), a, b);
+  t0 = a;
+  t1 = b;
+  return hit;
+}
+
+}  // namespace regolith::engine

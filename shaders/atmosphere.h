@@ -1,0 +1,290 @@
+// The atmosphere model: one source for the GPU (atmosphere_lut.comp builds the LUTs, raymarch.glsl
+// shades with them) and the CPU (engine/src/atmosphere.cpp, the same code on the same LUTs, which
+// the tests hold against a brute-force double integral). docs/atmosphere.md derives it.
+//
+// The model is Hillaire 2020 ("A Scalable and Production Ready Sky and Atmosphere Rendering
+// Technique"): Rayleigh, Mie and an ozone layer over a spherical planet; a transmittance LUT in
+// Bruneton's (r, mu) parametrisation; a multiple-scattering LUT Psi_ms(r, mu_s) for an isotropic
+// phase beyond the second order; and single scattering integrated along each view ray with both.
+//
+// Both languages compile this file: the includer provides
+//   vec3 transmittanceLut(float r, float mu);    // T from radius r (m), view cosine mu, to the top
+//   vec3 multiScatteringLut(float r, float muS);  // Psi_ms
+//   Medium gMedium;                               // the atmosphere (below), already filled in
+// In C++ the file is included inside a class (engine/src/atmosphere.cpp), so those are members and
+// the functions below are member functions; literals carry an f suffix (GLSL accepts it) so that
+// glm's overloads resolve, and out-parameters go through ATMO_OUT.
+#ifndef REGOLITH_ATMOSPHERE_H
+#define REGOLITH_ATMOSPHERE_H
+
+#ifdef __cplusplus
+#define ATMO_OUT(T) T&
+#define ATMO_CONST static constexpr
+#else
+#define ATMO_OUT(T) out T
+#define ATMO_CONST const
+#endif
+
+// LUT sizes (texels). The transmittance LUT is x: mu mapping, y: r mapping; the multiple-scattering
+// LUT is x: mu_s in [-1, 1], y: altitude.
+ATMO_CONST int kTransmittanceW = 256;
+ATMO_CONST int kTransmittanceH = 64;
+ATMO_CONST int kMultiScatteringSize = 32;
+ATMO_CONST int kTransmittanceSteps = 256;    // midpoint steps per transmittance texel
+ATMO_CONST int kMultiScatteringDirs = 64;    // 8 x 8 directions per multiple-scattering texel
+ATMO_CONST int kMultiScatteringSteps = 20;   // steps along each of them
+ATMO_CONST int kViewSamples = 28;            // samples along each view ray in the renderer
+ATMO_CONST float kAtmoPi = 3.14159265358979f;
+
+#ifndef REGOLITH_MEDIUM_DECLARED  // (atmosphere_medium.glsl declares it first on the GPU)
+struct Medium {
+  float bottom, top;       // radii of the ground and of the top of the atmosphere (m)
+  vec3 rayleighScattering; // 1/m at the ground
+  float rayleighHeight;    // scale height (m)
+  vec3 mieScattering;      // 1/m at the ground
+  float mieHeight;         // scale height (m)
+  vec3 mieExtinction;      // 1/m at the ground (scattering + absorption)
+  float mieG;              // Cornette-Shanks asymmetry
+  vec3 ozoneAbsorption;    // 1/m at the peak of the tent
+  float ozoneCentre;       // altitude of the peak (m)
+  float ozoneHalfWidth;    // the tent falls to 0 this far above and below (m); 0: no ozone
+  vec3 groundAlbedo;
+};
+#endif
+
+float atmoRayleighDensity(float h) { return exp(-max(h, 0.0f) / gMedium.rayleighHeight); }
+float atmoMieDensity(float h) { return exp(-max(h, 0.0f) / gMedium.mieHeight); }
+float atmoOzoneDensity(float h) {
+  return gMedium.ozoneHalfWidth > 0.0f
+             ? max(0.0f, 1.0f - abs(h - gMedium.ozoneCentre) / gMedium.ozoneHalfWidth)
+             : 0.0f;
+}
+vec3 atmoExtinction(float h) {
+  return gMedium.rayleighScattering * atmoRayleighDensity(h) + gMedium.mieExtinction * atmoMieDensity(h) +
+         gMedium.ozoneAbsorption * atmoOzoneDensity(h);
+}
+
+// (1 - exp(-ext dt)) / ext per channel, the weight of a segment of length dt in the
+// energy-conserving step; by its series where ext dt is small (in float, 1 - exp(-x) is 0 for
+// x < 6e-8: the thin top of the atmosphere would scatter nothing).
+vec3 segmentWeight(vec3 ext, float dt) {
+  vec3 x = ext * dt;
+  vec3 exact = (vec3(1.0f) - exp(-x)) / max(ext, vec3(1e-30f));
+  vec3 series = dt * (vec3(1.0f) - x * (0.5f - x * (1.0f / 6.0f)));
+  return mix(exact, series, step(x, vec3(1e-2f)));
+}
+
+float rayleighPhase(float nu) { return 3.0f / (16.0f * kAtmoPi) * (1.0f + nu * nu); }
+// Cornette-Shanks (the normalised form of Henyey-Greenstein with the Rayleigh-like factor).
+float miePhase(float g, float nu) {
+  float k = 3.0f / (8.0f * kAtmoPi) * (1.0f - g * g) / (2.0f + g * g);
+  float den = 1.0f + g * g - 2.0f * g * nu;
+  return k * (1.0f + nu * nu) / (den * sqrt(den));
+}
+
+// Distance from radius r along a direction of cosine mu (to the local zenith) to the sphere of
+// radius R (r <= R: the far root); the rounding-safe forms of Bruneton 2017.
+float distanceToSphereFar(float r, float mu, float R) {
+  float disc = r * r * (mu * mu - 1.0f) + R * R;
+  return max(-r * mu + sqrt(max(disc, 0.0f)), 0.0f);
+}
+float distanceToTop(float r, float mu) { return distanceToSphereFar(r, mu, gMedium.top); }
+float distanceToBottom(float r, float mu) {
+  float disc = r * r * (mu * mu - 1.0f) + gMedium.bottom * gMedium.bottom;
+  return max(-r * mu - sqrt(max(disc, 0.0f)), 0.0f);
+}
+bool rayHitsGround(float r, float mu) {
+  return mu < 0.0f && r * r * (mu * mu - 1.0f) + gMedium.bottom * gMedium.bottom >= 0.0f;
+}
+
+// The transmittance LUT's coordinates (Bruneton 2017, 2.3): x_mu from the distance to the top
+// between its extremes at this r, x_r = rho / H; texel centres at the ends.
+float atmoTexelCoord(float x, int n) { return 0.5f / float(n) + x * (1.0f - 1.0f / float(n)); }
+float atmoUnitFromTexel(float u, int n) { return (u - 0.5f / float(n)) / (1.0f - 1.0f / float(n)); }
+vec2 transmittanceUv(float r, float mu) {
+  float H = sqrt(gMedium.top * gMedium.top - gMedium.bottom * gMedium.bottom);
+  float rho = sqrt(max(r * r - gMedium.bottom * gMedium.bottom, 0.0f));
+  float d = distanceToTop(r, mu);
+  float dMin = gMedium.top - r, dMax = rho + H;
+  float xMu = dMax > dMin ? (d - dMin) / (dMax - dMin) : 0.0f;
+  return vec2(atmoTexelCoord(clamp(xMu, 0.0f, 1.0f), kTransmittanceW),
+              atmoTexelCoord(clamp(rho / H, 0.0f, 1.0f), kTransmittanceH));
+}
+// The inverse: (r, mu) of a texel centre uv.
+vec2 transmittanceRMu(vec2 uv) {
+  float xMu = atmoUnitFromTexel(uv.x, kTransmittanceW), xR = atmoUnitFromTexel(uv.y, kTransmittanceH);
+  float H = sqrt(gMedium.top * gMedium.top - gMedium.bottom * gMedium.bottom);
+  float rho = H * xR;
+  float r = sqrt(rho * rho + gMedium.bottom * gMedium.bottom);
+  float dMin = gMedium.top - r, dMax = rho + H;
+  float d = dMin + xMu * (dMax - dMin);
+  float mu = d == 0.0f ? 1.0f : (H * H - rho * rho - d * d) / (2.0f * r * d);
+  return vec2(r, clamp(mu, -1.0f, 1.0f));
+}
+
+// The transmittance to the top from (r, mu), by the midpoint rule (a LUT texel).
+vec3 integrateTransmittance(float r, float mu) {
+  float d = distanceToTop(r, mu);
+  float dt = d / float(kTransmittanceSteps);
+  vec3 depth = vec3(0.0f);
+  for (int i = 0; i < kTransmittanceSteps; ++i) {
+    float t = (float(i) + 0.5f) * dt;
+    float ri = sqrt(r * r + t * t + 2.0f * r * mu * t);
+    depth += atmoExtinction(ri - gMedium.bottom) * dt;
+  }
+  return exp(-depth);
+}
+
+// The sun's transmittance at (r, mu_s): 0 where the planet is in the way.
+vec3 sunTransmittance(float r, float muS) {
+  return rayHitsGround(r, muS) ? vec3(0.0f) : transmittanceLut(r, muS);
+}
+
+// The multiple-scattering LUT's coordinates: mu_s in [-1, 1] across, altitude up.
+vec2 multiScatteringUv(float r, float muS) {
+  float x = clamp(0.5f + 0.5f * muS, 0.0f, 1.0f);
+  float y = clamp((r - gMedium.bottom) / (gMedium.top - gMedium.bottom), 0.0f, 1.0f);
+  return vec2(atmoTexelCoord(x, kMultiScatteringSize), atmoTexelCoord(y, kMultiScatteringSize));
+}
+
+// One texel of the multiple-scattering LUT (Hillaire 2020, 5.5): from a point at radius r with the
+// sun at cosine muS, integrate over the sphere of directions the second-order luminance L_2 (single
+// scattering arriving there, with the lit ground's bounce) and the transfer f_ms (the fraction of
+// isotropically scattered light that scatters again towards the point). The orders beyond are the
+// geometric sum L_2 / (1 - f_ms). One change from the paper: the first scattering of L_2 uses the
+// real phase functions (Hillaire takes it isotropic too); the LUT still depends on (r, mu_s)
+// only, and the Monte Carlo comparison in docs/atmosphere.md moves 2-4 % closer.
+vec3 integrateSecondOrder(float r, float muS, ATMO_OUT(vec3) transfer) {
+  vec3 x = vec3(0.0f, 0.0f, r);
+  vec3 s = vec3(sqrt(max(1.0f - muS * muS, 0.0f)), 0.0f, muS);
+  vec3 L2 = vec3(0.0f), fms = vec3(0.0f);
+  for (int k = 0; k < kMultiScatteringDirs; ++k) {
+    // An 8 x 8 grid of directions, uniform in cos(theta) and phi (equal solid angles).
+    float ct = 1.0f - 2.0f * (float(k / 8) + 0.5f) / 8.0f;
+    float ph = 2.0f * kAtmoPi * (float(k % 8) + 0.5f) / 8.0f;
+    float st = sqrt(max(1.0f - ct * ct, 0.0f));
+    vec3 v = vec3(st * cos(ph), st * sin(ph), ct);
+    bool ground = rayHitsGround(r, ct);
+    float tMax = ground ? distanceToBottom(r, ct) : distanceToTop(r, ct);
+    float dt = tMax / float(kMultiScatteringSteps);
+    vec3 T = vec3(1.0f), L = vec3(0.0f), F = vec3(0.0f);
+    float nu = dot(v, s);
+    for (int i = 0; i < kMultiScatteringSteps; ++i) {
+      vec3 p = x + v * ((float(i) + 0.5f) * dt);
+      float rp = length(p);
+      float h = rp - gMedium.bottom;
+      vec3 sigmaS = gMedium.rayleighScattering * atmoRayleighDensity(h) + gMedium.mieScattering * atmoMieDensity(h);
+      vec3 ext = atmoExtinction(h);
+      vec3 Tseg = exp(-ext * dt);
+      // The energy-conserving step (Hillaire 2015): integrate exp(-ext t) S over the segment.
+      vec3 w = segmentWeight(ext, dt);
+      vec3 sR = gMedium.rayleighScattering * atmoRayleighDensity(h), sM = gMedium.mieScattering * atmoMieDensity(h);
+      vec3 S = (sR * rayleighPhase(nu) + sM * miePhase(gMedium.mieG, nu)) * sunTransmittance(rp, dot(p, s) / rp);
+      L += T * S * w;
+      F += T * sigmaS * w;
+      T *= Tseg;
+    }
+    if (ground) {
+      // The lit ground: Lambertian with the world's albedo, seen through T.
+      vec3 g = x + v * tMax;
+      float rg = length(g);
+      float mu = max(dot(g, s) / rg, 0.0f);
+      L += T * sunTransmittance(rg, dot(g, s) / rg) * mu * gMedium.groundAlbedo / kAtmoPi;
+    }
+    // Each direction carries 4 pi / 64 of solid angle; the isotropic phase of the last bounce
+    // weights it by 1 / (4 pi): together 1 / 64.
+    L2 += L * (1.0f / float(kMultiScatteringDirs));
+    fms += F * (1.0f / float(kMultiScatteringDirs));
+  }
+  transfer = fms;
+  return L2;
+}
+vec3 integrateMultiScattering(float r, float muS) {
+  vec3 fms;
+  vec3 L2 = integrateSecondOrder(r, muS, fms);
+  return L2 / max(vec3(1.0f) - fms, vec3(1e-6f));
+}
+
+// The light scattered towards x along the view ray x + t v, t in [0, tMax] (all in the atmosphere
+// frame), per unit sun illuminance, with the sun in direction s; the ray's transmittance comes
+// back in `transmittance`. Midpoint samples crowd towards the ray's lowest point tc (where the
+// air is densest): the part before it gets samples * tc / tMax of them at t = tc (1 - (1 - u)^2),
+// the part after the rest at t = tc + (tMax - tc) u^2; docs/atmosphere.md gives the measured error.
+vec3 integrateScattering(vec3 x, vec3 v, float tMax, vec3 s, int samples, ATMO_OUT(vec3) transmittance) {
+  float nu = dot(v, s);
+  float phR = rayleighPhase(nu), phM = miePhase(gMedium.mieG, nu);
+  vec3 T = vec3(1.0f), L = vec3(0.0f);
+  float tc = clamp(-dot(x, v), 0.0f, tMax);
+  int nA = tMax > 0.0f ? int(float(samples) * tc / tMax + 0.5f) : 0;
+  float tPrev = 0.0f;
+  for (int i = 0; i < samples; ++i) {
+    bool before = i < nA;
+    float n = before ? float(nA) : float(samples - nA);
+    float k = before ? float(i) : float(i - nA);
+    float ub = (k + 1.0f) / n, um = (k + 0.5f) / n;
+    float t1 = before ? tc * mix(ub, 1.0f - (1.0f - ub) * (1.0f - ub), 0.5f) : tc + (tMax - tc) * ub * ub;
+    float t = before ? tc * mix(um, 1.0f - (1.0f - um) * (1.0f - um), 0.5f) : tc + (tMax - tc) * um * um;
+    float dt = t1 - tPrev;
+    tPrev = t1;
+    vec3 p = x + v * t;
+    float rp = length(p);
+    float h = rp - gMedium.bottom;
+    float muS = dot(p, s) / rp;
+    vec3 sR = gMedium.rayleighScattering * atmoRayleighDensity(h);
+    vec3 sM = gMedium.mieScattering * atmoMieDensity(h);
+    vec3 ext = atmoExtinction(h);
+    vec3 S = sunTransmittance(rp, muS) * (sR * phR + sM * phM) + (sR + sM) * multiScatteringLut(rp, muS);
+    L += T * S * segmentWeight(ext, dt);
+    T *= exp(-ext * dt);
+  }
+  transmittance = T;
+  return L;
+}
+
+// The sky's irradiance on a horizontal surface at radius r with the sun at cosine muS, per unit
+// sun illuminance (the sun itself excluded): the hemisphere in 8 rings (uniform in cos) of 8
+// directions, each sky luminance integrated with kIrradianceSamples samples.
+ATMO_CONST int kIrradianceW = 64;   // mu_s
+ATMO_CONST int kIrradianceH = 16;   // altitude
+ATMO_CONST int kIrradianceSamples = 16;
+vec3 integrateSkyIrradiance(float r, float muS) {
+  vec3 x = vec3(0.0f, 0.0f, r);
+  vec3 s = vec3(sqrt(max(1.0f - muS * muS, 0.0f)), 0.0f, muS);
+  vec3 E = vec3(0.0f);
+  for (int k = 0; k < 64; ++k) {
+    float ct = (float(k / 8) + 0.5f) / 8.0f;
+    float ph = 2.0f * kAtmoPi * (float(k % 8) + 0.5f) / 8.0f;
+    float st = sqrt(max(1.0f - ct * ct, 0.0f));
+    vec3 v = vec3(st * cos(ph), st * sin(ph), ct);
+    vec3 T;
+    vec3 L = integrateScattering(x, v, distanceToTop(r, ct), s, kIrradianceSamples, T);
+    // cos(theta) dOmega with dOmega = 2 pi / 64 (the upper hemisphere in 64 equal parts).
+    E += L * (ct * 2.0f * kAtmoPi / 64.0f);
+  }
+  return E;
+}
+vec2 irradianceUv(float r, float muS) {
+  float x = clamp(0.5f + 0.5f * muS, 0.0f, 1.0f);
+  float y = clamp((r - gMedium.bottom) / (gMedium.top - gMedium.bottom), 0.0f, 1.0f);
+  return vec2(atmoTexelCoord(x, kIrradianceW), atmoTexelCoord(y, kIrradianceH));
+}
+
+// The part of the ray x + t v (|x| may be anywhere, inside or far outside) that lies in the
+// atmosphere: [t0, t1], false when it misses. The near root in the form that does not cancel.
+bool atmosphereSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
+  float b = dot(x, v);
+  float c = dot(x, x) - gMedium.top * gMedium.top;
+  // b^2 - c as R^2 - |x - b v|^2: no cancellation for a viewer far outside (1e10 m).
+  vec3 q = x - v * b;
+  float disc = gMedium.top * gMedium.top - dot(q, q);
+  t0 = 0.0f;
+  t1 = 0.0f;
+  if (disc < 0.0f) return false;
+  float sq = sqrt(disc);
+  t1 = -b + sq;
+  if (t1 <= 0.0f) return false;
+  t0 = c > 0.0f ? c / (-b + sq) : 0.0f;
+  return true;
+}
+
+#endif

@@ -1,0 +1,35 @@
+#version 460
+// The atmosphere's LUTs, built at load (one dispatch per pass; shaders/atmosphere.h):
+// pass 0 the transmittance, 1 the multiple scattering (reads 0), 2 the sky irradiance (reads 0, 1).
+#extension GL_GOOGLE_include_directive : require
+layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
+layout(constant_id = 0) const int kPass = 0;
+
+#include "gpu_types.h"
+layout(std140, binding = 0) uniform Look { LookParams look; };
+layout(binding = 1) uniform sampler2DArray transmittanceTex;
+layout(binding = 2) uniform sampler2DArray multiScatteringTex;
+layout(rgba32f, binding = 3) writeonly uniform image2DArray lut;
+
+#include "atmosphere_medium.glsl"
+#include "atmosphere.h"
+
+void main() {
+  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 size = kPass == 0 ? ivec2(kTransmittanceW, kTransmittanceH)
+               : kPass == 1 ? ivec2(kMultiScatteringSize) : ivec2(kIrradianceW, kIrradianceH);
+  if (px.x >= size.x || px.y >= size.y) return;
+  loadMedium();
+  vec2 uv = (vec2(px) + 0.5) / vec2(size);
+  vec3 v;
+  if (kPass == 0) {
+    vec2 rmu = transmittanceRMu(uv);
+    v = integrateTransmittance(rmu.x, rmu.y);
+  } else {
+    // Texel centres: x = mu_s from -1 to 1, y = the altitude from the ground to the top.
+    float muS = 2.0 * atmoUnitFromTexel(uv.x, size.x) - 1.0;
+    float r = gMedium.bottom + atmoUnitFromTexel(uv.y, size.y) * (gMedium.top - gMedium.bottom);
+    v = kPass == 1 ? integrateMultiScattering(r, muS) : integrateSkyIrradiance(r, muS);
+  }
+  imageStore(lut, ivec3(px, 0), vec4(v, 1.0));
+}
