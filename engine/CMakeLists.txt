@@ -7,6 +7,7 @@ add_library(regolith_engine ${REGOLITH_LIBRARY_TYPE}
   src/atmosphere.cpp
   src/context.cpp
   src/glsl.cpp
+  src/look_gpu.cpp
   src/presenter.cpp
   src/reference_glsl.cpp
   src/renderer.cpp
@@ -40,6 +41,7 @@ endif()
 # `reference` variant.
 regolith_add_shaders(TARGET regolith_engine SOURCES ${PROJECT_SOURCE_DIR}/shaders/raymarch.comp
   ${PROJECT_SOURCE_DIR}/shaders/raymarch64.comp
+  ${PROJECT_SOURCE_DIR}/shaders/atmosphere_lut.comp
   INCLUDE_DIRS ${PROJECT_SOURCE_DIR}/shaders)
 target_include_directories(regolith_engine PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
 target_compile_definitions(regolith_engine PRIVATE REGOLITH_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")

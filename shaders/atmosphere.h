@@ -129,7 +129,8 @@ vec3 integrateTransmittance(float r, float mu) {
   vec3 depth = vec3(0.0f);
   for (int i = 0; i < kTransmittanceSteps; ++i) {
     float t = (float(i) + 0.5f) * dt;
-    float ri = sqrt(r * r + t * t + 2.0f * r * mu * t);
+    // (r - t)^2 at mu = -1 cancels in float: never below 0.
+    float ri = sqrt(max(r * r + t * t + 2.0f * r * mu * t, 0.0f));
     depth += atmoExtinction(ri - gMedium.bottom) * dt;
   }
   return exp(-depth);

@@ -16,8 +16,9 @@ layout(rgba32f, binding = 3) writeonly uniform image2DArray lut;
 
 void main() {
   ivec2 px = ivec2(gl_GlobalInvocationID.xy);
-  ivec2 size = kPass == 0 ? ivec2(kTransmittanceW, kTransmittanceH)
-               : kPass == 1 ? ivec2(kMultiScatteringSize) : ivec2(kIrradianceW, kIrradianceH);
+  // The image's own size: a spec-constant ternary of ivec2 sizes here compiled (glslang 11,
+  // Mesa 22.3) to a size that wrote 16 of the transmittance LUT's 64 rows.
+  ivec2 size = imageSize(lut).xy;
   if (px.x >= size.x || px.y >= size.y) return;
   loadMedium();
   vec2 uv = (vec2(px) + 0.5) / vec2(size);

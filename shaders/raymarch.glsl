@@ -28,6 +28,13 @@ layout(constant_id = 5) const int kStreamed = 0;
 // constants, passed by the renderer; Body::raycast with a MarchRule is the CPU twin).
 layout(constant_id = 6) const int kRefineMax = 10;
 layout(constant_id = 7) const float kRefineWidth = 0.0625;
+// The look (shading.glsl; each a pipeline choice, so a scene compiles only what it uses):
+// 0 the plain fixed shading (worldgen report, the golden image), 1 the full look.
+layout(constant_id = 8) const int kLook = 0;
+layout(constant_id = 9) const int kAtmosphere = 0;   // 1: the world has an atmosphere (LUTs bound)
+layout(constant_id = 10) const int kShadows = 0;     // 1: a second march towards the sun
+layout(constant_id = 11) const int kMaterials = 0;   // material rules in the look buffer
+layout(constant_id = 12) const int kShadowSteps = 48;
 
 #include "gpu_types.h"
 
@@ -38,6 +45,10 @@ layout(std430, binding = 3) readonly buffer Pages { PageNode nodes[]; };
 layout(std430, binding = 4) writeonly buffer Color { uint color[]; };
 layout(std430, binding = 5) writeonly buffer Aux { vec4 aux[]; };   // normal.xyz, distance
 layout(std430, binding = 6) writeonly buffer Steps { uint steps[]; };
+layout(std140, binding = 7) uniform Look { LookParams look; };
+layout(binding = 8) uniform sampler2DArray transmittanceTex;
+layout(binding = 9) uniform sampler2DArray multiScatteringTex;
+layout(binding = 10) uniform sampler2DArray irradianceTex;
 
 #include "cube_sphere.glsl"
 #include "samplers.glsl"
@@ -264,10 +275,11 @@ mreal gap(mreal t, out mreal wd, out Under u) {
 }
 
 // The surface under C + t d: direction, r - R_ref and grad_S r, for shading.
-void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
+void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out float hSea, out vec3 gradS, out bool sea) {
   dvec3 wd = unit64(gC + t * gD);
   double r = radiusAt(wd, t);
   sea = kSea != 0 && seaRadius(wd) > r;
+  hSea = kSea != 0 ? float(r - seaRadius(wd)) : float(r - double(frame.body.x));
   hRel = float((sea ? seaRadius(wd) : r) - double(frame.body.x));
   gradS = sea ? vec3(0.0) : surfaceGradient(wd, t);
   w = vec3(wd);
@@ -476,22 +488,24 @@ float seaAboveRc(vec3 X) {
 // the denominator; R_c = |C| to float rounding, so that is 0 only for a camera at the centre, at
 // p = 0. Also w . d, for the step bound along the ray.
 const bool kFusedGradient = kMethod == METHOD_HERMITE;
-mreal gap(mreal t, out mreal wd, out Under u) {
-  vec3 p = t * gD;
+// At any camera-relative point p, with dir the direction w . dir is taken along and dist the
+// distance that sets the level of detail: the march's points (p = t d) and the shadow ray's.
+float gapAt(vec3 p, vec3 dir, float dist, out float wd, out Under u) {
   vec3 X = frame.camDir.xyz * frame.camDir.w + p;
   float rho = max(length(X), 1e-30);
-  u = underPoint(p, t, kFusedGradient);
+  u = underPoint(p, dist, kFusedGradient);
   float h = u.h;
   if (kSea != 0) h = max(h, seaAboveRc(X));
   float Cn = frame.camDir.w;
   float num = (frame.camAlt.x + 2.0 * Cn * dot(frame.camDir.xyz, p)) + dot(p, p);
-  wd = dot(X, gD) / rho;
+  wd = dot(X, dir) / rho;
   return num / max(rho + (frame.body.x + frame.camAlt.y), 1e-30) - h;
 }
+mreal gap(mreal t, out mreal wd, out Under u) { return gapAt(t * gD, gD, t, wd, u); }
 
 // The surface under C + t d for shading: direction, r - R_ref, grad_S r, sea or land; from the
 // march's own sample when it carried the gradient.
-void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out vec3 gradS, out bool sea) {
+void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out float hSea, out vec3 gradS, out bool sea) {
   vec3 p = t * gD;
   vec3 X = frame.camDir.xyz * frame.camDir.w + p;
   w = normalize(X);
@@ -499,7 +513,37 @@ void surfaceAt(mreal t, Under kept, out vec3 w, out float hRel, out vec3 gradS, 
   gradS = sphereGradientFromFace(u.face, u.UV, u.hUV.x, u.hUV.y, kProjection);
   float hs = kSea != 0 ? seaAboveRc(X) : -1e30;
   sea = hs > u.h;
+  hSea = kSea != 0 ? u.h - hs : u.h + frame.camAlt.y;
   hRel = (sea ? hs : u.h) + frame.camAlt.y;
+}
+
+// The sun's visibility from the camera-relative surface point pHit (distance tHit): a march
+// towards the sun with the same safe step, bound along the ray and tile sampling as the view
+// ray's, and a soft penumbra from the closest approach: the gap seen from the hit point, in sun
+// radii (the sun's disc half covered where the shadow ray grazes the terrain). 1 lit, 0 shadowed.
+float sunVisibility(vec3 pHit, float tHit, vec3 L) {
+  float eps = max(tHit * frame.forward.w * frame.march.z, 1e-3);
+  float lam = frame.march.x, m = frame.march.w;
+  float invSun = 1.0 / max(look.sun.w, 1e-4);
+  float closest = 1e30;  // the smallest gap / distance, in sun radii
+  float s = 4.0 * eps;
+  bool blocked = false;
+  for (int i = 0; i < kShadowSteps; ++i) {
+    float wd;
+    Under u;
+    vec3 p = pHit + s * L;
+    float g = gapAt(p, L, tHit + s, wd, u);
+    if (g < 0.0) {
+      blocked = true;
+      break;
+    }
+    closest = min(closest, g / s * invSun);
+    // Above the shell, or rising away faster than any slope: nothing ahead can shade it.
+    vec3 X = frame.camDir.xyz * frame.camDir.w + p;
+    if (m - wd <= 0.0 || dot(X, X) > frame.body.z * frame.body.z || closest < -1.0) break;
+    s += max(g / min(lam, max(m - wd, 1e-6)), eps);
+  }
+  return blocked ? 0.0 : smoothstep(-1.0, 1.0, closest);
 }
 #endif  // REGOLITH_DOUBLE
 
@@ -526,6 +570,8 @@ uint packColour(vec3 c) {
   return u.x | (u.y << 8) | (u.z << 16) | (255u << 24);
 }
 
+#include "shading.glsl"
+
 void main() {
   ivec2 px = ivec2(gl_GlobalInvocationID.xy);
   int W = frame.size.x, H = frame.size.y;
@@ -550,6 +596,7 @@ void main() {
   vec4 auxv = vec4(0.0, 0.0, 0.0, -1.0);
   uint n = 0u;
   mreal t = 0.0;
+  bool hit = false, inside = false;
   Under kept;  // the sample under the point the march ends on (see the loop)
   kept.h = 0.0;
   if (disc >= 0.0) {
@@ -557,7 +604,6 @@ void main() {
     float t1 = -b + sq;
     t = mreal(max(b < 0.0 ? c / (-b + sq) : -b - sq, 0.0));
     int maxSteps = int(frame.march.y);
-    bool hit = false, inside = false;
     if (t1 > 0.0) {
       // Over-relaxed safe steps (Keinert et al. 2014): step omega g / Lambda; when the
       // unbounding intervals of the last accepted point and the new one do not overlap, the
@@ -676,37 +722,40 @@ void main() {
         if (done) break;
       }
     }
-    vec3 L = frame.sun.xyz;
-    float ambient = frame.sun.w;
-    if (inside) {
-      colour = vec3(0.01);
-      auxv = vec4(-d, 0.0);
-    } else if (hit) {
-      vec3 w, gradS;
-      float hRel;
-      bool sea;
-      surfaceAt(t, kept, w, hRel, gradS, sea);
-      if (sea) {
-        // The sea: the normal of the ellipsoid (sa, sa, sc), X scaled by (1, 1, sa^2 / sc^2).
-        vec3 nrm = normalize(w * vec3(1.0, 1.0, 1.0 + frame.seaK.y));
-        float diff = max(dot(nrm, L), 0.0);
-        float spec = pow(max(dot(reflect(-L, nrm), -d), 0.0), 120.0);
-        colour = vec3(0.02, 0.08, 0.18) * (ambient + diff) + vec3(0.6) * spec;
-        auxv = vec4(nrm, float(t));
-      } else {
-      vec3 nrm = radialNormal(w, frame.body.x + hRel, gradS);
-      float slope = 1.0 - clamp(dot(nrm, w), 0.0, 1.0);
-      float relief = max(frame.body.z - frame.body.x, 1e-3);
-      vec3 albedo = terrainColour(sqrt(slope * 2.0), hRel / relief, 0.0);
-      float diff = max(dot(nrm, L), 0.0);
-      vec3 hv = normalize(L - d);
-      float spec = pow(max(dot(nrm, hv), 0.0), 48.0) * 0.25;
-      colour = albedo * (ambient + diff) + vec3(spec) * step(0.0, dot(nrm, L));
-      auxv = vec4(nrm, float(t));
+    if (kLook == 0) {
+      vec3 L = frame.sun.xyz;
+      float ambient = frame.sun.w;
+      if (inside) {
+        colour = vec3(0.01);
+        auxv = vec4(-d, 0.0);
+      } else if (hit) {
+        vec3 w, gradS;
+        float hRel, hSea;
+        bool sea;
+        surfaceAt(t, kept, w, hRel, hSea, gradS, sea);
+        if (sea) {
+          // The sea: the normal of the ellipsoid (sa, sa, sc), X scaled by (1, 1, sa^2 / sc^2).
+          vec3 nrm = normalize(w * vec3(1.0, 1.0, 1.0 + frame.seaK.y));
+          float diff = max(dot(nrm, L), 0.0);
+          float spec = pow(max(dot(reflect(-L, nrm), -d), 0.0), 120.0);
+          colour = vec3(0.02, 0.08, 0.18) * (ambient + diff) + vec3(0.6) * spec;
+          auxv = vec4(nrm, float(t));
+        } else {
+          vec3 nrm = radialNormal(w, frame.body.x + hRel, gradS);
+          float slope = 1.0 - clamp(dot(nrm, w), 0.0, 1.0);
+          float relief = max(frame.body.z - frame.body.x, 1e-3);
+          vec3 albedo = terrainColour(sqrt(slope * 2.0), hRel / relief, 0.0);
+          float diff = max(dot(nrm, L), 0.0);
+          vec3 hv = normalize(L - d);
+          float spec = pow(max(dot(nrm, hv), 0.0), 48.0) * 0.25;
+          colour = albedo * (ambient + diff) + vec3(spec) * step(0.0, dot(nrm, L));
+          auxv = vec4(nrm, float(t));
+        }
       }
     }
   }
-  color[idx] = packColour(colour);
+  if (kLook != 0) colour = shadeFull(px, d, disc >= 0.0 && hit, inside, float(t), kept, auxv);
+  color[idx] = kLook != 0 ? packDisplay(colour, px) : packColour(colour);
   if ((frame.size.z & 1) != 0) aux[idx] = auxv;
   steps[idx] = n;
 }

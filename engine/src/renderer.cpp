@@ -23,6 +23,7 @@
 #include <glm/geometric.hpp>
 
 #include "gpu_types.h"
+#include "look_gpu.hpp"
 #include "raymarch.comp.h"
 #include "raymarch64.comp.h"
 #include "regolith/terrain/cube_sphere.hpp"
@@ -57,6 +58,14 @@ const char* toString(RenderMethod m) {
     case RenderMethod::Reference: return "reference";
   }
   return "?";
+}
+
+const char* toString(Look l) { return l == Look::Full ? "full" : "plain"; }
+
+Look lookFromString(const std::string& s) {
+  if (s == "full") return Look::Full;
+  if (s == "plain") return Look::Plain;
+  throw Error("unknown look \"" + s + "\": expected full or plain");
 }
 
 const char* toString(MarchPrecision p) { return p == MarchPrecision::Float64 ? "fp64" : "fp32"; }
@@ -270,6 +279,8 @@ struct Renderer::Impl {
   std::uint64_t frameNo = 0;
   double bias = 0;
   GpuStreamStats last;
+  std::unique_ptr<LookResources> look;
+  glm::dvec3 sun{1, 0, 0};
 };
 
 Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSettings& s)
@@ -305,12 +316,23 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
   d.bindings = {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
-                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
+                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
+  // The look: its LUTs are built now (compute passes), and each part it needs is a constant.
+  const bool full = s.look == Look::Full;
+  impl_->look = std::make_unique<LookResources>(ctx, body.desc(), body.referenceRadius(), full);
+  impl_->sun = body.desc().sunDirection;
+  // Shadows march the tiles in fp32 (sunVisibility); the double march has none.
+  const bool shadows = full && s.shadows && s.method != RenderMethod::Reference &&
+                       s.precision == MarchPrecision::Float32;
   d.specialization = {std::uint32_t(s.method), std::uint32_t(t.N), std::uint32_t(t.pad),
                       std::uint32_t(t.projection == terrain::Projection::Gnomonic ? 0 : 1),
                       std::uint32_t(body.desc().seaLevelMeters ? 1 : 0), 0u,
                       std::uint32_t(terrain::MarchRule::kRefineMax),
-                      std::bit_cast<std::uint32_t>(float(terrain::MarchRule::kRefineWidth))};
+                      std::bit_cast<std::uint32_t>(float(terrain::MarchRule::kRefineWidth)),
+                      full ? 1u : 0u, impl_->look->atmosphere() ? 1u : 0u, shadows ? 1u : 0u,
+                      std::uint32_t(impl_->look->materials()), 48u};
   impl_->pipeline = std::make_unique<ComputePipeline>(ctx, d);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_NEAREST;
@@ -329,6 +351,16 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
 }
 
 const Buffer& Renderer::colorBuffer() const { return impl_->color; }
+
+void Renderer::setSun(const glm::dvec3& towardsSun) {
+  for (int k = 0; k < 3; ++k) requireFinite("sun direction", towardsSun[k]);
+  // Scaled by its largest component first, so no square overflows or underflows.
+  const double m = std::max({std::abs(towardsSun.x), std::abs(towardsSun.y), std::abs(towardsSun.z)});
+  if (!(m > 0)) throw Error("sun direction: must not be the zero vector");
+  impl_->sun = glm::normalize(towardsSun / m);
+}
+
+const glm::dvec3& Renderer::sun() const { return impl_->sun; }
 
 Renderer::~Renderer() {
   if (impl_ && impl_->sampler) vkDestroySampler(ctx_.device(), impl_->sampler, nullptr);
@@ -404,6 +436,10 @@ void Renderer::bindAll() {
   p.bindBuffer(4, impl_->color);
   p.bindBuffer(5, impl_->aux);
   p.bindBuffer(6, impl_->steps);
+  p.bindBuffer(7, impl_->look->buffer());
+  p.bindImage(8, impl_->look->transmittance(), impl_->look->sampler());
+  p.bindImage(9, impl_->look->multiScattering(), impl_->look->sampler());
+  p.bindImage(10, impl_->look->irradiance(), impl_->look->sampler());
   if (!impl_->warmed) {
     // lavapipe compiles a pipeline's machine code at its first dispatch: do that now, at load,
     // with an empty image (every invocation returns at once), so no frame pays for it.
@@ -610,7 +646,7 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   f.right = {float(right.x), float(right.y), float(right.z), float(tanY * aspect)};
   f.up = {float(up.x), float(up.y), float(up.z), float(tanY)};
   f.forward = {float(fw.x), float(fw.y), float(fw.z), float(2.0 * tanY / impl_->height)};
-  f.sun = {float(w.sunDirection.x), float(w.sunDirection.y), float(w.sunDirection.z), 0.08f};
+  f.sun = {float(impl_->sun.x), float(impl_->sun.y), float(impl_->sun.z), 0.08f};
   const double R = body_.referenceRadius();
   f.body = {float(R), float(impl_->rmin), float(impl_->rmax),
             w.seaLevelMeters ? float(*w.seaLevelMeters) : -1e30f};
@@ -710,6 +746,7 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     stats->tiles = impl_->tileCount;
     stats->bakeMs = impl_->bakeMs;
     stats->uploadMs = impl_->uploadMs;
+    stats->lutMs = impl_->look->lutMs();
     stats->lambda = impl_->lambda;
     stats->shellMin = impl_->rmin;
     stats->shellMax = impl_->rmax;

@@ -656,9 +656,11 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
         if (!d || !std::isfinite(*d)) r->fail(*s, "render.sun must be an array of 3 finite numbers");
         v[k] = *d;
       }
-      const double len = std::sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
-      if (!(len > 0)) r->fail(*s, "render.sun must not be the zero vector");
-      w.sunDirection = v / len;
+      // Scaled by its largest component first: [1e200, 1e200, 1e200] is a direction too.
+      const double m = std::max({std::abs(v.x), std::abs(v.y), std::abs(v.z)});
+      if (!(m > 0)) r->fail(*s, "render.sun must not be the zero vector");
+      v /= m;
+      w.sunDirection = v / std::sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
     }
     if (auto cam = r->table("camera")) {
       w.camera.latDeg = cam->number("lat", -90, 90, 0.0, false, false, " deg");

@@ -264,6 +264,7 @@ TEST(Render, EveryMethodRendersTheDefaultWorld) {
   std::vector<std::vector<std::uint32_t>> images;
   for (int m = 0; m <= 5; ++m) {
     RenderSettings s;
+    s.look = Look::Plain;  // compares geometry and normals, not looks
     s.width = 160;
     s.height = 90;
     s.method = RenderMethod(m);
@@ -335,6 +336,7 @@ TEST(Render, GoldenImageOfTheDefaultWorld) {
   // pixels differ by more than 24 levels. Set REGOLITH_UPDATE_GOLDEN=1 to rewrite the file.
   const Body& b = defaultBody();
   RenderSettings s;
+  s.look = Look::Plain;  // compares geometry and normals, not looks
   s.width = 320;
   s.height = 180;
   Renderer r(ctx(), b, s);
@@ -459,6 +461,7 @@ TEST(Render, Fp32MarchMatchesTheFp64March) {
     RenderImage img[2];
     for (int p = 0; p < 2; ++p) {
       RenderSettings s;
+      s.look = Look::Plain;  // compares geometry and normals, not looks
       s.width = 160;
       s.height = 90;
       s.precision = p == 0 ? MarchPrecision::Float32 : MarchPrecision::Float64;
@@ -517,6 +520,7 @@ TEST(Render, AlongRayBoundFindsWhatTheLipschitzBoundFinds) {
     RenderImage img[2];
     RenderStats st[2];
     RenderSettings s;
+    s.look = Look::Plain;  // compares geometry and normals, not looks
     double lambda = 1;
     for (int k = 0; k < 2; ++k) {
       s.width = 160;

@@ -32,6 +32,7 @@ struct Frame {
 Frame renderStreamed(const Body& b, const Camera& c, int w, int h,
                      MarchPrecision precision = MarchPrecision::Float32) {
   RenderSettings rs;
+  rs.look = Look::Plain;  // fp32 against fp64: the geometry (shadows are fp32 only)
   rs.precision = precision;
   rs.width = w;
   rs.height = h;

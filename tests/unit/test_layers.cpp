@@ -302,7 +302,7 @@ double inside(const LayerParam& p) {
   if (p.key == "wavelength") return 1e5;
   if (p.key == "max_radius") return 2e4;
   if (std::isinf(p.hi)) return p.lo + 100.0;
-  return 0.5 * (p.lo + p.hi);
+  return 0.5 * (p.lo + p.upper(kR));  // (a range may end at a multiple of the radius)
 }
 }  // namespace
 

@@ -109,6 +109,12 @@ type = "terrace"
 wavelength = 20.0
 amplitude = 2.0
 steps = 3.0
+[[layers]]
+type = "peak"
+lat = 5.0
+lon = -10.0
+height = 30.0
+radius = 100.0
 [tiles]
 N = 33
 padding = 3
@@ -156,7 +162,7 @@ shore_width = 1.0
   EXPECT_EQ(w.body, BodyKind::Asteroid);
   EXPECT_EQ(w.shape.kind, ShapeKind::Ellipsoid);
   EXPECT_DOUBLE_EQ(w.shape.flattening, 0.1);
-  ASSERT_EQ(w.layers.size(), 7u);
+  ASSERT_EQ(w.layers.size(), 8u);
   EXPECT_FALSE(w.layers[0].visible);
   EXPECT_EQ(*w.seaLevelMeters, -3.0);
   EXPECT_EQ(w.tiles.N, 33);

@@ -96,6 +96,21 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
     std::string layers;
     for (const auto& f : w.usedFeatures)
       if (f.rfind("layer:", 0) == 0 || f == "warp" || f == "mask") layers += " " + f;
+    {
+      const auto& L = w.look;
+      if (L.atmosphere) {
+        const auto& a = *L.atmosphere;
+        std::printf("look: atmosphere %s (%.0f km; Rayleigh %.3g/%.3g/%.3g 1/m, H %.0f m; Mie %.3g 1/m, H %.0f m, g %.2f; "
+                    "ozone %s): LUTs built at load, shaded as specialization constants",
+                    a.preset.empty() ? "custom" : a.preset.c_str(), a.thicknessMeters / 1e3, a.rayleighScattering.x,
+                    a.rayleighScattering.y, a.rayleighScattering.z, a.rayleighScaleHeight, a.mieScattering.y,
+                    a.mieScaleHeight, a.mieG, a.ozoneHalfWidthMeters > 0 ? "yes" : "none");
+      } else {
+        std::printf("look: no atmosphere (no atmosphere code is compiled: a specialization constant)");
+      }
+      std::printf("; %zu material rule%s; sun %.0f lux, exposure EV100 %.1f; shadows by a second march\n",
+                  L.materials.size(), L.materials.size() == 1 ? "" : "s", L.sunIlluminanceLux, L.exposureEv100);
+    }
     std::printf("render variant: raymarch.comp (camera-relative fp32; raymarch64.comp for --precision fp64), "
                 "method, projection and sea as specialization constants (one pipeline per method; %s); "
                 "reference = generated GLSL with only:%s%s\n",
@@ -205,6 +220,20 @@ TriangleMesh makeBilobe(double radius, int subdiv, std::uint32_t seed) {
 
 }  // namespace
 
+// Comma-separated numbers, each token read whole (no "10abc"), finite.
+std::vector<double> numberList(const std::string& option, const std::string& text, const char* expected) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  for (std::string tok; std::getline(ss, tok, ',');) {
+    char* end = nullptr;
+    const double d = std::strtod(tok.c_str(), &end);
+    if (tok.empty() || end != tok.c_str() + tok.size() || !std::isfinite(d))
+      throw Error(option + ": '" + tok + "' is not a finite number (expected " + expected + ")");
+    v.push_back(d);
+  }
+  return v;
+}
+
 int main(int argc, char** argv) {
   CLI::App app{"worldgen: validate, query and sample Regolith worlds"};
   app.require_subcommand(1);
@@ -256,6 +285,11 @@ int main(int argc, char** argv) {
                      "safe-step bound: along-ray (the gap's closing rate m - w.d; default) or lipschitz "
                      "(sqrt(1 + m^2) for every step)")
       ->check(CLI::IsMember({"along-ray", "lipschitz"}));
+  std::string look = "full", sun;
+  render->add_option("--look", look, "full (atmosphere, shadows, materials, water, exposure) or plain (fixed shading)")
+      ->check(CLI::IsMember({"full", "plain"}));
+  render->add_option("--sun", sun, "azimuth,elevation of the sun at the camera's position (degrees; default: the world's sun)");
+  render->add_flag("--no-shadows", ra.noShadows, "full look without the shadow march");
   render->add_option("--relaxation", ra.relaxation,
                      "over-relaxation of the safe step, [1, 1.99) (1: plain safe steps)")
       ->check(CLI::Range(1.0, 1.99));
@@ -273,6 +307,8 @@ int main(int argc, char** argv) {
   report->add_option("-o,--output", rep.outDir, "output folder")->required();
   report->add_flag("--quick", rep.quick, "small images, views mid and low, N = 16,32 (about 2 minutes)");
   report->add_option("--size", repSize, "WxH (default 192x108; quick 160x90)");
+  report->add_option("--look", rep.look, "plain (default: fixed shading, so methods compare geometry) or full")
+      ->check(CLI::IsMember({"full", "plain"}));
 #endif
 
   auto* mk = app.add_subcommand("make-shape", "write the bilobed asteroid mesh that worlds/bilobe.toml uses");
@@ -413,16 +449,16 @@ int main(int argc, char** argv) {
     }
 #ifdef REGOLITH_HAS_ENGINE
     if (*render) {
+      ra.look = look;
+      if (!sun.empty()) {
+        const std::vector<double> v = numberList("--sun", sun, "azimuth,elevation");
+        if (v.size() != 2) throw Error("--sun expects azimuth,elevation; got " + std::to_string(v.size()) + " numbers");
+        requireRange("--sun elevation", v[1], -90.0, 90.0);
+        ra.sunAzimuth = v[0];
+        ra.sunElevation = v[1];
+      }
       if (!camera.empty()) {
-        std::vector<double> v;
-        std::stringstream ss(camera);
-        for (std::string tok; std::getline(ss, tok, ',');) {
-          try {
-            v.push_back(std::stod(tok));
-          } catch (...) {
-            throw Error("--camera: '" + tok + "' is not a number (expected lat,lon,alt[,heading,pitch])");
-          }
-        }
+        const std::vector<double> v = numberList("--camera", camera, "lat,lon,alt[,heading,pitch]");
         if (v.size() != 3 && v.size() != 5)
           throw Error("--camera expects lat,lon,alt or lat,lon,alt,heading,pitch; got " +
                       std::to_string(v.size()) + " numbers");

@@ -18,6 +18,9 @@ struct RenderArgs {
   double relaxation = 1.6;
   std::string precision = "fp32";
   std::string stepBound = "along-ray";
+  std::string look = "full";                          // full | plain
+  bool noShadows = false;
+  std::optional<double> sunAzimuth, sunElevation;     // at the camera (degrees); default: the world's
 };
 
 // Renders the world with the Vulkan raymarcher and writes the image. Returns the exit code.

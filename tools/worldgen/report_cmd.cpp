@@ -632,6 +632,7 @@ int runReport(const ReportArgs& a) {
       dn.tiles.N = *std::max_element(a.Ns.begin(), a.Ns.end());
       const Body& bn = bodyFor("standard/" + std::to_string(dn.tiles.N), dn);
       RenderSettings rs;
+      rs.look = lookFromString(a.look);  // plain unless --look full: the report compares geometry, not looks
       rs.width = a.width;
       rs.height = a.height;
       rs.aux = true;

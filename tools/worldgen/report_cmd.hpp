@@ -15,6 +15,7 @@ struct ReportArgs {
   int width = 192, height = 108;
   int frames = 2;
   int maxTiles = 250;
+  std::string look = "plain";  // plain (fixed shading: geometry and normals) or full
 };
 
 // `worldgen report`: error against run time for every method, side by side. Returns exit code.

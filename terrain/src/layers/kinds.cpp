@@ -21,11 +21,12 @@ const LayerKind& erodedKind();
 const LayerKind& terraceKind();
 const LayerKind& cratersKind();
 const LayerKind& constantKind();
+const LayerKind& peakKind();
 
 const std::vector<const LayerKind*>& layerKinds() {
   static const std::vector<const LayerKind*> kinds = {
       &fbmKind(),     &billowKind(),   &ridgedKind(), &erodedKind(),
-      &cratersKind(), &constantKind(), &terraceKind()};
+      &cratersKind(), &constantKind(), &terraceKind(), &peakKind()};
   return kinds;
 }
 

@@ -43,8 +43,17 @@ enum class MarchPrecision : std::uint8_t { Float32 = 0, Float64 = 1 };
 const char* toString(MarchPrecision p);
 MarchPrecision marchPrecisionFromString(const std::string& s);  // "fp32" / "fp64"
 
+// How the image is shaded (docs/look.md). Plain: the fixed diffuse shading that compares
+// geometry and normals (worldgen report, the golden image). Full: the atmosphere, sun shadows,
+// materials, water, exposure and the AgX display transform, from the world's look tables.
+enum class Look : std::uint8_t { Plain = 0, Full = 1 };
+const char* toString(Look l);
+Look lookFromString(const std::string& s);  // "plain" / "full"
+
 struct RenderSettings {
   int width = 640, height = 360;
+  Look look = Look::Full;
+  bool shadows = true;  // full look: terrain shadows from a second march towards the sun
   RenderMethod method = RenderMethod::Hermite;
   int maxSteps = 256;
   bool aux = false;  // also return per-pixel normal and distance
@@ -87,6 +96,7 @@ struct RenderStats {
   double stepsVectorMean = 0;
   std::size_t tiles = 0;
   double bakeMs = 0, uploadMs = 0;
+  double lutMs = 0;   // the atmosphere's LUTs, built at load (0: none)
   double lambda = 1;  // the safe-step divisor used
   double shellMin = 0, shellMax = 0;  // the bounding shell's radii (from the tiles)
   bool streaming = false;
@@ -125,6 +135,9 @@ class Renderer {
   // the renderer (or the next setTiles / setStreamer call).
   void setStreamer(terrain::TileStreamer& streamer, const GpuStreamSettings& g = {});
   RenderImage render(const Camera& cam, RenderStats* stats = nullptr);
+  // The direction towards the sun (body frame, normalised here; the world's by default).
+  void setSun(const glm::dvec3& towardsSun);
+  const glm::dvec3& sun() const;
   const RenderSettings& settings() const { return settings_; }
   // The tiles drawn in the last streamed frame, with their fade weights (for CPU queries of the
   // same surface: terrain::ResidentSurface).

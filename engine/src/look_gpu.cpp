@@ -1,0 +1,134 @@
+// The look buffer and the atmosphere's LUTs (look_gpu.hpp).
+#include "look_gpu.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+
+#include "atmosphere_lut.comp.h"
+#include "regolith/engine/atmosphere.hpp"
+#include "regolith/terrain/error.hpp"
+
+namespace regolith::engine {
+
+namespace {
+gpu::vec4 v4(const glm::dvec3& v, double w) { return {float(v.x), float(v.y), float(v.z), float(w)}; }
+// The sun's angular radius seen from 1 AU (rad): the disc drawn in the sky and the penumbra.
+constexpr double kSunAngularRadius = 0.004652;
+}  // namespace
+
+gpu::LookParams packLook(const terrain::WorldDesc& w, double R) {
+  gpu::LookParams p{};
+  const terrain::LookDesc& L = w.look;
+  const bool ell = w.shape.kind == terrain::ShapeKind::Ellipsoid;
+  const double zScale = ell ? 1.0 / (1.0 - w.shape.flattening) : 1.0;
+  if (L.atmosphere) {
+    const terrain::AtmosphereDesc& a = *L.atmosphere;
+    p.radii = {float(R), float(R + a.thicknessMeters), float(zScale), float(a.mieG)};
+    p.rayleigh = v4(a.rayleighScattering, a.rayleighScaleHeight);
+    p.mieScattering = v4(a.mieScattering, a.mieScaleHeight);
+    p.mieExtinction = v4(a.mieScattering + a.mieAbsorption, a.ozoneCentreMeters);
+    p.ozone = v4(a.ozoneAbsorption, a.ozoneHalfWidthMeters);
+    p.groundAlbedo = v4(a.groundAlbedo, 0);
+  } else {
+    p.radii = {float(R), float(R), float(zScale), 0};
+  }
+  // Exposure (Lagarde and de Rousiers 2014, the saturation-based sensitivity):
+  // 1 / (1.2 * 2^EV100); EV100 = 15 renders a sunlit white diffuse surface near 1.
+  const double exposure = 1.0 / (1.2 * std::exp2(L.exposureEv100));
+  p.sun = v4(glm::dvec3(L.sunIlluminanceLux * exposure), kSunAngularRadius);
+  p.misc = {float(L.materials.size()), L.atmosphere ? 0.0f : 0.002f, 0, 0};
+  p.waterShallow = v4(L.water.shallow, L.water.depthScale);
+  p.waterDeep = v4(L.water.deep, L.water.roughness);
+  p.waterShore = {float(L.water.shoreWidth), 0, 0, 0};
+  for (std::size_t i = 0; i < L.materials.size() && i < REGOLITH_MAX_MATERIALS; ++i) {
+    const terrain::MaterialRule& m = L.materials[i];
+    auto lim = [](double x) { return std::clamp(x, -1e9, 1e9); };
+    p.materials[i].albedo = v4(m.albedo, m.roughness);
+    p.materials[i].height = {float(lim(m.heightLo)), float(lim(m.heightHi)), float(m.heightFade), float(m.latitudeLift)};
+    p.materials[i].slope = {float(m.slopeLo), float(m.slopeHi), float(m.slopeFade), float(m.noise)};
+    p.materials[i].latitude = {float(m.latitudeLo), float(m.latitudeHi), float(m.latitudeFade), float(m.noiseWavelength)};
+  }
+  return p;
+}
+
+LookResources::LookResources(const Context& ctx, const terrain::WorldDesc& w, double R, bool full) : ctx_(ctx) {
+  const gpu::LookParams params = packLook(w, R);
+  look_ = createBuffer(ctx, sizeof params, VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
+  uploadBuffer(ctx, look_, &params, sizeof params);
+  materials_ = full ? int(std::min<std::size_t>(w.look.materials.size(), REGOLITH_MAX_MATERIALS)) : 0;
+  atmosphere_ = full && w.look.atmosphere.has_value();
+  VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
+  si.magFilter = si.minFilter = VK_FILTER_LINEAR;
+  si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
+  check(vkCreateSampler(ctx.device(), &si, nullptr, &sampler_), "vkCreateSampler (LUTs)");
+  const AtmosphereLutSizes z = atmosphereLutSizes();
+  const std::uint32_t sizes[3][2] = {{std::uint32_t(z.transmittanceW), std::uint32_t(z.transmittanceH)},
+                                     {std::uint32_t(z.multiScattering), std::uint32_t(z.multiScattering)},
+                                     {std::uint32_t(z.irradianceW), std::uint32_t(z.irradianceH)}};
+  VkFormatProperties fp{};
+  vkGetPhysicalDeviceFormatProperties(ctx.physicalDevice(), VK_FORMAT_R32G32B32A32_SFLOAT, &fp);
+  const VkFormatFeatureFlags need = VK_FORMAT_FEATURE_STORAGE_IMAGE_BIT | VK_FORMAT_FEATURE_SAMPLED_IMAGE_FILTER_LINEAR_BIT;
+  if (atmosphere_ && (fp.optimalTilingFeatures & need) != need)
+    throw Error("this Vulkan device (" + ctx.deviceName() +
+                ") cannot filter RGBA32F storage images linearly, which the atmosphere's LUTs need; "
+                "render with --look plain");
+  for (int i = 0; i < 3; ++i)
+    lut_[i] = createImage2DArray(ctx, atmosphere_ ? sizes[i][0] : 1, atmosphere_ ? sizes[i][1] : 1, 1,
+                                 VK_FORMAT_R32G32B32A32_SFLOAT,
+                                 VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_STORAGE_BIT);
+  if (!atmosphere_) {
+    const float zero[4] = {0, 0, 0, 0};
+    for (auto& img : lut_) uploadImageLayer(ctx, img, 0, zero, sizeof zero);
+    return;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  // Pass 0 writes the transmittance, pass 1 the multiple scattering (reading 0), pass 2 the sky
+  // irradiance (reading 0 and 1); placeholders fill the bindings a pass does not read.
+  Image none = createImage2DArray(ctx, 1, 1, 1, VK_FORMAT_R32G32B32A32_SFLOAT, VK_IMAGE_USAGE_SAMPLED_BIT);
+  const float zero[4] = {0, 0, 0, 0};
+  uploadImageLayer(ctx, none, 0, zero, sizeof zero);
+  std::vector<std::unique_ptr<ComputePipeline>> passes;
+  for (std::uint32_t pass = 0; pass < 3; ++pass) {
+    ComputePipelineDesc d;
+    d.spirv = atmosphere_lut_comp_spv;
+    d.words = sizeof(atmosphere_lut_comp_spv) / sizeof(std::uint32_t);
+    d.bindings = {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+                  VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE};
+    d.specialization = {pass};
+    auto p = std::make_unique<ComputePipeline>(ctx, d);
+    p->bindBuffer(0, look_);
+    p->bindImage(1, pass >= 1 ? lut_[0] : none, sampler_);
+    p->bindImage(2, pass >= 2 ? lut_[1] : none, sampler_);
+    p->bindImage(3, lut_[pass]);
+    passes.push_back(std::move(p));
+  }
+  for (int pass = 0; pass < 3; ++pass)
+    ctx.submitAndWait([&](VkCommandBuffer cb) {
+      passes[std::size_t(pass)]->dispatch(cb, (sizes[pass][0] + 7) / 8, (sizes[pass][1] + 7) / 8, 1);
+      computeBarrier(cb);  // this LUT is complete before any later read
+    });
+  lutMs_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+LookResources::~LookResources() {
+  if (sampler_) vkDestroySampler(ctx_.device(), sampler_, nullptr);
+}
+
+std::vector<float> LookResources::download(int which) const {
+  const Image& img = lut_[which];
+  const VkDeviceSize bytes = VkDeviceSize(img.width) * img.height * 16;
+  Buffer b = createBuffer(ctx_, bytes, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
+  ctx_.submitAndWait([&](VkCommandBuffer cb) {
+    VkBufferImageCopy r{};
+    r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+    r.imageExtent = {img.width, img.height, 1};
+    vkCmdCopyImageToBuffer(cb, img.image, VK_IMAGE_LAYOUT_GENERAL, b.buffer, 1, &r);
+  });
+  std::vector<float> out(std::size_t(bytes / 4));
+  std::memcpy(out.data(), b.mapped, bytes);
+  return out;
+}
+
+}  // namespace regolith::engine

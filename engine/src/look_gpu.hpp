@@ -1,0 +1,44 @@
+#pragma once
+// The GPU side of the look (terrain/look.hpp): the look buffer the raymarcher reads and the
+// atmosphere's LUTs, built in compute passes (atmosphere_lut.comp) when the renderer is made.
+#include <memory>
+
+#include "gpu_types.h"
+#include "regolith/engine/context.hpp"
+#include "regolith/terrain/world.hpp"
+
+namespace regolith::engine {
+
+class LookResources {
+ public:
+  // full: the full look (Look::Full); otherwise only the bindings (1 x 1 placeholders) are made.
+  LookResources(const Context& ctx, const terrain::WorldDesc& world, double referenceRadius, bool full);
+  ~LookResources();
+  LookResources(const LookResources&) = delete;
+  LookResources& operator=(const LookResources&) = delete;
+
+  const Buffer& buffer() const { return look_; }
+  const Image& transmittance() const { return lut_[0]; }
+  const Image& multiScattering() const { return lut_[1]; }
+  const Image& irradiance() const { return lut_[2]; }
+  VkSampler sampler() const { return sampler_; }
+  bool atmosphere() const { return atmosphere_; }
+  int materials() const { return materials_; }
+  double lutMs() const { return lutMs_; }
+  // The LUTs back on the CPU (for tests), rows of RGBA floats.
+  std::vector<float> download(int which) const;
+
+ private:
+  const Context& ctx_;
+  Buffer look_;
+  Image lut_[3];
+  VkSampler sampler_ = VK_NULL_HANDLE;
+  bool atmosphere_ = false;
+  int materials_ = 0;
+  double lutMs_ = 0;
+};
+
+// The look buffer's contents for a world (exposure folded into the sun's illuminance).
+gpu::LookParams packLook(const terrain::WorldDesc& world, double referenceRadius);
+
+}  // namespace regolith::engine

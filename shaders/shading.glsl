@@ -1,0 +1,215 @@
+// The full look (kLook = 1), included by raymarch.glsl after the march: sky and aerial
+// perspective from the atmosphere's LUTs (shaders/atmosphere.h), sun light with terrain shadows,
+// sky light, materials from rules, water, and the display transform (exposure was folded into the
+// sun's illuminance on the CPU; AgX, sRGB, dither). docs/look.md describes each part. Every choice
+// a scene does not need is a specialization constant, so its code is not compiled.
+#ifndef REGOLITH_SHADING_GLSL
+#define REGOLITH_SHADING_GLSL
+
+#include "atmosphere_medium.glsl"
+#include "atmosphere.h"
+
+// The atmosphere frame: the body frame with z scaled by look.radii.z (a / c), which turns the
+// ellipsoid into the sphere the LUTs assume (heights change by at most the flattening, 0.3 %).
+vec3 toAtmosphere(vec3 X) { return vec3(X.xy, X.z * look.radii.z); }
+
+// The light scattered towards the camera along the view ray up to atmosphere-frame distance tEnd
+// (tEnd < 0: the whole ray), times the sun; T the ray's transmittance.
+vec3 inScattered(vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
+  T = vec3(1.0);
+  float t0, t1;
+  if (!atmosphereSegment(cA, dA, t0, t1)) return vec3(0.0);
+  if (tEnd >= 0.0) t1 = min(t1, tEnd);
+  if (t1 <= t0) return vec3(0.0);
+  return integrateScattering(cA + dA * t0, dA, t1 - t0, sA, kViewSamples, T) * look.sun.xyz;
+}
+
+// A soft band [lo, hi] with fade f (terrain/look.hpp, MaterialRule).
+float ramp(float x, float e, float f) {
+  float u = clamp((x - e) / (2.0 * max(f, 1e-3)) + 0.5, 0.0, 1.0);
+  return u * u * (3.0 - 2.0 * u);
+}
+float band(float x, float lo, float hi, float f) { return ramp(x, lo, f) * (1.0 - ramp(x, hi, f)); }
+
+// Value noise in [-1, 1], three octaves, each faded out where its cell is under two pixel
+// footprints (fp: the footprint in cells of the first octave), so it never aliases.
+float hashCell(ivec3 c) {
+  uint h = uint(c.x) * 0x8da6b343u ^ uint(c.y) * 0xd8163841u ^ uint(c.z) * 0xcb1ab31fu;
+  h ^= h >> 13;
+  h *= 0x5bd1e995u;
+  h ^= h >> 15;
+  return float(h & 0xffffffu) * (2.0 / 16777215.0) - 1.0;
+}
+float valueNoise(vec3 q) {
+  vec3 fl = floor(q);
+  ivec3 i = ivec3(fl);
+  vec3 f = q - fl;
+  f = f * f * (3.0 - 2.0 * f);
+  float a = mix(hashCell(i), hashCell(i + ivec3(1, 0, 0)), f.x);
+  float b = mix(hashCell(i + ivec3(0, 1, 0)), hashCell(i + ivec3(1, 1, 0)), f.x);
+  float c = mix(hashCell(i + ivec3(0, 0, 1)), hashCell(i + ivec3(1, 0, 1)), f.x);
+  float e = mix(hashCell(i + ivec3(0, 1, 1)), hashCell(i + ivec3(1, 1, 1)), f.x);
+  return mix(mix(a, b, f.y), mix(c, e, f.y), f.z);
+}
+float bandNoise(vec3 q, float fp) {
+  float n = 0.0, amp = 0.5, norm = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    float keep = clamp(1.5 - 2.0 * fp, 0.0, 1.0);  // cells of 1/fp footprints: fade below 2
+    n += amp * keep * valueNoise(q);
+    norm += amp;
+    q = q * 2.03 + vec3(17.1, 5.3, 11.7);
+    fp *= 2.03;
+    amp *= 0.5;
+  }
+  return n / norm;
+}
+
+// The rules of the look buffer, laid over a neutral grey in order. dh: the height change across
+// one pixel, which widens the height fade (material boundaries are filtered over the footprint).
+vec3 materialAt(float hSea, float slopeDeg, float absLat, vec3 X, float footprint, float dh, out float rough) {
+  vec3 albedo = vec3(0.3);
+  rough = 0.8;
+  float sinLat = sin(radians(absLat));
+  for (int i = 0; i < kMaterials; ++i) {
+    vec4 A = look.materials[i].albedo, Hb = look.materials[i].height, Sb = look.materials[i].slope,
+         Lb = look.materials[i].latitude;
+    float nz = Sb.w > 0.0 ? Sb.w * bandNoise(X / Lb.w, footprint / Lb.w) : 0.0;
+    float h = hSea + Hb.w * sinLat + nz;
+    float fh = sqrt(Hb.z * Hb.z + dh * dh);
+    float wgt = band(h, Hb.x, Hb.y, fh) * band(slopeDeg, Sb.x, Sb.y, Sb.z) * band(absLat, Lb.x, Lb.y, Lb.z);
+    albedo = mix(albedo, A.xyz, wgt);
+    rough = mix(rough, A.w, wgt);
+  }
+  return albedo;
+}
+
+// GGX (Trowbridge-Reitz) with Smith-Schlick visibility and Schlick's Fresnel: the specular
+// radiance per unit irradiance E cos(theta_l) from direction L, seen from V.
+float ggxSpecular(vec3 N, vec3 V, vec3 L, float rough, float F0) {
+  vec3 Hh = normalize(L + V);
+  float nl = max(dot(N, L), 0.0), nv = max(dot(N, V), 1e-3), nh = max(dot(N, Hh), 0.0);
+  float a = max(rough * rough, 1e-3), a2 = a * a;
+  float den = nh * nh * (a2 - 1.0) + 1.0;
+  float D = a2 / (kAtmoPi * den * den);
+  float k = a * 0.5;
+  float Vis = 1.0 / ((nl * (1.0 - k) + k) * (nv * (1.0 - k) + k));
+  float F = F0 + (1.0 - F0) * pow(1.0 - max(dot(Hh, V), 0.0), 5.0);
+  return D * Vis * F * 0.25 * nl;
+}
+
+// The radiance reaching the camera through pixel px (exposed: the sun's illuminance carries the
+// exposure): the sky where the ray missed, the shaded surface seen through the air where it hit.
+vec3 shadeFull(ivec2 px, vec3 d, bool hit, bool inside, float t, Under kept, inout vec4 auxv) {
+  if (kAtmosphere != 0) loadMedium();
+  vec3 C = frame.camDir.xyz * frame.camDir.w;
+  vec3 L = frame.sun.xyz;
+  vec3 sA = normalize(L * vec3(1.0, 1.0, look.radii.z));
+  vec3 cA = toAtmosphere(C);
+  vec3 dA = d * vec3(1.0, 1.0, look.radii.z);
+  float dScale = length(dA);
+  dA /= dScale;
+  if (inside) {
+    auxv = vec4(-d, 0.0);
+    return vec3(0.0);
+  }
+  vec3 Tv = vec3(1.0);
+  if (!hit) {
+    vec3 sky = kAtmosphere != 0 ? inScattered(cA, dA, -1.0, sA, Tv) : vec3(0.0);
+    // The sun's disc, seen through the air.
+    if (dot(d, L) > cos(look.sun.w)) sky += Tv * look.sun.xyz / (kAtmoPi * look.sun.w * look.sun.w);
+    return sky;
+  }
+  vec3 w, gradS;
+  float hRel, hSea;
+  bool sea;
+  surfaceAt(mreal(t), kept, w, hRel, hSea, gradS, sea);
+  vec3 X = C + t * d;
+  vec3 V = -d;
+  vec3 up = w;
+  vec3 nLand = radialNormal(w, frame.body.x + hRel, gradS);
+  vec3 nSea = normalize(w * vec3(1.0, 1.0, 1.0 + frame.seaK.y));
+  vec3 N = sea ? nSea : nLand;
+  auxv = vec4(N, t);
+
+  // The light at the point: the sun through the air (0 behind the planet) and the sky.
+  vec3 XA = toAtmosphere(X);
+  float rA = length(XA), muS = dot(XA, sA) / rA;
+  vec3 Esun = look.sun.xyz;
+  vec3 Esky = look.sun.xyz * look.misc.y;  // airless: a faint fill, so shadows keep their shape
+  if (kAtmosphere != 0) {
+    Esun *= sunTransmittance(rA, muS);
+    Esky = look.sun.xyz * textureLod(irradianceTex, vec3(irradianceUv(rA, muS), 0.0), 0.0).rgb;
+  }
+  float vis = 1.0;
+#ifndef REGOLITH_DOUBLE
+  if (kShadows != 0 && dot(N, L) > 0.0) vis = sunVisibility(t * d, t, L);
+#endif
+  // Materials: height above the sea, slope from the analytic normal, |latitude|.
+  float footprint = max(t * frame.forward.w, 1e-3);
+  float cosSlope = clamp(dot(nLand, up), 0.0, 1.0);
+  float slopeDeg = degrees(acos(cosSlope));
+  float tanSlope = sqrt(max(1.0 - cosSlope * cosSlope, 0.0)) / max(cosSlope, 1e-3);
+  float absLat = degrees(asin(clamp(abs(w.z), 0.0, 1.0)));
+  float rough;
+  vec3 albedo = materialAt(hSea, slopeDeg, absLat, X, footprint, footprint * tanSlope, rough);
+  float nlLand = max(dot(nLand, L), 0.0);
+  float skyLand = 0.5 + 0.5 * dot(nLand, up);
+  vec3 land = albedo / kAtmoPi * (Esun * nlLand * vis + Esky * skyLand) +
+              Esun * vis * ggxSpecular(nLand, V, L, rough, 0.04);
+  vec3 colour = land;
+  if (kSea != 0) {
+    // Water over the sea floor: colour by depth, Fresnel reflection of the sky (its mean
+    // radiance, E_sky / pi), a GGX sun glint, and a soft shoreline over shore_width of depth.
+    float depth = max(-hSea, 0.0);
+    vec3 body = mix(look.waterShallow.xyz, look.waterDeep.xyz, 1.0 - exp(-depth / look.waterShallow.w));
+    float nv = max(dot(nSea, V), 1e-3);
+    float F = 0.02 + 0.98 * pow(1.0 - nv, 5.0);
+    float nlSea = max(dot(nSea, L), 0.0);
+    vec3 water = (1.0 - F) * body / kAtmoPi * (Esun * nlSea * vis + Esky) + F * Esky / kAtmoPi +
+                 Esun * vis * ggxSpecular(nSea, V, L, look.waterDeep.w, 0.02);
+    float shore = sea ? smoothstep(0.0, max(look.waterShore.x, 1e-3), depth + 0.5 * footprint) : 0.0;
+    colour = mix(land, water, shore);
+  }
+  // Aerial perspective: the surface seen through the air, and the light the air adds.
+  if (kAtmosphere != 0) {
+    vec3 Lin = inScattered(cA, dA, t * dScale, sA, Tv);
+    colour = colour * Tv + Lin;
+  }
+  return colour;
+}
+
+// AgX (Sobotka): a log2 encoding of an inset of the primaries, a sigmoid (the published
+// sixth-degree fit) and the outset, then back to linear for the sRGB encoding. Chosen over ACES
+// because it desaturates towards white as radiance rises instead of skewing hues: a sunlit limb,
+// a bright sky and the sun's disc stay blue, white and yellow rather than turning cyan or purple.
+vec3 agxDisplay(vec3 c) {
+  const mat3 inset = mat3(0.842479062253094, 0.0423282422610123, 0.0423756549057051,
+                          0.0784335999999992, 0.878468636469772, 0.0784336,
+                          0.0792237451477643, 0.0791661274605434, 0.879142973793104);
+  const mat3 outset = mat3(1.19687900512017, -0.0528968517574562, -0.0529716355144438,
+                           -0.0980208811401368, 1.15190312990417, -0.0980434501171241,
+                           -0.0990297440797205, -0.0989611768448433, 1.15107367264116);
+  const float lo = -12.47393, hi = 4.026069;
+  vec3 x = inset * max(c, vec3(1e-10));
+  x = clamp((log2(x) - lo) / (hi - lo), 0.0, 1.0);
+  vec3 x2 = x * x, x4 = x2 * x2;
+  x = 15.5 * x4 * x2 - 40.14 * x4 * x + 31.96 * x4 - 6.868 * x2 * x + 0.4298 * x2 + 0.1191 * x - 0.00232;
+  x = outset * x;
+  return pow(clamp(x, 0.0, 1.0), vec3(2.2));
+}
+vec3 srgbEncode(vec3 c) {
+  vec3 lo = 12.92 * c, hi = 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055;
+  return mix(hi, lo, lessThanEqual(c, vec3(0.0031308)));
+}
+// Triangular dither of one 8-bit step, hashed by pixel: no banding in smooth skies.
+uint packDisplay(vec3 c, ivec2 px) {
+  vec3 e = srgbEncode(agxDisplay(c));
+  float n = hashCell(ivec3(px, 7)) * 0.5 + hashCell(ivec3(px, 13)) * 0.5;  // in [-1, 1], triangular
+  e = clamp(e + n / 255.0, 0.0, 1.0);
+  bool swap = (frame.size.z & 2) != 0;
+  e = swap ? e.bgr : e;
+  uvec3 u = uvec3(e * 255.0 + 0.5);
+  return u.x | (u.y << 8) | (u.z << 16) | (255u << 24);
+}
+
+#endif
