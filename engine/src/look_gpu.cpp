@@ -121,10 +121,27 @@ std::vector<float> LookResources::download(int which) const {
   const VkDeviceSize bytes = VkDeviceSize(img.width) * img.height * 16;
   Buffer b = createBuffer(ctx_, bytes, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
   ctx_.submitAndWait([&](VkCommandBuffer cb) {
+    // To TRANSFER_SRC_OPTIMAL for the copy and back to GENERAL, where the LUTs live.
+    auto layout = [&](VkImageLayout from, VkImageLayout to) {
+      VkImageMemoryBarrier2 ib{VK_STRUCTURE_TYPE_IMAGE_MEMORY_BARRIER_2};
+      ib.srcStageMask = ib.dstStageMask = VK_PIPELINE_STAGE_2_ALL_COMMANDS_BIT;
+      ib.srcAccessMask = ib.dstAccessMask = VK_ACCESS_2_MEMORY_READ_BIT | VK_ACCESS_2_MEMORY_WRITE_BIT;
+      ib.oldLayout = from;
+      ib.newLayout = to;
+      ib.srcQueueFamilyIndex = ib.dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
+      ib.image = img.image;
+      ib.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
+      VkDependencyInfo dep{VK_STRUCTURE_TYPE_DEPENDENCY_INFO};
+      dep.imageMemoryBarrierCount = 1;
+      dep.pImageMemoryBarriers = &ib;
+      vkCmdPipelineBarrier2(cb, &dep);
+    };
+    layout(VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL);
     VkBufferImageCopy r{};
     r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
     r.imageExtent = {img.width, img.height, 1};
-    vkCmdCopyImageToBuffer(cb, img.image, VK_IMAGE_LAYOUT_GENERAL, b.buffer, 1, &r);
+    vkCmdCopyImageToBuffer(cb, img.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, b.buffer, 1, &r);
+    layout(VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, VK_IMAGE_LAYOUT_GENERAL);
   });
   std::vector<float> out(std::size_t(bytes / 4));
   std::memcpy(out.data(), b.mapped, bytes);

@@ -8,9 +8,12 @@ add_executable(gpu_tests
   test_report.cpp
   test_streaming.cpp
   test_stability_gpu.cpp
+  test_look.cpp
   ${PROJECT_SOURCE_DIR}/tools/worldgen/report_cmd.cpp
 )
-target_include_directories(gpu_tests PRIVATE ${PROJECT_SOURCE_DIR}/tools/worldgen)
+# test_look.cpp reads the look's GPU resources (engine/src/look_gpu.hpp) directly.
+target_include_directories(gpu_tests PRIVATE ${PROJECT_SOURCE_DIR}/tools/worldgen
+  ${PROJECT_SOURCE_DIR}/engine/src ${PROJECT_SOURCE_DIR}/shaders)
 regolith_add_shaders(TARGET gpu_tests
   SOURCES shaders/scale.comp shaders/texel_fetch.comp shaders/sample_tiles.comp shaders/noise_eval.comp
           shaders/project_face.comp

@@ -1,0 +1,212 @@
+// The full look on the GPU: the atmosphere's LUTs against the CPU twin, the sky's colours in a
+// render, and terrain shadows against a peak of closed-form shape.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include <glm/geometric.hpp>
+
+#include "gpu_test_context.hpp"
+#include "look_gpu.hpp"
+#include "regolith/engine/atmosphere.hpp"
+#include "regolith/engine/renderer.hpp"
+#include "regolith/terrain/world.hpp"
+
+using namespace regolith;
+using namespace regolith::engine;
+using namespace regolith::terrain;
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+std::unique_ptr<Body> bodyOf(const std::string& toml) { return std::make_unique<Body>(parseWorld(toml)); }
+
+glm::dvec3 rgbAt(const RenderImage& img, int x, int y) {
+  const std::uint32_t p = img.rgba[std::size_t(y) * img.width + x];
+  return {double(p & 255u), double((p >> 8) & 255u), double((p >> 16) & 255u)};
+}
+
+// The mean colour of row y's pixels (8-bit sRGB values).
+glm::dvec3 rowMean(const RenderImage& img, int y) {
+  glm::dvec3 s(0);
+  for (int x = 0; x < img.width; ++x) s += rgbAt(img, x, y);
+  return s / double(img.width);
+}
+
+glm::dvec3 sunAt(const Body& b, double lat, double lon, double azDeg, double elDeg) {
+  const glm::dmat3 enu = b.enuFrame(lat, lon);
+  const double az = azDeg * kPi / 180, el = elDeg * kPi / 180;
+  return std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2];
+}
+
+}  // namespace
+
+TEST(Look, GpuLutsEqualTheCpuTwin) {
+  // Every texel written (alpha 1), none non-finite, and each within 2e-3 relative (or 1e-6 of the
+  // table's largest value) of the CPU build: the same code, so what is left is float rounding
+  // and the device's exp/sqrt, whose errors the integrals accumulate over up to 256 steps.
+  for (const char* preset : {"earth", "mars"}) {
+    const double R = std::string(preset) == "earth" ? 6378137.0 : 3396190.0;
+    const auto body = bodyOf("[shape]\ntype = \"sphere\"\nradius = " + std::to_string(R) +
+                             "\n[atmosphere]\npreset = \"" + preset + "\"\n");
+    LookResources gpu(ctx(), body->desc(), R, true);
+    const Atmosphere cpu(*body->desc().look.atmosphere, R);
+    const std::vector<glm::vec4>* tables[3] = {&cpu.transmittanceTable(), &cpu.multiScatteringTable(),
+                                               &cpu.irradianceTable()};
+    for (int k = 0; k < 3; ++k) {
+      const std::vector<float> g = gpu.download(k);
+      const std::vector<glm::vec4>& c = *tables[k];
+      ASSERT_EQ(g.size(), 4 * c.size()) << preset << " LUT " << k;
+      double top = 0;
+      for (const auto& v : c) top = std::max({top, double(v.x), double(v.y), double(v.z)});
+      double worst = 0;
+      std::size_t unwritten = 0, bad = 0;
+      for (std::size_t i = 0; i < c.size(); ++i) {
+        unwritten += g[4 * i + 3] != 1.0f;
+        for (int ch = 0; ch < 3; ++ch) {
+          const double a = g[4 * i + std::size_t(ch)], b = c[i][ch];
+          if (!std::isfinite(a)) {
+            ++bad;
+            continue;
+          }
+          const double e = std::abs(a - b) / std::max(std::abs(b), 1e-3 * top);
+          worst = std::max(worst, e);
+        }
+      }
+      std::printf("%s LUT %d: %zu texels, largest difference from the CPU twin %.2e (relative)\n", preset, k,
+                  c.size(), worst);
+      EXPECT_EQ(unwritten, 0u) << preset << " LUT " << k;
+      EXPECT_EQ(bad, 0u) << preset << " LUT " << k;
+      EXPECT_LT(worst, 2e-3) << preset << " LUT " << k;
+    }
+  }
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Look, RenderedSkyIsBlueAtTheZenithAndRedAtSunset) {
+  // A bare Earth-sized sphere with the Earth's air, seen from 2 m: rows from 10 degrees below
+  // the horizon (the top of the image at 50 degrees up).
+  const double R = 6378137.0;
+  const auto body = bodyOf("[shape]\ntype = \"sphere\"\nradius = 6378137.0\n[atmosphere]\npreset = \"earth\"\n"
+                           "[tiles]\nN = 17\n");
+  RenderSettings s;
+  s.width = 96;
+  s.height = 96;
+  s.shadows = false;
+  Renderer r(ctx(), *body, s);
+  const Camera cam = cameraFromGeodetic(*body, 0.0, 0.0, 2.0, 0.0, 20.0, 60.0);
+  r.setTiles(uniformTiles(0));
+  auto blueOverRed = [](const glm::dvec3& c) { return c.z / std::max(c.x, 1.0); };
+  r.setSun(sunAt(*body, 0, 0, 180.0, 60.0));  // noon, behind the camera
+  const RenderImage noon = r.render(cam);
+  // The horizon is at pitch 0: row (0.5 - tan(20 deg) / (2 tan(30 deg))) * H from the top... the
+  // rows just above it and the top row.
+  const int horizonRow = int(std::lround((0.5 + std::tan(20 * kPi / 180) / (2 * std::tan(30 * kPi / 180))) * s.height)) - 3;
+  const glm::dvec3 zenithish = rowMean(noon, 0), horizonNoon = rowMean(noon, horizonRow);
+  r.setSun(sunAt(*body, 0, 0, 0.0, 1.0));  // sunset ahead of the camera
+  const RenderImage sunset = r.render(cam);
+  const glm::dvec3 horizonSunset = rowMean(sunset, horizonRow);
+  std::printf("blue/red: top row at noon %.2f, horizon at noon %.2f, horizon at sunset %.2f (row %d)\n",
+              blueOverRed(zenithish), blueOverRed(horizonNoon), blueOverRed(horizonSunset), horizonRow);
+  EXPECT_GT(blueOverRed(zenithish), blueOverRed(horizonNoon));
+  EXPECT_LT(blueOverRed(horizonSunset), blueOverRed(horizonNoon));
+  EXPECT_LT(blueOverRed(horizonSunset), 1.0);
+  // Above the atmosphere looking away from the planet: black, but for the dither (one level).
+  const Camera space = cameraFromGeodetic(*body, 0.0, 0.0, 5.0e5, 0.0, 90.0, 30.0);
+  const RenderImage black = r.render(space);
+  double brightest = 0;
+  for (int y = 0; y < s.height; ++y)
+    for (int x = 0; x < s.width; ++x) brightest = std::max(brightest, glm::length(rgbAt(black, x, y)));
+  EXPECT_LE(brightest, std::sqrt(3.0) * 1.0) << "the sky above the atmosphere is black";
+  // From 1e10 m the planet is a few pixels; the image is defined and the validation layer clean.
+  const Camera far = cameraFromGeodetic(*body, 0.0, 0.0, 1.0e10, 0.0, -90.0, 0.1);
+  r.render(far);
+  (void)R;
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Look, PeakShadowHasItsAnalyticLength) {
+  // A peak H = 400 m, base radius 1 km on a 10,000 km sphere, the sun 10 degrees above the
+  // eastern horizon: the shadow falls west, its tip where the sun's grazing ray leaves the
+  // peak. The analytic tip comes from the closed form of the height (Source::direct), by
+  // bisection on the ground distance with a 0.5 m march towards the sun; the rendered tip is
+  // the farthest dark pixel west of the summit on the summit's image row.
+  const double R = 1.0e7, H = 400.0, rho = 1000.0, el = 10.0;
+  const auto body = bodyOf("[shape]\ntype = \"sphere\"\nradius = 1.0e7\n[[layers]]\ntype = \"peak\"\nheight = 400.0\n"
+                           "radius = 1000.0\n[tiles]\nN = 65\nmax_level = 16\n");
+  const Body& b = *body;
+  const glm::dvec3 sun = sunAt(b, 0, 0, 90.0, el);
+  const glm::dvec3 west = -b.enuFrame(0, 0)[0], up(1, 0, 0);
+  auto groundPoint = [&](double d) {
+    const glm::dvec3 dir = std::cos(d / R) * up + std::sin(d / R) * west;
+    return b.surfaceAt(dir, Source::direct()).position;
+  };
+  auto shadowed = [&](double d) {
+    const glm::dvec3 p = groundPoint(d) + 0.01 * up;
+    for (double s = 0.5; s < 4000.0; s += 0.5) {
+      const glm::dvec3 q = p + s * sun;
+      const glm::dvec3 dir = glm::normalize(q);
+      if (glm::length(q) < b.surfaceAt(dir, Source::direct()).radiusMeters) return true;
+    }
+    return false;
+  };
+  double lo = rho, hi = 4000.0;  // shadowed at lo (the peak's base), lit at hi
+  ASSERT_TRUE(shadowed(lo + 1.0));
+  ASSERT_FALSE(shadowed(hi));
+  for (int i = 0; i < 30; ++i) (shadowed(0.5 * (lo + hi)) ? lo : hi) = 0.5 * (lo + hi);
+  const double analytic = 0.5 * (lo + hi);
+  const double flat = [&] {  // the flat-ground closed form, max_r h(r) / tan(el) + r, for the log
+    double best = 0;
+    for (double q = 0; q <= 1; q += 1e-5) best = std::max(best, H * std::pow(1 - q * q, 4) / std::tan(el * kPi / 180) + q * rho);
+    return best;
+  }();
+
+  RenderSettings s;
+  s.width = 480;
+  s.height = 270;
+  s.aux = true;
+  Renderer r(ctx(), b, s);
+  r.setSun(sun);
+  const Camera cam = cameraFromGeodetic(b, 0.0, 0.0, 2900.0, 0.0, -90.0);
+  const auto keys = tilesAroundCamera(b, cam, s.height, 14, 2000);
+  int deepest = 0;
+  for (const auto& k : keys) deepest = std::max(deepest, k.level);
+  r.setTiles(keys);
+  const RenderImage img = r.render(cam);
+  const double texel = R * (kPi / 2) / double(1 << deepest) / 64.0;
+  const double pixel = 2900.0 * 2 * std::tan(30 * kPi / 180) / s.height;
+  // The summit's row: the row of the pixel nearest the summit (the image centre).
+  const int row = s.height / 2;
+  const double lit = glm::length(rgbAt(img, s.width - 5, row));
+  double tip = 0;
+  for (int x = s.width / 2; x >= 0; --x) {
+    const glm::vec4 a = img.aux[std::size_t(row) * s.width + x];
+    if (a.w < 0) continue;
+    if (glm::length(rgbAt(img, x, row)) < 0.3 * lit) {
+      const glm::dvec3 hitDir = glm::normalize(cam.position + double(a.w) * pixelRay(cam, s.width, s.height, x, row));
+      tip = std::max(tip, R * std::acos(std::clamp(glm::dot(hitDir, up), -1.0, 1.0)));
+    }
+  }
+  // East of the summit nothing is dark but the peak's own far slope, within the base.
+  double eastDark = 0;
+  for (int x = s.width / 2; x < s.width; ++x) {
+    const glm::vec4 a = img.aux[std::size_t(row) * s.width + x];
+    if (a.w >= 0 && glm::length(rgbAt(img, x, row)) < 0.3 * lit) {
+      const glm::dvec3 hitDir = glm::normalize(cam.position + double(a.w) * pixelRay(cam, s.width, s.height, x, row));
+      eastDark = std::max(eastDark, R * std::acos(std::clamp(glm::dot(hitDir, up), -1.0, 1.0)));
+    }
+  }
+  std::printf("peak shadow: rendered tip %.1f m west of the summit, analytic %.1f m (flat ground %.1f m); "
+              "texel %.1f m (level %d), pixel %.1f m; darkest east of the summit at %.1f m\n",
+              tip, analytic, flat, texel, deepest, pixel, eastDark);
+  // Within one texel of the finest tiles (which here are coarser than a pixel).
+  ASSERT_GE(texel, pixel);
+  EXPECT_NEAR(tip, analytic, texel);
+  EXPECT_LT(eastDark, rho);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
