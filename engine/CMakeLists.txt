@@ -42,6 +42,7 @@ endif()
 regolith_add_shaders(TARGET regolith_engine SOURCES ${PROJECT_SOURCE_DIR}/shaders/raymarch.comp
   ${PROJECT_SOURCE_DIR}/shaders/raymarch64.comp
   ${PROJECT_SOURCE_DIR}/shaders/atmosphere_lut.comp
+  ${PROJECT_SOURCE_DIR}/shaders/atmosphere_view.comp
   INCLUDE_DIRS ${PROJECT_SOURCE_DIR}/shaders)
 target_include_directories(regolith_engine PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
 target_compile_definitions(regolith_engine PRIVATE REGOLITH_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")

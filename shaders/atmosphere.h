@@ -19,9 +19,11 @@
 
 #ifdef __cplusplus
 #define ATMO_OUT(T) T&
+#define ATMO_INOUT(T) T&
 #define ATMO_CONST static constexpr
 #else
 #define ATMO_OUT(T) out T
+#define ATMO_INOUT(T) inout T
 #define ATMO_CONST const
 #endif
 
@@ -33,7 +35,13 @@ ATMO_CONST int kMultiScatteringSize = 32;
 ATMO_CONST int kTransmittanceSteps = 256;    // midpoint steps per transmittance texel
 ATMO_CONST int kMultiScatteringDirs = 64;    // 8 x 8 directions per multiple-scattering texel
 ATMO_CONST int kMultiScatteringSteps = 20;   // steps along each of them
-ATMO_CONST int kViewSamples = 28;            // samples along each view ray in the renderer
+ATMO_CONST int kViewSamples = 28;            // samples along a ray in integrateScattering
+// The renderer's view volume (atmosphere_view.comp): per column of 8 x 8 pixels, kViewSlices
+// slices along the ray's part in the atmosphere, slice k ending at t = tMax ((k + 1) / K)^2,
+// each integrated with kSliceSamples midpoint samples.
+ATMO_CONST int kViewSlices = 32;
+ATMO_CONST int kSliceSamples = 2;
+ATMO_CONST int kViewColumnPixels = 8;
 ATMO_CONST float kAtmoPi = 3.14159265358979f;
 
 #ifndef REGOLITH_MEDIUM_DECLARED  // (atmosphere_medium.glsl declares it first on the GPU)
@@ -270,6 +278,43 @@ vec2 irradianceUv(float r, float muS) {
   return vec2(atmoTexelCoord(x, kIrradianceW), atmoTexelCoord(y, kIrradianceH));
 }
 
+// The end of view slice k of a ray tMax long.
+float sliceEnd(int k, float tMax) {
+  float u = float(k + 1) / float(kViewSlices);
+  return tMax * u * u;
+}
+// Adds the ray's segment [tA, tB] to the light scattered towards x (L) and the transmittance
+// (T) so far, with n midpoint samples; phR and phM the phase functions at this ray's angle.
+void scatterSegment(vec3 x, vec3 v, float tA, float tB, vec3 s, float phR, float phM, int n,
+                    ATMO_INOUT(vec3) L, ATMO_INOUT(vec3) T) {
+  float dt = (tB - tA) / float(n);
+  for (int i = 0; i < n; ++i) {
+    vec3 p = x + v * (tA + (float(i) + 0.5f) * dt);
+    float rp = length(p);
+    float h = rp - gMedium.bottom;
+    float muS = dot(p, s) / rp;
+    vec3 sR = gMedium.rayleighScattering * atmoRayleighDensity(h);
+    vec3 sM = gMedium.mieScattering * atmoMieDensity(h);
+    vec3 ext = atmoExtinction(h);
+    vec3 S = sunTransmittance(rp, muS) * (sR * phR + sM * phM) + (sR + sM) * multiScatteringLut(rp, muS);
+    L += T * S * segmentWeight(ext, dt);
+    T *= exp(-ext * dt);
+  }
+}
+// The whole ray as the view volume integrates it: the value at the end of its last slice.
+vec3 integrateViewRay(vec3 x, vec3 v, float tMax, vec3 s, ATMO_OUT(vec3) transmittance) {
+  float nu = dot(v, s);
+  float phR = rayleighPhase(nu), phM = miePhase(gMedium.mieG, nu);
+  vec3 L = vec3(0.0f), T = vec3(1.0f);
+  float tA = 0.0f;
+  for (int k = 0; k < kViewSlices; ++k) {
+    float tB = sliceEnd(k, tMax);
+    scatterSegment(x, v, tA, tB, s, phR, phM, kSliceSamples, L, T);
+    tA = tB;
+  }
+  transmittance = T;
+  return L;
+}
 // The part of the ray x + t v (|x| may be anywhere, inside or far outside) that lies in the
 // atmosphere: [t0, t1], false when it misses. The near root in the form that does not cancel.
 bool atmosphereSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
@@ -286,6 +331,18 @@ bool atmosphereSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
   if (t1 <= 0.0f) return false;
   t0 = c > 0.0f ? c / (-b + sq) : 0.0f;
   return true;
+}
+// The ray's part in the atmosphere up to the ground sphere: [t0, t1]; false when it misses.
+bool viewSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
+  if (!atmosphereSegment(x, v, t0, t1)) return false;
+  // Up to the ground sphere where the ray meets it (from above it: a viewer below it, in a deep
+  // valley, ignores it).
+  float b = dot(x, v);
+  float c = dot(x, x) - gMedium.bottom * gMedium.bottom;
+  vec3 q = x - v * b;
+  float disc = gMedium.bottom * gMedium.bottom - dot(q, q);
+  if (c > 0.0f && b < 0.0f && disc >= 0.0f) t1 = min(t1, c / (-b + sqrt(disc)));
+  return t1 > t0;
 }
 
 #endif

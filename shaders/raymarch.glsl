@@ -34,7 +34,8 @@ layout(constant_id = 8) const int kLook = 0;
 layout(constant_id = 9) const int kAtmosphere = 0;   // 1: the world has an atmosphere (LUTs bound)
 layout(constant_id = 10) const int kShadows = 0;     // 1: a second march towards the sun
 layout(constant_id = 11) const int kMaterials = 0;   // material rules in the look buffer
-layout(constant_id = 12) const int kShadowSteps = 48;
+layout(constant_id = 12) const int kShadowSteps = 32;
+const float kShadowRelax = 1.5;
 
 #include "gpu_types.h"
 
@@ -49,6 +50,8 @@ layout(std140, binding = 7) uniform Look { LookParams look; };
 layout(binding = 8) uniform sampler2DArray transmittanceTex;
 layout(binding = 9) uniform sampler2DArray multiScatteringTex;
 layout(binding = 10) uniform sampler2DArray irradianceTex;
+layout(binding = 11) uniform sampler2DArray viewInscatter;      // the view volume (atmosphere_view.comp)
+layout(binding = 12) uniform sampler2DArray viewTransmittance;
 
 #include "cube_sphere.glsl"
 #include "samplers.glsl"
@@ -490,10 +493,10 @@ float seaAboveRc(vec3 X) {
 const bool kFusedGradient = kMethod == METHOD_HERMITE;
 // At any camera-relative point p, with dir the direction w . dir is taken along and dist the
 // distance that sets the level of detail: the march's points (p = t d) and the shadow ray's.
-float gapAt(vec3 p, vec3 dir, float dist, out float wd, out Under u) {
+float gapAt(vec3 p, vec3 dir, float dist, bool wantGrad, out float wd, out Under u) {
   vec3 X = frame.camDir.xyz * frame.camDir.w + p;
   float rho = max(length(X), 1e-30);
-  u = underPoint(p, dist, kFusedGradient);
+  u = underPoint(p, dist, wantGrad);
   float h = u.h;
   if (kSea != 0) h = max(h, seaAboveRc(X));
   float Cn = frame.camDir.w;
@@ -501,7 +504,7 @@ float gapAt(vec3 p, vec3 dir, float dist, out float wd, out Under u) {
   wd = dot(X, dir) / rho;
   return num / max(rho + (frame.body.x + frame.camAlt.y), 1e-30) - h;
 }
-mreal gap(mreal t, out mreal wd, out Under u) { return gapAt(t * gD, gD, t, wd, u); }
+mreal gap(mreal t, out mreal wd, out Under u) { return gapAt(t * gD, gD, t, kFusedGradient, wd, u); }
 
 // The surface under C + t d for shading: direction, r - R_ref, grad_S r, sea or land; from the
 // march's own sample when it carried the gradient.
@@ -532,7 +535,9 @@ float sunVisibility(vec3 pHit, float tHit, vec3 L) {
     float wd;
     Under u;
     vec3 p = pHit + s * L;
-    float g = gapAt(p, L, tHit + s, wd, u);
+    // The value alone (no gradient), from tiles two levels coarser than the view ray's there
+    // (a shadow needs the occluder's shape, not its texture).
+    float g = gapAt(p, L, 4.0 * (tHit + s), false, wd, u);
     if (g < 0.0) {
       blocked = true;
       break;
@@ -541,7 +546,10 @@ float sunVisibility(vec3 pHit, float tHit, vec3 L) {
     // Above the shell, or rising away faster than any slope: nothing ahead can shade it.
     vec3 X = frame.camDir.xyz * frame.camDir.w + p;
     if (m - wd <= 0.0 || dot(X, X) > frame.body.z * frame.body.z || closest < -1.0) break;
-    s += max(g / min(lam, max(m - wd, 1e-6)), eps);
+    // Over-relaxed by kShadowRelax: a step past the safe one can only land inside the terrain
+    // (then the point is shadowed, which it is) or jump a crest narrower than the excess, a
+    // light leak the penumbra mostly hides; it lets the budget reach a low sun's long shadows.
+    s += max(kShadowRelax * g / min(lam, max(m - wd, 1e-6)), eps);
   }
   return blocked ? 0.0 : smoothstep(-1.0, 1.0, closest);
 }

@@ -14,14 +14,34 @@
 vec3 toAtmosphere(vec3 X) { return vec3(X.xy, X.z * look.radii.z); }
 
 // The light scattered towards the camera along the view ray up to atmosphere-frame distance tEnd
-// (tEnd < 0: the whole ray), times the sun; T the ray's transmittance.
-vec3 inScattered(vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
+// (tEnd < 0: the whole ray), times the sun; T the ray's transmittance. From the view volume
+// (atmosphere_view.comp): the pixel's own depth in its own segment, u = sqrt((t - t0) / (t1 - t0)),
+// is slice coordinate u K; bilinear across columns, linear between the two slices around it.
+vec3 inScattered(ivec2 px, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
   T = vec3(1.0);
   float t0, t1;
-  if (!atmosphereSegment(cA, dA, t0, t1)) return vec3(0.0);
-  if (tEnd >= 0.0) t1 = min(t1, tEnd);
-  if (t1 <= t0) return vec3(0.0);
-  return integrateScattering(cA + dA * t0, dA, t1 - t0, sA, kViewSamples, T) * look.sun.xyz;
+  if (!viewSegment(cA, dA, t0, t1)) return vec3(0.0);
+  float t = tEnd >= 0.0 ? clamp(tEnd, t0, t1) : t1;
+  // Near the horizon and the limb the columns around the pixel end on the ground sphere and
+  // off it by turns: there the pixel integrates its own ray.
+  float tA0, tA1;
+  atmosphereSegment(cA, dA, tA0, tA1);
+  float ownGround = t1 < tA1 - 1e-3 * tA1 ? 1.0 : 0.0;
+  vec2 uvc = (vec2(px) + 0.5) / (vec2(textureSize(viewInscatter, 0).xy) * float(kViewColumnPixels));
+  float around = textureLod(viewInscatter, vec3(uvc, 0.0), 0.0).a;
+  if (abs(around - ownGround) > 1e-3) return integrateScattering(cA + dA * t0, dA, t - t0, sA, kViewSamples, T) * look.sun.xyz;
+  float u = sqrt(clamp((t - t0) / max(t1 - t0, 1e-6), 0.0, 1.0));
+  vec2 uv = uvc;
+  float z = u * float(kViewSlices) - 1.0;  // layer k holds the end of slice k, at u = (k + 1) / K
+  float k0 = floor(z), f = z - k0;
+  int a = int(k0), b = a + 1;
+  vec3 L0 = a >= 0 ? textureLod(viewInscatter, vec3(uv, float(a)), 0.0).rgb : vec3(0.0);
+  vec3 T0 = a >= 0 ? textureLod(viewTransmittance, vec3(uv, float(a)), 0.0).rgb : vec3(1.0);
+  int bb = min(b, kViewSlices - 1);
+  vec3 L1 = textureLod(viewInscatter, vec3(uv, float(bb)), 0.0).rgb;
+  vec3 T1 = textureLod(viewTransmittance, vec3(uv, float(bb)), 0.0).rgb;
+  T = mix(T0, T1, f);
+  return mix(L0, L1, f) * look.sun.xyz;
 }
 
 // A soft band [lo, hi] with fade f (terrain/look.hpp, MaterialRule).
@@ -31,7 +51,7 @@ float ramp(float x, float e, float f) {
 }
 float band(float x, float lo, float hi, float f) { return ramp(x, lo, f) * (1.0 - ramp(x, hi, f)); }
 
-// Value noise in [-1, 1], three octaves, each faded out where its cell is under two pixel
+// Value noise in [-1, 1], two octaves, each faded out where its cell is under two pixel
 // footprints (fp: the footprint in cells of the first octave), so it never aliases.
 float hashCell(ivec3 c) {
   uint h = uint(c.x) * 0x8da6b343u ^ uint(c.y) * 0xd8163841u ^ uint(c.z) * 0xcb1ab31fu;
@@ -53,7 +73,7 @@ float valueNoise(vec3 q) {
 }
 float bandNoise(vec3 q, float fp) {
   float n = 0.0, amp = 0.5, norm = 0.0;
-  for (int k = 0; k < 3; ++k) {
+  for (int k = 0; k < 2; ++k) {
     float keep = clamp(1.5 - 2.0 * fp, 0.0, 1.0);  // cells of 1/fp footprints: fade below 2
     n += amp * keep * valueNoise(q);
     norm += amp;
@@ -114,7 +134,7 @@ vec3 shadeFull(ivec2 px, vec3 d, bool hit, bool inside, float t, Under kept, ino
   }
   vec3 Tv = vec3(1.0);
   if (!hit) {
-    vec3 sky = kAtmosphere != 0 ? inScattered(cA, dA, -1.0, sA, Tv) : vec3(0.0);
+    vec3 sky = kAtmosphere != 0 ? inScattered(px, cA, dA, -1.0, sA, Tv) : vec3(0.0);
     // The sun's disc, seen through the air.
     if (dot(d, L) > cos(look.sun.w)) sky += Tv * look.sun.xyz / (kAtmoPi * look.sun.w * look.sun.w);
     return sky;
@@ -172,7 +192,7 @@ vec3 shadeFull(ivec2 px, vec3 d, bool hit, bool inside, float t, Under kept, ino
   }
   // Aerial perspective: the surface seen through the air, and the light the air adds.
   if (kAtmosphere != 0) {
-    vec3 Lin = inScattered(cA, dA, t * dScale, sA, Tv);
+    vec3 Lin = inScattered(px, cA, dA, t * dScale, sA, Tv);
     colour = colour * Tv + Lin;
   }
   return colour;

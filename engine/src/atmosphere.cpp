@@ -64,7 +64,8 @@ struct Atmosphere::Model : shaderside::Model {};
 
 AtmosphereLutSizes atmosphereLutSizes() {
   using M = shaderside::Model;
-  return {M::kTransmittanceW, M::kTransmittanceH, M::kMultiScatteringSize, M::kIrradianceW, M::kIrradianceH, M::kViewSamples};
+  return {M::kTransmittanceW, M::kTransmittanceH, M::kMultiScatteringSize, M::kIrradianceW, M::kIrradianceH, M::kViewSamples, M::kViewSlices,
+          M::kViewColumnPixels};
 }
 
 Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std::make_unique<Model>()) {
@@ -132,6 +133,24 @@ glm::vec3 Atmosphere::scattering(const glm::dvec3& x, const glm::dvec3& v, doubl
   m_->withMultiple = true;
   if (T) *T = t;
   return L;
+}
+
+glm::vec3 Atmosphere::viewRay(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
+                              glm::vec3* T, bool multiple) const {
+  m_->withMultiple = multiple;
+  glm::vec3 t;
+  const glm::vec3 L = m_->integrateViewRay(glm::vec3(x), glm::vec3(v), float(tMax), glm::vec3(s), t);
+  m_->withMultiple = true;
+  if (T) *T = t;
+  return L;
+}
+
+bool Atmosphere::viewSegment(const glm::dvec3& x, const glm::dvec3& v, double& t0, double& t1) const {
+  float a = 0, b = 0;
+  const bool hit = m_->viewSegment(glm::vec3(x), glm::vec3(v), a, b);
+  t0 = a;
+  t1 = b;
+  return hit;
 }
 
 glm::vec3 Atmosphere::skyIrradiance(double r, double muS) const {

@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include "atmosphere_lut.comp.h"
+#include "atmosphere_view.comp.h"
 #include "regolith/engine/atmosphere.hpp"
 #include "regolith/terrain/error.hpp"
 
@@ -110,6 +111,45 @@ LookResources::LookResources(const Context& ctx, const terrain::WorldDesc& w, do
       computeBarrier(cb);  // this LUT is complete before any later read
     });
   lutMs_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void LookResources::makeView(int width, int height, const Buffer& frame) {
+  const AtmosphereLutSizes z = atmosphereLutSizes();
+  const std::uint32_t px = std::uint32_t(z.viewColumnPixels);
+  const std::uint32_t w = atmosphere_ ? (std::uint32_t(width) + px - 1) / px : 1;
+  const std::uint32_t h = atmosphere_ ? (std::uint32_t(height) + px - 1) / px : 1;
+  const std::uint32_t layers = atmosphere_ ? std::uint32_t(z.viewSlices) : 1;
+  for (auto& img : view_)
+    img = createImage2DArray(ctx_, w, h, layers, VK_FORMAT_R32G32B32A32_SFLOAT,
+                             VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_STORAGE_BIT);
+  if (!atmosphere_) {
+    const float zero[4] = {0, 0, 0, 0};
+    for (auto& img : view_) uploadImageLayer(ctx_, img, 0, zero, sizeof zero);
+    return;
+  }
+  ComputePipelineDesc d;
+  d.spirv = atmosphere_view_comp_spv;
+  d.words = sizeof(atmosphere_view_comp_spv) / sizeof(std::uint32_t);
+  d.bindings = {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
+                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+                VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE};
+  viewPass_ = std::make_unique<ComputePipeline>(ctx_, d);
+  viewPass_->bindBuffer(0, frame);
+  viewPass_->bindBuffer(1, look_);
+  viewPass_->bindImage(2, lut_[0], sampler_);
+  viewPass_->bindImage(3, lut_[1], sampler_);
+  viewPass_->bindImage(4, view_[0]);
+  viewPass_->bindImage(5, view_[1]);
+  viewGroups_[0] = (w + 7) / 8;
+  viewGroups_[1] = (h + 7) / 8;
+  // Compiled now (lavapipe compiles at the first dispatch): no frame pays for it.
+  ctx_.submitAndWait([&](VkCommandBuffer cb) { viewPass_->dispatch(cb, 1, 1, 1); });
+}
+
+void LookResources::recordView(VkCommandBuffer cb) const {
+  if (!viewPass_) return;
+  viewPass_->dispatch(cb, viewGroups_[0], viewGroups_[1], 1);
+  computeBarrier(cb);
 }
 
 LookResources::~LookResources() {

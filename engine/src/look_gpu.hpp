@@ -21,6 +21,12 @@ class LookResources {
   const Image& transmittance() const { return lut_[0]; }
   const Image& multiScattering() const { return lut_[1]; }
   const Image& irradiance() const { return lut_[2]; }
+  // The view volume (atmosphere_view.comp): made for an image size, bound to the renderer's
+  // frame buffer, recorded before each frame's march. Placeholders without an atmosphere.
+  void makeView(int width, int height, const Buffer& frame);
+  void recordView(VkCommandBuffer cb) const;
+  const Image& viewInscatter() const { return view_[0]; }
+  const Image& viewTransmittance() const { return view_[1]; }
   VkSampler sampler() const { return sampler_; }
   bool atmosphere() const { return atmosphere_; }
   int materials() const { return materials_; }
@@ -32,6 +38,9 @@ class LookResources {
   const Context& ctx_;
   Buffer look_;
   Image lut_[3];
+  Image view_[2];
+  std::unique_ptr<ComputePipeline> viewPass_;
+  std::uint32_t viewGroups_[2] = {0, 0};
   VkSampler sampler_ = VK_NULL_HANDLE;
   bool atmosphere_ = false;
   int materials_ = 0;

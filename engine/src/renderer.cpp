@@ -289,6 +289,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
   requireRange("image height", s.height, 1, 8192);
   requireRange("max steps", s.maxSteps, 1, 4096);
   requireRange("relaxation", s.relaxation, 1.0, 1.99);
+  requireRange("shadow steps", s.shadowSteps, 1, 512);
   const auto& t = body.desc().tiles;
   if (s.method != RenderMethod::Reference &&
       t.pad < terrain::requiredPad(terrain::SampleMethod(int(s.method))))
@@ -318,6 +319,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
                 VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
+                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                 VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
   // The look: its LUTs are built now (compute passes), and each part it needs is a constant.
   const bool full = s.look == Look::Full;
@@ -332,7 +334,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                       std::uint32_t(terrain::MarchRule::kRefineMax),
                       std::bit_cast<std::uint32_t>(float(terrain::MarchRule::kRefineWidth)),
                       full ? 1u : 0u, impl_->look->atmosphere() ? 1u : 0u, shadows ? 1u : 0u,
-                      std::uint32_t(impl_->look->materials()), 48u};
+                      std::uint32_t(impl_->look->materials()), std::uint32_t(s.shadowSteps)};
   impl_->pipeline = std::make_unique<ComputePipeline>(ctx, d);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_NEAREST;
@@ -340,6 +342,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
   if (vkCreateSampler(ctx.device(), &si, nullptr, &impl_->sampler) != VK_SUCCESS)
     throw Error("vkCreateSampler failed");
   impl_->frame = createBuffer(ctx, sizeof(gpu::FrameParams), VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
+  impl_->look->makeView(s.width, s.height, impl_->frame);
   const std::size_t px = std::size_t(s.width) * s.height;
   impl_->color = createBuffer(ctx, px * 4,
                               VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
@@ -440,6 +443,8 @@ void Renderer::bindAll() {
   p.bindImage(8, impl_->look->transmittance(), impl_->look->sampler());
   p.bindImage(9, impl_->look->multiScattering(), impl_->look->sampler());
   p.bindImage(10, impl_->look->irradiance(), impl_->look->sampler());
+  p.bindImage(11, impl_->look->viewInscatter(), impl_->look->sampler());
+  p.bindImage(12, impl_->look->viewTransmittance(), impl_->look->sampler());
   if (!impl_->warmed) {
     // lavapipe compiles a pipeline's machine code at its first dispatch: do that now, at load,
     // with an empty image (every invocation returns at once), so no frame pays for it.
@@ -707,6 +712,7 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   const std::uint32_t gx = std::uint32_t((impl_->width + 7) / 8), gy = std::uint32_t((impl_->height + 7) / 8);
   ctx_.submitAndWait([&](VkCommandBuffer cb) {
     impl_->timer->begin(cb, 0);
+    impl_->look->recordView(cb);  // the atmosphere's view volume (nothing without one)
     impl_->pipeline->dispatch(cb, gx, gy, 1);
     impl_->timer->end(cb, 0);
   });

@@ -26,15 +26,15 @@ std::optional<AtmosphereDesc> atmospherePreset(const std::string& name) {
   }
   if (name == "mars") {
     // CO2 Rayleigh scaled from air by number density (610 Pa, 210 K: 8.3e-3 of the Earth's) and
-    // cross-section (2.4x air), scale height 11.1 km; dust of visible optical depth 0.5 mixed
-    // to the same scale height (so 4.5e-5 1/m extinction at the ground), single-scattering
-    // albedo 0.97 / 0.93 / 0.77 at 680 / 550 / 440 nm and asymmetry g = 0.65 (Pathfinder and
-    // MARCI/CRISM retrievals); no ozone to speak of.
+    // cross-section (2.4x air), scale height 11.1 km; dust of visible optical depth 0.3 (a clear
+    // season) mixed to the same scale height (so 2.7e-5 1/m extinction at the ground),
+    // single-scattering albedo 0.97 / 0.93 / 0.77 at 680 / 550 / 440 nm and asymmetry g = 0.65
+    // (Pathfinder and MARCI/CRISM retrievals); no ozone to speak of.
     d.thicknessMeters = 100e3;
     d.rayleighScattering = {0.116e-6, 0.271e-6, 0.662e-6};
     d.rayleighScaleHeight = 11.1e3;
-    d.mieScattering = {4.37e-5, 4.19e-5, 3.47e-5};
-    d.mieAbsorption = {0.135e-5, 0.315e-5, 1.035e-5};
+    d.mieScattering = {2.62e-5, 2.51e-5, 2.08e-5};
+    d.mieAbsorption = {0.081e-5, 0.189e-5, 0.621e-5};
     d.mieScaleHeight = 11.1e3;
     d.mieG = 0.65;
     d.ozoneAbsorption = glm::dvec3(0);

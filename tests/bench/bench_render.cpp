@@ -2,7 +2,9 @@
 // of several frames with timestamp queries, steps per pixel, and the ratios hermite/bicubic and
 // hermite/bilinear from the same run; then renders of every shipped world from orbit, mid
 // altitude and near the ground, and a method-comparison strip, written to the output folder.
-//   bench_render [OUTDIR] [--quick] [--descent] [--only METHOD]
+//   bench_render [OUTDIR] [--quick] [--descent] [--only METHOD] [--look]
+// The method figures use the plain look (geometry and normals); --look instead measures the full
+// look (atmosphere, materials, water, shadows) against the plain one on the same tiles.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -47,6 +49,7 @@ double median(std::vector<double> v) {
 void runDescent(const Context& ctx, const std::string& worlds, int frames, int inFlight) {
   const Body b(loadWorld(worlds + "/earth.toml"));
   RenderSettings rs;
+  rs.look = Look::Plain;  // the figures of docs/performance.md's descent table
   Renderer r(ctx, b, rs);
   StreamSettings ss;
   ss.lod.maxTiles = 1024;
@@ -113,21 +116,71 @@ void runDescent(const Context& ctx, const std::string& worlds, int frames, int i
 
 }  // namespace
 
+// The full look's cost: for the Earth (air, sea, materials) and the default moon (airless), the
+// same fixed tiles drawn plain, full without shadows and full, from orbit, 10 km and 100 m, with
+// a low sun; GPU ms medians and the ratios to plain from one run.
+void runLook(const Context& ctx, const std::string& worlds, const std::string& outDir, int frames) {
+  std::printf("look cost (640x360, hermite, fixed tiles, GPU ms median of %d; ratios to plain from the same run)\n",
+              frames);
+  std::printf("%-8s %-8s %10s %12s %10s %10s %10s\n", "world", "view", "plain", "no shadows", "full",
+              "x nosh", "x full");
+  for (const char* name : {"earth", "default"}) {
+    const Body b(loadWorld(worlds + "/" + name + ".toml"));
+    const auto& c0 = b.desc().camera;
+    const struct {
+      const char* tag;
+      double alt, pitch;
+    } views[] = {{"orbit", 2.0e6, -60}, {"10km", 1.0e4, -15}, {"100m", 100.0, -8}};
+    for (const auto& v : views) {
+      const double h = std::max(b.surfaceAtLatLon(c0.latDeg, c0.lonDeg, Source::direct()).heightMeters, 0.0);
+      const Camera c = cameraFromGeodetic(b, c0.latDeg, c0.lonDeg, h + v.alt, 60.0, v.pitch);
+      const auto keys = tilesAroundCamera(b, c, 360, b.desc().maxLevel, 1000);
+      const glm::dmat3 enu = b.enuFrame(c0.latDeg, c0.lonDeg);
+      const double el = 8.0 * std::acos(-1.0) / 180, az = 100.0 * std::acos(-1.0) / 180;
+      const glm::dvec3 sun = std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2];
+      double ms[3];
+      for (int k = 0; k < 3; ++k) {
+        RenderSettings s;
+        s.width = 640;
+        s.height = 360;
+        s.look = k == 0 ? Look::Plain : Look::Full;
+        s.shadows = k == 2;
+        Renderer r(ctx, b, s);
+        r.setSun(sun);
+        r.setTiles(keys);
+        RenderStats st;
+        RenderImage img = r.render(c, &st);
+        std::vector<double> t;
+        for (int f = 0; f < frames; ++f) {
+          img = r.render(c, &st);
+          t.push_back(st.gpuMs);
+        }
+        ms[k] = median(t);
+        static const char* tags[3] = {"plain", "noshadows", "full"};
+        savePng(outDir + "/look_" + name + "_" + v.tag + "_" + tags[k] + ".png", 640, 360, img.rgba);
+      }
+      std::printf("%-8s %-8s %10.2f %12.2f %10.2f %10.3f %10.3f\n", name, v.tag, ms[0], ms[1], ms[2], ms[1] / ms[0],
+                  ms[2] / ms[0]);
+    }
+  }
+}
+
 int main(int argc, char** argv) {
   std::string outDir = "bench_render_out";
-  bool quick = false, descent = false;
+  bool quick = false, descent = false, look = false;
   int inFlight = 0;  // --in-flight N: the streamer's maxInFlight in the descent (0: its default)
   std::string only;  // --only METHOD: that method alone, fixed and streamed (quick A/B of a change)
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) quick = true;
     else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) only = argv[++i];
     else if (std::strcmp(argv[i], "--descent") == 0) descent = true;
+    else if (std::strcmp(argv[i], "--look") == 0) look = true;
     else if (std::strcmp(argv[i], "--in-flight") == 0 && i + 1 < argc) inFlight = std::atoi(argv[++i]);
     else if (argv[i][0] == '-') {
-      std::printf("usage: bench_render [OUT_DIR] [--quick] [--descent [--in-flight N]] [--only METHOD]\n"
+      std::printf("usage: bench_render [OUT_DIR] [--quick] [--descent [--in-flight N]] [--only METHOD] [--look]\n"
                   "  prints GPU ms per method on one 640x360 view, the ratios, and renders of each\n"
                   "  shipped world into OUT_DIR (default bench_render_out); --descent: the streamed\n"
-                  "  Earth descent instead\n");
+                  "  Earth descent instead; --look: the full look's cost against the plain one\n");
       return std::strcmp(argv[i], "--help") == 0 ? 0 : 2;
     } else outDir = argv[i];
   }
@@ -138,6 +191,10 @@ int main(int argc, char** argv) {
   if (descent) {
     runDescent(ctx, worlds, 30, inFlight);
     return 0;
+  }
+  if (look) {
+    runLook(ctx, worlds, outDir, quick ? 3 : 5);
+    return ctx.messageCount() == 0 ? 0 : 1;
   }
 
   // 1. Methods on two views of the default world: 640x360 from 200 km (about 3.5 steps per
@@ -163,6 +220,7 @@ int main(int argc, char** argv) {
                 "vector");
     auto measure = [&](RenderMethod m, MarchPrecision pr, const char* label) {
       RenderSettings s;
+      s.look = Look::Plain;
       s.width = vs.w;
       s.height = vs.h;
       s.method = m;
@@ -199,6 +257,7 @@ int main(int argc, char** argv) {
     // draw: the level blend, waited for so every frame sees the same tiles).
     auto measureStreamed = [&](RenderMethod m) {
       RenderSettings s;
+      s.look = Look::Plain;
       s.width = vs.w;
       s.height = vs.h;
       s.method = m;

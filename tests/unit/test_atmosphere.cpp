@@ -20,7 +20,7 @@ namespace {
 
 constexpr double kPi = std::numbers::pi;
 constexpr double kEarthRadius = 6378137.0;
-const int kSamples = regolith::engine::atmosphereLutSizes().viewSamples;
+const regolith::engine::AtmosphereLutSizes kSizes = regolith::engine::atmosphereLutSizes();
 
 // The medium in double, written from the model's definition (docs/atmosphere.md), not from the
 // shader's code.
@@ -156,15 +156,16 @@ TEST(Atmosphere, SingleScatteringMatchesBruteForceWithinOnePercent) {
       }() : Brute::exitDistance(x, v, b.Rt);
       const glm::dvec3 ref = b.single(x, v, L, s, 2000, 800);
       glm::vec3 T;
-      const glm::dvec3 got(atm.scattering(x, v, L, s, kSamples, &T, false));
+      const glm::dvec3 got(atm.viewRay(x, v, L, s, &T, false));
       const double e = relErr(got, ref);
       worst = std::max(worst, e);
       if (std::getenv("ATMO_VERBOSE")) std::printf("  %s %s: %.3f%%\n", preset, c.what, 100 * e);
       EXPECT_LT(e, 0.01) << preset << ": " << c.what << " got " << got.x << " " << got.y << " " << got.z
                          << " ref " << ref.x << " " << ref.y << " " << ref.z;
     }
-    std::printf("single scattering (%s, %d samples, %zu view/sun pairs): largest relative error %.3f%%\n",
-                preset, kSamples, std::size(kCases), 100 * worst);
+    std::printf("single scattering (%s, the view volume's %d slices of %d samples, %zu view/sun pairs): "
+                "largest relative error %.3f%%\n",
+                preset, kSizes.viewSlices, 2, std::size(kCases), 100 * worst);
   }
 }
 
@@ -175,11 +176,8 @@ namespace {
 glm::dvec3 skyLuminance(const Atmosphere& atm, const glm::dvec3& x, const glm::dvec3& v, const glm::dvec3& s,
                         bool multiple = true) {
   double t0 = 0, t1 = 0;
-  if (!atm.segment(x, v, t0, t1)) return glm::dvec3(0);
-  const double b = glm::dot(x, v), c = glm::dot(x, x) - atm.bottomRadius() * atm.bottomRadius();
-  // (A viewer below the ground sphere, in a deep valley, ignores it.)
-  if (c > 0 && b < 0 && b * b - c >= 0) t1 = std::min(t1, -b - std::sqrt(b * b - c));
-  return glm::dvec3(atm.scattering(x + v * t0, v, t1 - t0, s, kSamples, nullptr, multiple));
+  if (!atm.viewSegment(x, v, t0, t1)) return glm::dvec3(0);
+  return glm::dvec3(atm.viewRay(x + v * t0, v, t1 - t0, s, nullptr, multiple));
 }
 
 double blueOverRed(const glm::dvec3& L) { return L.z / L.x; }

@@ -15,7 +15,9 @@ namespace regolith::engine {
 
 struct AtmosphereLutSizes {
   int transmittanceW, transmittanceH, multiScattering, irradianceW, irradianceH;
-  int viewSamples;  // samples along each view ray in the renderer
+  int viewSamples;     // samples along a ray in scattering()
+  int viewSlices;      // the renderer's view volume: slices per column
+  int viewColumnPixels;  // and the column's width and height in pixels
 };
 AtmosphereLutSizes atmosphereLutSizes();
 
@@ -44,6 +46,13 @@ class Atmosphere {
   // concurrent calls on one object.
   glm::vec3 scattering(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
                        int samples, glm::vec3* T = nullptr, bool multiple = true) const;
+  // The same light as the renderer's view volume integrates it (kViewSlices slices of
+  // kSliceSamples samples, shaders/atmosphere.h): the value at its last slice.
+  glm::vec3 viewRay(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
+                    glm::vec3* T = nullptr, bool multiple = true) const;
+  // The part of the ray inside the atmosphere and above the ground sphere (what a view ray of
+  // the renderer integrates when it meets no terrain); false when there is none.
+  bool viewSegment(const glm::dvec3& x, const glm::dvec3& v, double& t0, double& t1) const;
   // The sky's irradiance on a horizontal surface at radius r, sun at cosine muS, from the LUT.
   glm::vec3 skyIrradiance(double r, double muS) const;
   // Where the ray x + t v is inside the atmosphere: false when it misses.

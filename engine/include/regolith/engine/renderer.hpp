@@ -54,6 +54,7 @@ struct RenderSettings {
   int width = 640, height = 360;
   Look look = Look::Full;
   bool shadows = true;  // full look: terrain shadows from a second march towards the sun
+  int shadowSteps = 32; // that march's step budget (a ray still unoccluded then counts as lit)
   RenderMethod method = RenderMethod::Hermite;
   int maxSteps = 256;
   bool aux = false;  // also return per-pixel normal and distance
