@@ -113,7 +113,9 @@ float ggxSpecular(vec3 N, vec3 V, vec3 L, float rough, float F0) {
   float D = a2 / (kAtmoPi * den * den);
   float k = a * 0.5;
   float Vis = 1.0 / ((nl * (1.0 - k) + k) * (nv * (1.0 - k) + k));
-  float F = F0 + (1.0 - F0) * pow(1.0 - max(dot(Hh, V), 0.0), 5.0);
+  // Schlick's grazing rise damped by the roughness (rough ground, soil and vegetation, shadows and
+  // masks its own microfacets far more than GGX's Smith term allows; water keeps its rise).
+  float F = F0 + (max(1.0 - rough, F0) - F0) * pow(1.0 - max(dot(Hh, V), 0.0), 5.0);
   return D * Vis * F * 0.25 * nl;
 }
 

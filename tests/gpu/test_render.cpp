@@ -340,6 +340,7 @@ TEST(Render, GoldenImageOfTheDefaultWorld) {
   s.width = 320;
   s.height = 180;
   Renderer r(ctx(), b, s);
+  r.setSun({-0.3, 1.0, 0.5});  // the golden image's sun (the world's own is now a low one)
   const Camera cam = cameraFromGeodetic(b, 10.0, 20.0, 2.0e5, 30.0, -50.0);
   r.setTiles(tilesAroundCamera(b, cam, s.height, 8, 400));
   const RenderImage img = r.render(cam);
