@@ -3,7 +3,8 @@
 // kViewColumnPixels x kViewColumnPixels pixels, the ray through its centre, integrated slice by
 // slice over its part in the atmosphere above the ground sphere; layer k holds the light
 // scattered towards the camera (rgb, per unit sun illuminance) and the transmittance at the end
-// of slice k. raymarch.glsl interpolates both at each pixel's own hit distance.
+// of slice k (alpha: whether the ray ends on the ground sphere, and the segment's length).
+// raymarch.glsl interpolates both at each pixel's own hit distance.
 #extension GL_GOOGLE_include_directive : require
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 
@@ -47,6 +48,6 @@ void main() {
     scatterSegment(x, dA, tA, tB, sA, phR, phM, kSliceSamples, L, T);
     tA = tB;
     imageStore(inscatter, ivec3(col, s), vec4(L, ground));
-    imageStore(transmittance, ivec3(col, s), vec4(T, 1.0));
+    imageStore(transmittance, ivec3(col, s), vec4(T, tMax));
   }
 }

@@ -23,13 +23,16 @@ vec3 inScattered(ivec2 px, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
   if (!viewSegment(cA, dA, t0, t1)) return vec3(0.0);
   float t = tEnd >= 0.0 ? clamp(tEnd, t0, t1) : t1;
   // Near the horizon and the limb the columns around the pixel end on the ground sphere and
-  // off it by turns: there the pixel integrates its own ray.
+  // off it by turns, or their segments' lengths change fast: there the pixel integrates its own
+  // ray (a thin band: few vectors pay for it).
   float tA0, tA1;
   atmosphereSegment(cA, dA, tA0, tA1);
   float ownGround = t1 < tA1 - 1e-3 * tA1 ? 1.0 : 0.0;
   vec2 uvc = (vec2(px) + 0.5) / (vec2(textureSize(viewInscatter, 0).xy) * float(kViewColumnPixels));
   float around = textureLod(viewInscatter, vec3(uvc, 0.0), 0.0).a;
-  if (abs(around - ownGround) > 1e-3) return integrateScattering(cA + dA * t0, dA, t - t0, sA, kViewSamples, T) * look.sun.xyz;
+  float lengthAround = textureLod(viewTransmittance, vec3(uvc, 0.0), 0.0).a;
+  if (abs(around - ownGround) > 1e-3 || abs(lengthAround - (t1 - t0)) > 0.05 * (t1 - t0))
+    return integrateScattering(cA + dA * t0, dA, t - t0, sA, kViewSamples, T) * look.sun.xyz;
   float u = sqrt(clamp((t - t0) / max(t1 - t0, 1e-6), 0.0, 1.0));
   vec2 uv = uvc;
   float z = u * float(kViewSlices) - 1.0;  // layer k holds the end of slice k, at u = (k + 1) / K
