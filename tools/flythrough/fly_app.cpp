@@ -131,6 +131,12 @@ class FlyApp {
   };
   std::vector<Slot> slots_;
   RenderMethod method_ = RenderMethod::Hermite;
+  // Time of day: the sun's azimuth and elevation where the camera is (HUD sliders), applied to
+  // every renderer; the world's own sun until they are moved.
+  float sunAzimuth_ = 0, sunElevation_ = 45;
+  bool sunOverride_ = false;
+  glm::dvec3 sunDir_{1, 0, 0};
+  void applySun();
   std::uint64_t frameNo_ = 0;
 
   // Tiles: the streaming quadtree (one streamer per world, shared by the renderers), or a
@@ -290,6 +296,16 @@ bool FlyApp::openWorldNamed(const std::string& arg, bool firstLoad) {
   streamer_.reset();
   overlayTiles_.clear();
   body_ = std::move(body);
+  sunOverride_ = false;
+  {
+    // The world's sun as azimuth and elevation at the start camera (the sliders' start).
+    const auto& c0 = body_->desc().camera;
+    const glm::dmat3 enu = body_->enuFrame(c0.latDeg, c0.lonDeg);
+    const glm::dvec3 s = body_->desc().sunDirection;
+    const double rad = 180.0 / std::acos(-1.0);
+    sunElevation_ = float(std::asin(std::clamp(glm::dot(s, enu[2]), -1.0, 1.0)) * rad);
+    sunAzimuth_ = float(std::fmod(std::atan2(glm::dot(s, enu[0]), glm::dot(s, enu[1])) * rad + 360.0, 360.0));
+  }
   if (opt_.level < 0) {
     terrain::StreamSettings ss;
     ss.lod.maxTiles = std::size_t(opt_.maxTiles);
@@ -384,6 +400,7 @@ engine::Renderer* FlyApp::activeRenderer(int w, int h) {
     s.bgra = presenter_ ? presenter_->bgra() : false;
     slots_.push_back({method_, w, h, std::make_unique<engine::Renderer>(*ctx_, *body_, s), 0, 0, 0});
     slot = &slots_.back();
+    if (sunOverride_) slot->r->setSun(sunDir_);
     slot->createMs = msBetween(t0, Clock::now());
     std::printf("flythrough: renderer %s %dx%d created in %.0f ms\n", engine::toString(method_), w,
                 h, slot->createMs);
@@ -798,6 +815,17 @@ void FlyApp::drawHud(double frameMs) {
     updateTiles(true);
     keepAboveGround(cam_);
   }
+  if (body_) {
+    ImGui::SetNextItemWidth(150);
+    bool moved = ImGui::SliderFloat("sun elevation", &sunElevation_, -10.0f, 90.0f, "%.1f deg");
+    ImGui::SameLine();
+    ImGui::SetNextItemWidth(150);
+    moved |= ImGui::SliderFloat("azimuth", &sunAzimuth_, 0.0f, 360.0f, "%.0f deg");
+    if (moved) {
+      sunOverride_ = true;
+      applySun();
+    }
+  }
   if (ImGui::Button(recording_ ? "stop recording (R)" : "record path (R)")) toggleRecording();
   ImGui::SameLine();
   if (ImGui::Button("screenshot (F12)")) pendingShot_ = "auto";
@@ -829,6 +857,14 @@ void FlyApp::setTitle(double frameMs) {
     std::snprintf(buf, sizeof buf, "Regolith flythrough - no world loaded");
   }
   glfwSetWindowTitle(window_, buf);
+}
+
+void FlyApp::applySun() {
+  const GeoPose g = geoPose(*body_, cam_);
+  const glm::dmat3 enu = body_->enuFrame(g.latDeg, g.lonDeg);
+  const double k = std::acos(-1.0) / 180.0, az = sunAzimuth_ * k, el = sunElevation_ * k;
+  sunDir_ = std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2];
+  for (auto& s : slots_) s.r->setSun(sunDir_);
 }
 
 void FlyApp::saveScreenshot(const std::string& path) {
