@@ -6,6 +6,7 @@ include(RegolithEngineDeps)
 add_library(regolith_engine ${REGOLITH_LIBRARY_TYPE}
   src/atmosphere.cpp
   src/context.cpp
+  src/display.cpp
   src/glsl.cpp
   src/look_gpu.cpp
   src/presenter.cpp

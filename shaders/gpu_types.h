@@ -31,7 +31,8 @@ REGOLITH_STRUCT(FrameParams) {
                        // w: the slope bound m >= |grad_S r| / r
   vec4 shapeParams;    // x: shape kind (0 sphere, 1 ellipsoid, 2 tiles only), y: a, z: c (polar radius), w: projection (0 gnomonic, 1 equi-angular)
   vec4 tileParams;     // x: N, y: pad, z: stride (N + 2 pad), w: number of tiles
-  ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth, bit 1: BGRA), w: unused
+  ivec4 size;          // x: width, y: height, z: flags (bit 0: write normals/depth, bit 1: BGRA,
+                       // bit 2: write linear radiance), w: unused
   vec4 lod;            // x: unused (streamed or fixed tiles is the pipeline's kStreamed constant);
                        // y: lod bias (lambda = bias - log2(distance)), z: blend start,
                        // w: over-relaxation omega of the march (1: plain safe steps)

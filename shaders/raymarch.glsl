@@ -52,6 +52,7 @@ layout(binding = 9) uniform sampler2DArray multiScatteringTex;
 layout(binding = 10) uniform sampler2DArray irradianceTex;
 layout(binding = 11) uniform sampler2DArray viewInscatter;      // the view volume (atmosphere_view.comp)
 layout(binding = 12) uniform sampler2DArray viewTransmittance;
+layout(std430, binding = 13) writeonly buffer Radiance { vec4 radiance[]; };  // linear, before the display transform
 
 #include "cube_sphere.glsl"
 #include "samplers.glsl"
@@ -765,5 +766,6 @@ void main() {
   if (kLook != 0) colour = shadeFull(px, d, disc >= 0.0 && hit, inside, float(t), kept, auxv);
   color[idx] = kLook != 0 ? packDisplay(colour, px) : packColour(colour);
   if ((frame.size.z & 1) != 0) aux[idx] = auxv;
+  if ((frame.size.z & 4) != 0) radiance[idx] = vec4(colour, 1.0);
   steps[idx] = n;
 }

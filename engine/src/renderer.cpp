@@ -254,7 +254,7 @@ struct Renderer::Impl {
     streamed = streamedTiles;
     warmed = false;
   }
-  Buffer frame, tiles, pages, color, aux, steps;
+  Buffer frame, tiles, pages, color, aux, steps, radiance;
   engine::Image atlas;
   VkSampler sampler = VK_NULL_HANDLE;
   std::unique_ptr<GpuTimer> timer;
@@ -320,7 +320,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
                 VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                 VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
-                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER};
+                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
   // The look: its LUTs are built now (compute passes), and each part it needs is a constant.
   const bool full = s.look == Look::Full;
   impl_->look = std::make_unique<LookResources>(ctx, body.desc(), body.referenceRadius(), full);
@@ -347,6 +347,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
   impl_->color = createBuffer(ctx, px * 4,
                               VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
   impl_->aux = createBuffer(ctx, s.aux ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  impl_->radiance = createBuffer(ctx, s.radiance ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->steps = createBuffer(ctx, px * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->timer = std::make_unique<GpuTimer>(ctx, 1);
   impl_->width = s.width;
@@ -445,6 +446,7 @@ void Renderer::bindAll() {
   p.bindImage(10, impl_->look->irradiance(), impl_->look->sampler());
   p.bindImage(11, impl_->look->viewInscatter(), impl_->look->sampler());
   p.bindImage(12, impl_->look->viewTransmittance(), impl_->look->sampler());
+  p.bindBuffer(13, impl_->radiance);
   if (!impl_->warmed) {
     // lavapipe compiles a pipeline's machine code at its first dispatch: do that now, at load,
     // with an empty image (every invocation returns at once), so no frame pays for it.
@@ -665,7 +667,8 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
                    float(w.tiles.projection == terrain::Projection::Gnomonic ? 0 : 1)};
   f.tileParams = {float(w.tiles.N), float(w.tiles.pad), float(w.tiles.N + 2 * w.tiles.pad),
                   float(impl_->tileCount)};
-  f.size = {impl_->width, impl_->height, (settings_.aux ? 1 : 0) | (settings_.bgra ? 2 : 0), 0};
+  f.size = {impl_->width, impl_->height,
+            (settings_.aux ? 1 : 0) | (settings_.bgra ? 2 : 0) | (settings_.radiance ? 4 : 0), 0};
   f.lod = {0.0f, 0.0f, 0.0f, float(settings_.relaxation)};
   if (impl_->streamer)
     f.lod = {0.0f, float(impl_->bias), float(impl_->streamer->settings().lod.blendStart),
@@ -727,6 +730,10 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   if (settings_.aux) {
     img.aux.resize(n);
     downloadBuffer(ctx_, impl_->aux, img.aux.data(), n * 16);
+  }
+  if (settings_.radiance) {
+    img.radiance.resize(n);
+    downloadBuffer(ctx_, impl_->radiance, img.radiance.data(), n * 16);
   }
   if (stats) {
     stats->gpuMs = impl_->timer->milliseconds(0);

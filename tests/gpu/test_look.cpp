@@ -13,6 +13,7 @@
 #include "gpu_test_context.hpp"
 #include "look_gpu.hpp"
 #include "regolith/engine/atmosphere.hpp"
+#include "regolith/engine/display.hpp"
 #include "regolith/engine/renderer.hpp"
 #include "regolith/terrain/world.hpp"
 
@@ -208,5 +209,33 @@ TEST(Look, PeakShadowHasItsAnalyticLength) {
   ASSERT_GE(texel, pixel);
   EXPECT_NEAR(tip, analytic, texel);
   EXPECT_LT(eastDark, rho);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Look, RadianceIsTheImageBeforeTheDisplayTransform) {
+  // RenderSettings::radiance (worldgen render --exr): finite, non-negative, and the displayed
+  // image is its display transform (displayEncode, the same code on the CPU) within the dither's
+  // one level plus one of rounding, on the Earth at a low sun.
+  const Body b(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  RenderSettings s;
+  s.width = 160;
+  s.height = 90;
+  s.radiance = true;
+  Renderer r(ctx(), b, s);
+  const auto& c0 = b.desc().camera;
+  const Camera cam = cameraFromGeodetic(b, c0.latDeg, c0.lonDeg, c0.altitudeMeters, c0.headingDeg, c0.pitchDeg);
+  r.setTiles(tilesAroundCamera(b, cam, s.height, 10, 300));
+  const RenderImage img = r.render(cam);
+  ASSERT_EQ(img.radiance.size(), img.rgba.size());
+  int worst = 0;
+  for (std::size_t i = 0; i < img.rgba.size(); ++i) {
+    const glm::vec3 e = displayEncode(glm::vec3(img.radiance[i]));
+    for (int c = 0; c < 3; ++c) {
+      ASSERT_TRUE(std::isfinite(img.radiance[i][c]) && img.radiance[i][c] >= 0.0f) << i;
+      worst = std::max(worst, std::abs(int((img.rgba[i] >> (8 * c)) & 255u) - int(std::lround(e[c] * 255.0f))));
+    }
+  }
+  std::printf("radiance: the displayed image is displayEncode(radiance) within %d levels\n", worst);
+  EXPECT_LE(worst, 2);
   EXPECT_EQ(ctx().messageCount(), 0u);
 }

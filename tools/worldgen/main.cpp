@@ -270,7 +270,7 @@ int main(int argc, char** argv) {
   render->add_option("--level", ra.level, "uniform tile level (default: the streaming quadtree)")
       ->check(CLI::Range(0, 8));
   render->add_option("-o,--output", ra.output, "output image (.png, or .exr with --exr)");
-  render->add_flag("--exr", ra.exr, "write an EXR with depth (Z) and normals (N.X, N.Y, N.Z)");
+  render->add_flag("--exr", ra.exr, "write an EXR: linear radiance before tone mapping, depth (Z) and normals (N.X, N.Y, N.Z)");
   render->add_flag("--stats", ra.stats, "print steps per pixel");
   render->add_option("--frames", ra.frames, "frames to time (median)")->check(CLI::Range(1, 100));
   render->add_option("--max-tiles", ra.maxTiles, "tile budget of the streaming selection")

@@ -28,11 +28,13 @@ void writeImage(const std::string& path, const RenderImage& img, bool exr) {
     tools::writeRgb8(path, img.width, img.height, img.rgba);
     return;
   }
-  // EXR: linear RGB, alpha (1 where terrain), Z (distance in metres, inf for sky), normals.
+  // EXR: linear radiance before the display transform (exposed: 1 is a sunlit white surface at
+  // the world's exposure), alpha (1 where terrain), Z (distance in metres, inf for sky), normals.
   std::vector<float> px(n * 8);
   for (std::size_t i = 0; i < n; ++i) {
     for (int c = 0; c < 3; ++c)
-      px[8 * i + c] = std::pow(float((img.rgba[i] >> (8 * c)) & 0xffu) / 255.0f, 2.2f);
+      px[8 * i + c] = img.radiance.empty() ? std::pow(float((img.rgba[i] >> (8 * c)) & 0xffu) / 255.0f, 2.2f)
+                                           : img.radiance[i][c];
     const glm::vec4 a = img.aux.empty() ? glm::vec4(0, 0, 0, -1) : img.aux[i];
     px[8 * i + 3] = a.w >= 0 ? 1.0f : 0.0f;
     px[8 * i + 4] = a.w >= 0 ? a.w : INFINITY;
@@ -64,6 +66,7 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   s.height = a.height;
   s.method = renderMethodFromString(a.method);
   s.aux = a.exr;
+  s.radiance = a.exr;
   s.relaxation = a.relaxation;
   s.precision = marchPrecisionFromString(a.precision);
   s.boundAlongRay = a.stepBound != "lipschitz";

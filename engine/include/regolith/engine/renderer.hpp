@@ -58,6 +58,9 @@ struct RenderSettings {
   RenderMethod method = RenderMethod::Hermite;
   int maxSteps = 256;
   bool aux = false;  // also return per-pixel normal and distance
+  // Also return each pixel's linear radiance before exposure's display transform (full look:
+  // scaled by the exposure, so 1 is a sunlit white surface at EV100 15; plain: the fixed shading).
+  bool radiance = false;
   double hitFraction = 0.25;  // stop when the gap is below this fraction of a pixel footprint
   bool bgra = false;          // pack pixels as BGRA (for BGRA swapchains)
   // Over-relaxed safe steps (omega in [1, 2); 1: plain safe steps). A relaxed step that may have
@@ -108,6 +111,7 @@ struct RenderImage {
   int width = 0, height = 0;
   std::vector<std::uint32_t> rgba;  // RGBA8, row 0 at the top
   std::vector<glm::vec4> aux;       // normal.xyz and distance (-1: sky), when requested
+  std::vector<glm::vec4> radiance;  // linear RGB (w = 1), when requested
   std::vector<std::uint32_t> steps; // height evaluations per pixel
 };
 
