@@ -9,17 +9,18 @@ OUT=docs/gallery
 SIZE=${SIZE:-640x360}
 mkdir -p "$OUT"
 # world lat lon heading sun-azimuth sun-elevation orbit-altitude mid-altitude near-altitude
-# (altitudes above the ground there; small bodies get heights in proportion to their size)
+# orbit-pitch mid-pitch (altitudes above the ground there; small bodies get heights in
+# proportion to their size, and look more steeply down)
 shots=(
-  "earth 37.0 25.5 300 250 10 2.0e6 1.0e4 100"
-  "mars -14.0 -59.0 45 120 15 1.5e6 1.0e4 100"
-  "moon 0.0 90.0 0 90 8 1.5e6 1.0e4 100"
-  "default 10.0 20.0 30 110 12 1.0e6 1.0e4 100"
-  "rubble 20.0 0.0 0 90 15 750 100 10"
-  "bilobe 0.0 0.0 0 90 25 3000 400 30"
+  "earth 37.0 25.5 300 250 10 2.0e6 1.0e4 100 -50 -15"
+  "mars -14.0 -59.0 45 120 15 1.5e6 1.0e4 100 -50 -15"
+  "moon 0.0 90.0 0 90 8 1.5e6 1.0e4 100 -50 -15"
+  "default 10.0 20.0 30 110 12 1.0e6 1.0e4 100 -50 -15"
+  "rubble 20.0 0.0 0 90 15 750 150 10 -90 -45"
+  "bilobe 0.0 0.0 0 90 25 3000 600 30 -90 -45"
 )
 for s in "${shots[@]}"; do
-  read -r name lat lon heading saz sel orbit mid near <<<"$s"
+  read -r name lat lon heading saz sel orbit mid near orbitPitch midPitch <<<"$s"
   if [[ $name == bilobe ]] && ! $W info bilobe >/dev/null 2>&1; then
     echo "gallery: skipping bilobe (this build has no OpenVDB)"
     continue
@@ -27,8 +28,8 @@ for s in "${shots[@]}"; do
   ground=$($W query "$name" --lat "$lat" --lon "$lon" --reference | awk '/^geodetic height/ {print $7}')
   for view in orbit mid near; do
     case $view in
-      orbit) alt=$orbit; pitch=-50 ;;
-      mid) alt=$mid; pitch=-15 ;;
+      orbit) alt=$orbit; pitch=$orbitPitch ;;
+      mid) alt=$mid; pitch=$midPitch ;;
       near) alt=$near; pitch=-6 ;;
     esac
     camAlt=$(awk -v g="$ground" -v a="$alt" 'BEGIN { printf "%.3f", (g > 0 ? g : 0) + a }')
