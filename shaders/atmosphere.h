@@ -214,6 +214,23 @@ vec3 integrateMultiScattering(float r, float muS) {
   return L2 / max(vec3(1.0f) - fms, vec3(1e-6f));
 }
 
+// One sample of a view ray at distance t standing for a segment dt long: the single scattering
+// (real phases phR, phM) and the multiple (Psi_ms) of the air there, added to L through the
+// transmittance T so far in the energy-conserving form, then T carried across the segment.
+void scatterSample(vec3 x, vec3 v, float t, float dt, vec3 s, float phR, float phM, ATMO_INOUT(vec3) L,
+                   ATMO_INOUT(vec3) T) {
+    vec3 p = x + v * t;
+    float rp = length(p);
+    float h = rp - gMedium.bottom;
+    float muS = dot(p, s) / rp;
+    vec3 sR = gMedium.rayleighScattering * atmoRayleighDensity(h);
+    vec3 sM = gMedium.mieScattering * atmoMieDensity(h);
+    vec3 ext = atmoExtinction(h);
+    vec3 S = sunTransmittance(rp, muS) * (sR * phR + sM * phM) + (sR + sM) * multiScatteringLut(rp, muS);
+    L += T * S * segmentWeight(ext, dt);
+    T *= exp(-ext * dt);
+}
+
 // The light scattered towards x along the view ray x + t v, t in [0, tMax] (all in the atmosphere
 // frame), per unit sun illuminance, with the sun in direction s; the ray's transmittance comes
 // back in `transmittance`. Midpoint samples crowd towards the ray's lowest point tc (where the
@@ -235,16 +252,7 @@ vec3 integrateScattering(vec3 x, vec3 v, float tMax, vec3 s, int samples, ATMO_O
     float t = before ? tc * mix(um, 1.0f - (1.0f - um) * (1.0f - um), 0.5f) : tc + (tMax - tc) * um * um;
     float dt = t1 - tPrev;
     tPrev = t1;
-    vec3 p = x + v * t;
-    float rp = length(p);
-    float h = rp - gMedium.bottom;
-    float muS = dot(p, s) / rp;
-    vec3 sR = gMedium.rayleighScattering * atmoRayleighDensity(h);
-    vec3 sM = gMedium.mieScattering * atmoMieDensity(h);
-    vec3 ext = atmoExtinction(h);
-    vec3 S = sunTransmittance(rp, muS) * (sR * phR + sM * phM) + (sR + sM) * multiScatteringLut(rp, muS);
-    L += T * S * segmentWeight(ext, dt);
-    T *= exp(-ext * dt);
+    scatterSample(x, v, t, dt, s, phR, phM, L, T);
   }
   transmittance = T;
   return L;
@@ -288,18 +296,7 @@ float sliceEnd(int k, float tMax) {
 void scatterSegment(vec3 x, vec3 v, float tA, float tB, vec3 s, float phR, float phM, int n,
                     ATMO_INOUT(vec3) L, ATMO_INOUT(vec3) T) {
   float dt = (tB - tA) / float(n);
-  for (int i = 0; i < n; ++i) {
-    vec3 p = x + v * (tA + (float(i) + 0.5f) * dt);
-    float rp = length(p);
-    float h = rp - gMedium.bottom;
-    float muS = dot(p, s) / rp;
-    vec3 sR = gMedium.rayleighScattering * atmoRayleighDensity(h);
-    vec3 sM = gMedium.mieScattering * atmoMieDensity(h);
-    vec3 ext = atmoExtinction(h);
-    vec3 S = sunTransmittance(rp, muS) * (sR * phR + sM * phM) + (sR + sM) * multiScatteringLut(rp, muS);
-    L += T * S * segmentWeight(ext, dt);
-    T *= exp(-ext * dt);
-  }
+  for (int i = 0; i < n; ++i) scatterSample(x, v, tA + (float(i) + 0.5f) * dt, dt, s, phR, phM, L, T);
 }
 // The whole ray as the view volume integrates it: the value at the end of its last slice.
 vec3 integrateViewRay(vec3 x, vec3 v, float tMax, vec3 s, ATMO_OUT(vec3) transmittance) {

@@ -157,12 +157,4 @@ glm::vec3 Atmosphere::skyIrradiance(double r, double muS) const {
   return Model::sample(m_->irr, Model::kIrradianceW, Model::kIrradianceH, m_->irradianceUv(float(r), float(muS)));
 }
 
-bool Atmosphere::segment(const glm::dvec3& x, const glm::dvec3& v, double& t0, double& t1) const {
-  float a = 0, b = 0;
-  const bool hit = m_->atmosphereSegment(glm::vec3(x), glm::vec3(v), a, b);
-  t0 = a;
-  t1 = b;
-  return hit;
-}
-
 }  // namespace regolith::engine

@@ -146,7 +146,7 @@ TEST(Atmosphere, SingleScatteringMatchesBruteForceWithinOnePercent) {
     const double R = std::string(preset) == "earth" ? kEarthRadius : 3389500.0;
     Atmosphere atm(d, R);
     Brute b(d, R);
-    double worst = 0;
+    double worst = 0, worstBand = 0;
     for (const Case& c : kCases) {
       const glm::dvec3 x(0, 0, R + c.alt);
       const glm::dvec3 v = dirFrom(c.viewEl, 0), s = dirFrom(c.sunEl, c.sunAz);
@@ -157,15 +157,19 @@ TEST(Atmosphere, SingleScatteringMatchesBruteForceWithinOnePercent) {
       const glm::dvec3 ref = b.single(x, v, L, s, 2000, 800);
       glm::vec3 T;
       const glm::dvec3 got(atm.viewRay(x, v, L, s, &T, false));
-      const double e = relErr(got, ref);
+      // The horizon and limb band's own-ray integral (28 samples crowded towards the ray's
+      // lowest point), to the same bar.
+      const glm::dvec3 band(atm.scattering(x, v, L, s, kSizes.viewSamples, nullptr, false));
+      const double e = std::max(relErr(got, ref), relErr(band, ref));
+      worstBand = std::max(worstBand, relErr(band, ref));
       worst = std::max(worst, e);
       if (std::getenv("ATMO_VERBOSE")) std::printf("  %s %s: %.3f%%\n", preset, c.what, 100 * e);
       EXPECT_LT(e, 0.01) << preset << ": " << c.what << " got " << got.x << " " << got.y << " " << got.z
                          << " ref " << ref.x << " " << ref.y << " " << ref.z;
     }
-    std::printf("single scattering (%s, the view volume's %d slices of %d samples, %zu view/sun pairs): "
-                "largest relative error %.3f%%\n",
-                preset, kSizes.viewSlices, 2, std::size(kCases), 100 * worst);
+    std::printf("single scattering (%s, %zu view/sun pairs): largest relative error %.3f%% (the view volume's "
+                "%d slices of 2 samples and the band's %d samples), %.3f%% (the band alone)\n",
+                preset, std::size(kCases), 100 * worst, kSizes.viewSlices, kSizes.viewSamples, 100 * worstBand);
   }
 }
 

@@ -42,7 +42,8 @@ class Atmosphere {
   glm::vec3 transmittanceDirect(double r, double mu) const;
   // The light scattered towards x (atmosphere frame, metres from the centre) along the ray
   // x + t v, t in [0, tMax], per unit sun illuminance, the sun in direction s (unit); the ray's
-  // transmittance in *T when given. Single scattering only when multiple is false. Not for
+  // transmittance in *T when given. With samples = viewSamples, what the renderer computes for
+  // the pixels of the horizon and limb band. Single scattering only when multiple is false. Not for
   // concurrent calls on one object.
   glm::vec3 scattering(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
                        int samples, glm::vec3* T = nullptr, bool multiple = true) const;
@@ -55,8 +56,6 @@ class Atmosphere {
   bool viewSegment(const glm::dvec3& x, const glm::dvec3& v, double& t0, double& t1) const;
   // The sky's irradiance on a horizontal surface at radius r, sun at cosine muS, from the LUT.
   glm::vec3 skyIrradiance(double r, double muS) const;
-  // Where the ray x + t v is inside the atmosphere: false when it misses.
-  bool segment(const glm::dvec3& x, const glm::dvec3& v, double& t0, double& t1) const;
 
  private:
   struct Model;
