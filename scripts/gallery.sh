@@ -34,7 +34,7 @@ for s in "${shots[@]}"; do
     esac
     camAlt=$(awk -v g="$ground" -v a="$alt" 'BEGIN { printf "%.3f", (g > 0 ? g : 0) + a }')
     $W render "$name" --camera "$lat,$lon,$camAlt,$heading,$pitch" --sun "$saz,$sel" --size "$SIZE" \
-      --frames 1 -o "$OUT/${name}_${view}.png" | grep -E "^(rendered|frame)" | tr '\n' ' '
+      --frames 1 --antialias -o "$OUT/${name}_${view}.png" | grep -E "^(rendered|frame)" | tr '\n' ' '
     echo
   done
 done

@@ -35,6 +35,10 @@ layout(constant_id = 9) const int kAtmosphere = 0;   // 1: the world has an atmo
 layout(constant_id = 10) const int kShadows = 0;     // 1: a second march towards the sun
 layout(constant_id = 11) const int kMaterials = 0;   // material rules in the look buffer
 layout(constant_id = 12) const int kShadowSteps = 32;
+// Supersampling passes after the march (pipelines of their own): 1 lists the edge pixels, 2 gives
+// each four more rays.
+layout(constant_id = 13) const int kSupersample = 0;
+layout(constant_id = 14) const float kEdgeContrast = 0.08;
 const float kShadowRelax = 1.5;
 
 #include "gpu_types.h"
@@ -53,6 +57,8 @@ layout(binding = 10) uniform sampler2DArray irradianceTex;
 layout(binding = 11) uniform sampler2DArray viewInscatter;      // the view volume (atmosphere_view.comp)
 layout(binding = 12) uniform sampler2DArray viewTransmittance;
 layout(std430, binding = 13) writeonly buffer Radiance { vec4 radiance[]; };  // linear, before the display transform
+layout(std430, binding = 14) buffer Display { vec4 display[]; };  // the first pass's display colour (supersampling)
+layout(std430, binding = 15) buffer Edges { uint edges[]; };     // [0]: count, then the edge pixels
 
 #include "cube_sphere.glsl"
 #include "samplers.glsl"
@@ -581,13 +587,12 @@ uint packColour(vec3 c) {
 
 #include "shading.glsl"
 
-void main() {
-  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+// One ray through image position at (pixels from the top-left corner): the march, then the
+// shading; the linear colour (the full look's exposed radiance, or the plain shading), the aux
+// values and the passes the march took.
+vec3 renderSample(vec2 at, out vec4 auxv, out uint n) {
   int W = frame.size.x, H = frame.size.y;
-  if (px.x >= W || px.y >= H) return;
-  uint idx = uint(px.y * W + px.x);
-
-  vec2 ndc = (vec2(px) + 0.5) / vec2(W, H) * 2.0 - 1.0;
+  vec2 ndc = at / vec2(W, H) * 2.0 - 1.0;
   vec3 d = normalize(frame.forward.xyz + ndc.x * frame.right.w * frame.right.xyz -
                      ndc.y * frame.up.w * frame.up.xyz);
   gD = d;
@@ -602,8 +607,8 @@ void main() {
   float b = Cn * dot(frame.camDir.xyz, d), c = frame.camAlt.z;
   float disc = b * b - c;
   vec3 colour = sky(d);
-  vec4 auxv = vec4(0.0, 0.0, 0.0, -1.0);
-  uint n = 0u;
+  auxv = vec4(0.0, 0.0, 0.0, -1.0);
+  n = 0u;
   mreal t = 0.0;
   bool hit = false, inside = false;
   Under kept;  // the sample under the point the march ends on (see the loop)
@@ -763,8 +768,57 @@ void main() {
       }
     }
   }
-  if (kLook != 0) colour = shadeFull(px, d, disc >= 0.0 && hit, inside, float(t), kept, auxv);
-  color[idx] = kLook != 0 ? packDisplay(colour, px) : packColour(colour);
+  if (kLook != 0) colour = shadeFull(at, d, disc >= 0.0 && hit, inside, float(t), kept, auxv);
+  return colour;
+}
+
+void main() {
+  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  int W = frame.size.x, H = frame.size.y;
+  if (px.x >= W || px.y >= H) return;
+  uint idx = uint(px.y * W + px.x);
+  if (kSupersample == 1) {
+    // Supersampling, first half (full look): a pixel whose display colour from the march differs
+    // from a neighbour's by more than kEdgeContrast in some channel (a silhouette, a coast, a
+    // shadow edge) goes on the edge list. The list keeps the second half's 8-lane vectors full:
+    // the driver runs a vector as long as its slowest lane.
+    vec3 c0 = display[idx].rgb;
+    float contrast = 0.0;
+    for (int k = 0; k < 4; ++k) {
+      ivec2 q = clamp(px + ivec2(k == 0 ? 1 : k == 1 ? -1 : 0, k == 2 ? 1 : k == 3 ? -1 : 0), ivec2(0), ivec2(W - 1, H - 1));
+      vec3 dc = abs(display[uint(q.y * W + q.x)].rgb - c0);
+      contrast = max(contrast, max(dc.r, max(dc.g, dc.b)));
+    }
+    if (contrast > kEdgeContrast) edges[1u + atomicAdd(edges[0], 1u)] = idx;
+    return;
+  }
+  if (kSupersample == 2) {
+    // The second half: edge pixel number idx gets four more rays on a rotated grid, and the mean
+    // of the five in display space.
+    if (idx >= edges[0]) return;
+    uint e = edges[1u + idx];
+    px = ivec2(int(e % uint(W)), int(e / uint(W)));
+    vec3 c0 = display[e].rgb;
+    vec3 sum = c0;
+    for (int k = 0; k < 4; ++k) {
+      vec2 o = k == 0 ? vec2(0.375, 0.125) : k == 1 ? vec2(0.875, 0.375) : k == 2 ? vec2(0.625, 0.875) : vec2(0.125, 0.625);
+      vec4 a;
+      uint m;
+      sum += displayEncodeLinear(renderSample(vec2(px) + o, a, m));
+    }
+    color[e] = packEncoded(sum * 0.2, px);
+    return;
+  }
+  vec4 auxv;
+  uint n;
+  vec3 colour = renderSample(vec2(px) + 0.5, auxv, n);
+  if (kLook != 0) {
+    vec3 e = displayEncodeLinear(colour);
+    color[idx] = packEncoded(e, px);
+    if ((frame.size.z & 8) != 0) display[idx] = vec4(e, 1.0);
+  } else {
+    color[idx] = packColour(colour);
+  }
   if ((frame.size.z & 1) != 0) aux[idx] = auxv;
   if ((frame.size.z & 4) != 0) radiance[idx] = vec4(colour, 1.0);
   steps[idx] = n;

@@ -17,7 +17,7 @@ vec3 toAtmosphere(vec3 X) { return vec3(X.xy, X.z * look.radii.z); }
 // (tEnd < 0: the whole ray), times the sun; T the ray's transmittance. From the view volume
 // (atmosphere_view.comp): the pixel's own depth in its own segment, u = sqrt((t - t0) / (t1 - t0)),
 // is slice coordinate u K; bilinear across columns, linear between the two slices around it.
-vec3 inScattered(ivec2 px, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
+vec3 inScattered(vec2 at, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
   T = vec3(1.0);
   float t0, t1;
   if (!viewSegment(cA, dA, t0, t1)) return vec3(0.0);
@@ -28,7 +28,7 @@ vec3 inScattered(ivec2 px, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
   float tA0, tA1;
   atmosphereSegment(cA, dA, tA0, tA1);
   float ownGround = t1 < tA1 - 1e-3 * tA1 ? 1.0 : 0.0;
-  vec2 uvc = (vec2(px) + 0.5) / (vec2(textureSize(viewInscatter, 0).xy) * float(kViewColumnPixels));
+  vec2 uvc = at / (vec2(textureSize(viewInscatter, 0).xy) * float(kViewColumnPixels));
   float around = textureLod(viewInscatter, vec3(uvc, 0.0), 0.0).a;
   float lengthAround = textureLod(viewTransmittance, vec3(uvc, 0.0), 0.0).a;
   if (abs(around - ownGround) > 1e-3 || abs(lengthAround - (t1 - t0)) > 0.05 * (t1 - t0))
@@ -124,7 +124,7 @@ float ggxSpecular(vec3 N, vec3 V, vec3 L, float rough, float F0) {
 
 // The radiance reaching the camera through pixel px (exposed: the sun's illuminance carries the
 // exposure): the sky where the ray missed, the shaded surface seen through the air where it hit.
-vec3 shadeFull(ivec2 px, vec3 d, bool hit, bool inside, float t, Under kept, inout vec4 auxv) {
+vec3 shadeFull(vec2 at, vec3 d, bool hit, bool inside, float t, Under kept, inout vec4 auxv) {
   if (kAtmosphere != 0) loadMedium();
   vec3 C = frame.camDir.xyz * frame.camDir.w;
   vec3 L = frame.sun.xyz;
@@ -139,7 +139,7 @@ vec3 shadeFull(ivec2 px, vec3 d, bool hit, bool inside, float t, Under kept, ino
   }
   vec3 Tv = vec3(1.0);
   if (!hit) {
-    vec3 sky = kAtmosphere != 0 ? inScattered(px, cA, dA, -1.0, sA, Tv) : vec3(0.0);
+    vec3 sky = kAtmosphere != 0 ? inScattered(at, cA, dA, -1.0, sA, Tv) : vec3(0.0);
     // The sun's disc, seen through the air.
     if (dot(d, L) > cos(look.sun.w)) sky += Tv * look.sun.xyz / (kAtmoPi * look.sun.w * look.sun.w);
     return sky;
@@ -197,7 +197,7 @@ vec3 shadeFull(ivec2 px, vec3 d, bool hit, bool inside, float t, Under kept, ino
   }
   // Aerial perspective: the surface seen through the air, and the light the air adds.
   if (kAtmosphere != 0) {
-    vec3 Lin = inScattered(px, cA, dA, t * dScale, sA, Tv);
+    vec3 Lin = inScattered(at, cA, dA, t * dScale, sA, Tv);
     colour = colour * Tv + Lin;
   }
   return colour;
@@ -205,9 +205,9 @@ vec3 shadeFull(ivec2 px, vec3 d, bool hit, bool inside, float t, Under kept, ino
 
 #include "display.h"
 
+vec3 displayEncodeLinear(vec3 c) { return srgbEncode(agxDisplay(c)); }
 // Triangular dither of one 8-bit step, hashed by pixel: no banding in smooth skies.
-uint packDisplay(vec3 c, ivec2 px) {
-  vec3 e = srgbEncode(agxDisplay(c));
+uint packEncoded(vec3 e, ivec2 px) {
   float n = hashCell(ivec3(px, 7)) * 0.5 + hashCell(ivec3(px, 13)) * 0.5;  // in [-1, 1], triangular
   e = clamp(e + n / 255.0, 0.0, 1.0);
   bool swap = (frame.size.z & 2) != 0;

@@ -35,6 +35,10 @@ namespace regolith::engine {
 
 using terrain::TileKey;
 
+// Supersampling: a pixel whose display colour differs from a neighbour's by more than this in
+// some channel (0..1) gets four more rays.
+constexpr double kEdgeContrast = 0.15;
+
 // One definition for both sides: check the C++ view of the shader structs.
 static_assert(sizeof(gpu::FrameParams) == 46 * 16);
 static_assert(offsetof(gpu::FrameParams, camDir) == 12 * 16);
@@ -250,11 +254,27 @@ struct Renderer::Impl {
   void usePipeline(const Context& ctx, bool streamedTiles) {
     if (streamed == streamedTiles) return;
     desc.specialization[kStreamedConstant] = streamedTiles ? 1u : 0u;
-    pipeline = std::make_unique<ComputePipeline>(ctx, desc);
+    makePipelines(ctx);
     streamed = streamedTiles;
     warmed = false;
   }
-  Buffer frame, tiles, pages, color, aux, steps, radiance;
+  // The march, and with supersampling its two passes (kSupersample = 1: the edge list, 2: the
+  // extra rays; constant 13).
+  std::unique_ptr<ComputePipeline> listEdges, supersample;
+  bool antialias = false;
+  static constexpr std::size_t kSupersampleConstant = 13;
+  void makePipelines(const Context& ctx) {
+    desc.specialization[kSupersampleConstant] = 0u;
+    pipeline = std::make_unique<ComputePipeline>(ctx, desc);
+    if (antialias) {
+      ComputePipelineDesc d2 = desc;
+      d2.specialization[kSupersampleConstant] = 1u;
+      listEdges = std::make_unique<ComputePipeline>(ctx, d2);
+      d2.specialization[kSupersampleConstant] = 2u;
+      supersample = std::make_unique<ComputePipeline>(ctx, d2);
+    }
+  }
+  Buffer frame, tiles, pages, color, aux, steps, radiance, display, edges;
   engine::Image atlas;
   VkSampler sampler = VK_NULL_HANDLE;
   std::unique_ptr<GpuTimer> timer;
@@ -320,7 +340,8 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                 VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,  VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
                 VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                 VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
-                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
+                VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER,
+                VK_DESCRIPTOR_TYPE_STORAGE_BUFFER, VK_DESCRIPTOR_TYPE_STORAGE_BUFFER};
   // The look: its LUTs are built now (compute passes), and each part it needs is a constant.
   const bool full = s.look == Look::Full;
   impl_->look = std::make_unique<LookResources>(ctx, body.desc(), body.referenceRadius(), full);
@@ -334,8 +355,10 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                       std::uint32_t(terrain::MarchRule::kRefineMax),
                       std::bit_cast<std::uint32_t>(float(terrain::MarchRule::kRefineWidth)),
                       full ? 1u : 0u, impl_->look->atmosphere() ? 1u : 0u, shadows ? 1u : 0u,
-                      std::uint32_t(impl_->look->materials()), std::uint32_t(s.shadowSteps)};
-  impl_->pipeline = std::make_unique<ComputePipeline>(ctx, d);
+                      std::uint32_t(impl_->look->materials()), std::uint32_t(s.shadowSteps), 0u,
+                      std::bit_cast<std::uint32_t>(float(kEdgeContrast))};
+  impl_->antialias = full && s.antialias;
+  impl_->makePipelines(ctx);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_NEAREST;
   si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
@@ -348,6 +371,8 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                               VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
   impl_->aux = createBuffer(ctx, s.aux ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->radiance = createBuffer(ctx, s.radiance ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
+  impl_->display = createBuffer(ctx, impl_->antialias ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
+  impl_->edges = createBuffer(ctx, impl_->antialias ? (px + 1) * 4 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
   impl_->steps = createBuffer(ctx, px * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->timer = std::make_unique<GpuTimer>(ctx, 1);
   impl_->width = s.width;
@@ -432,7 +457,30 @@ void Renderer::setTiles(const std::vector<TileKey>& keys) {
 }
 
 void Renderer::bindAll() {
-  auto& p = *impl_->pipeline;
+  bindPipeline(*impl_->pipeline);
+  if (impl_->supersample) {
+    bindPipeline(*impl_->listEdges);
+    bindPipeline(*impl_->supersample);
+  }
+  if (!impl_->warmed) {
+    // lavapipe compiles a pipeline's machine code at its first dispatch: do that now, at load,
+    // with an empty image (every invocation returns at once), so no frame pays for it.
+    gpu::FrameParams f{};
+    uploadBuffer(ctx_, impl_->frame, &f, sizeof f);
+    ctx_.submitAndWait([&](VkCommandBuffer cb) {
+      impl_->pipeline->dispatch(cb, 1, 1, 1);
+      if (impl_->supersample) {
+        vkCmdFillBuffer(cb, impl_->edges.buffer, 0, 4, 0);
+        computeBarrier(cb);
+        impl_->listEdges->dispatch(cb, 1, 1, 1);
+        impl_->supersample->dispatch(cb, 1, 1, 1);
+      }
+    });
+    impl_->warmed = true;
+  }
+}
+
+void Renderer::bindPipeline(ComputePipeline& p) {
   p.bindBuffer(0, impl_->frame);
   p.bindImage(1, impl_->atlas, impl_->sampler);
   p.bindBuffer(2, impl_->tiles);
@@ -447,14 +495,8 @@ void Renderer::bindAll() {
   p.bindImage(11, impl_->look->viewInscatter(), impl_->look->sampler());
   p.bindImage(12, impl_->look->viewTransmittance(), impl_->look->sampler());
   p.bindBuffer(13, impl_->radiance);
-  if (!impl_->warmed) {
-    // lavapipe compiles a pipeline's machine code at its first dispatch: do that now, at load,
-    // with an empty image (every invocation returns at once), so no frame pays for it.
-    gpu::FrameParams f{};
-    uploadBuffer(ctx_, impl_->frame, &f, sizeof f);
-    ctx_.submitAndWait([&](VkCommandBuffer cb) { impl_->pipeline->dispatch(cb, 1, 1, 1); });
-    impl_->warmed = true;
-  }
+  p.bindBuffer(14, impl_->display);
+  p.bindBuffer(15, impl_->edges);
 }
 
 void Renderer::setStreamer(terrain::TileStreamer& streamer, const GpuStreamSettings& g) {
@@ -668,7 +710,9 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   f.tileParams = {float(w.tiles.N), float(w.tiles.pad), float(w.tiles.N + 2 * w.tiles.pad),
                   float(impl_->tileCount)};
   f.size = {impl_->width, impl_->height,
-            (settings_.aux ? 1 : 0) | (settings_.bgra ? 2 : 0) | (settings_.radiance ? 4 : 0), 0};
+            (settings_.aux ? 1 : 0) | (settings_.bgra ? 2 : 0) | (settings_.radiance ? 4 : 0) |
+                (impl_->antialias ? 8 : 0),
+            0};
   f.lod = {0.0f, 0.0f, 0.0f, float(settings_.relaxation)};
   if (impl_->streamer)
     f.lod = {0.0f, float(impl_->bias), float(impl_->streamer->settings().lod.blendStart),
@@ -717,6 +761,13 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     impl_->timer->begin(cb, 0);
     impl_->look->recordView(cb);  // the atmosphere's view volume (nothing without one)
     impl_->pipeline->dispatch(cb, gx, gy, 1);
+    if (impl_->supersample) {
+      vkCmdFillBuffer(cb, impl_->edges.buffer, 0, 4, 0);  // the edge count
+      computeBarrier(cb);
+      impl_->listEdges->dispatch(cb, gx, gy, 1);
+      computeBarrier(cb);
+      impl_->supersample->dispatch(cb, gx, gy, 1);
+    }
     impl_->timer->end(cb, 0);
   });
   RenderImage img;

@@ -122,8 +122,8 @@ void runDescent(const Context& ctx, const std::string& worlds, int frames, int i
 void runLook(const Context& ctx, const std::string& worlds, const std::string& outDir, int frames) {
   std::printf("look cost (640x360, hermite, fixed tiles, GPU ms median of %d; ratios to plain from the same run)\n",
               frames);
-  std::printf("%-8s %-8s %10s %12s %10s %10s %10s\n", "world", "view", "plain", "no shadows", "full",
-              "x nosh", "x full");
+  std::printf("%-8s %-8s %10s %12s %10s %10s %10s %10s %10s\n", "world", "view", "plain", "no shadows", "full",
+              "full+AA", "x nosh", "x full", "x AA");
   for (const char* name : {"earth", "default"}) {
     const Body b(loadWorld(worlds + "/" + name + ".toml"));
     const auto& c0 = b.desc().camera;
@@ -138,13 +138,14 @@ void runLook(const Context& ctx, const std::string& worlds, const std::string& o
       const glm::dmat3 enu = b.enuFrame(c0.latDeg, c0.lonDeg);
       const double el = 8.0 * std::acos(-1.0) / 180, az = 100.0 * std::acos(-1.0) / 180;
       const glm::dvec3 sun = std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2];
-      double ms[3];
-      for (int k = 0; k < 3; ++k) {
+      double ms[4];
+      for (int k = 0; k < 4; ++k) {
         RenderSettings s;
         s.width = 640;
         s.height = 360;
         s.look = k == 0 ? Look::Plain : Look::Full;
-        s.shadows = k == 2;
+        s.shadows = k >= 2;
+        s.antialias = k == 3;
         Renderer r(ctx, b, s);
         r.setSun(sun);
         r.setTiles(keys);
@@ -156,11 +157,11 @@ void runLook(const Context& ctx, const std::string& worlds, const std::string& o
           t.push_back(st.gpuMs);
         }
         ms[k] = median(t);
-        static const char* tags[3] = {"plain", "noshadows", "full"};
+        static const char* tags[4] = {"plain", "noshadows", "full", "full_aa"};
         savePng(outDir + "/look_" + name + "_" + v.tag + "_" + tags[k] + ".png", 640, 360, img.rgba);
       }
-      std::printf("%-8s %-8s %10.2f %12.2f %10.2f %10.3f %10.3f\n", name, v.tag, ms[0], ms[1], ms[2], ms[1] / ms[0],
-                  ms[2] / ms[0]);
+      std::printf("%-8s %-8s %10.2f %12.2f %10.2f %10.2f %10.3f %10.3f %10.3f\n", name, v.tag, ms[0], ms[1], ms[2],
+                  ms[3], ms[1] / ms[0], ms[2] / ms[0], ms[3] / ms[2]);
     }
   }
 }

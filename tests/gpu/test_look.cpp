@@ -239,3 +239,45 @@ TEST(Look, RadianceIsTheImageBeforeTheDisplayTransform) {
   EXPECT_LE(worst, 2);
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
+
+TEST(Look, SupersamplingChangesOnlyEdgePixels) {
+  // RenderSettings::antialias: pixels whose display colour is within the edge contrast (0.15 of
+  // full scale, 38 levels, plus the dither's level) of all four neighbours are left as the march
+  // drew them, bit for bit; edge pixels (a coast and the limb from orbit) are resolved from five
+  // rays, so some change.
+  const Body b(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  const Camera cam = cameraFromGeodetic(b, 37.0, 25.5, 2.0e6, 300.0, -50.0);
+  const auto keys = tilesAroundCamera(b, cam, 90, 6, 200);
+  RenderImage img[2];
+  for (int k = 0; k < 2; ++k) {
+    RenderSettings s;
+    s.width = 160;
+    s.height = 90;
+    s.antialias = k == 1;
+    Renderer r(ctx(), b, s);
+    r.setTiles(keys);
+    img[k] = r.render(cam);
+  }
+  const int W = 160, H = 90;
+  auto chan = [&](int k, int x, int y, int c) { return int((img[k].rgba[std::size_t(y) * W + x] >> (8 * c)) & 255u); };
+  std::size_t changed = 0, calmChanged = 0, calm = 0;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x) {
+      int contrast = 0;
+      for (auto [dx, dy] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
+        const int qx = std::clamp(x + dx, 0, W - 1), qy = std::clamp(y + dy, 0, H - 1);
+        for (int c = 0; c < 3; ++c) contrast = std::max(contrast, std::abs(chan(0, x, y, c) - chan(0, qx, qy, c)));
+      }
+      const bool diff = img[0].rgba[std::size_t(y) * W + x] != img[1].rgba[std::size_t(y) * W + x];
+      changed += diff;
+      if (contrast <= 36) {  // 0.15 * 255 less the dither's two levels between two pixels
+        ++calm;
+        calmChanged += diff;
+      }
+    }
+  std::printf("supersampling: %zu of %d pixels changed; %zu of %zu calm pixels changed\n", changed, W * H,
+              calmChanged, calm);
+  EXPECT_GT(changed, 20u);
+  EXPECT_EQ(calmChanged, 0u);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}

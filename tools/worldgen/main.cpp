@@ -290,6 +290,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"full", "plain"}));
   render->add_option("--sun", sun, "azimuth,elevation of the sun at the camera's position (degrees; default: the world's sun)");
   render->add_flag("--no-shadows", ra.noShadows, "full look without the shadow march");
+  render->add_flag("--antialias", ra.antialias,
+                   "full look: adaptive supersampling of edges (about 1.5x the frame, and its pipeline's compile at load)");
   render->add_option("--relaxation", ra.relaxation,
                      "over-relaxation of the safe step, [1, 1.99) (1: plain safe steps)")
       ->check(CLI::Range(1.0, 1.99));

@@ -72,6 +72,7 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   s.boundAlongRay = a.stepBound != "lipschitz";
   s.look = lookFromString(a.look);
   s.shadows = !a.noShadows;
+  s.antialias = a.antialias;
   const Context ctx;
   Renderer r(ctx, body, s);
   if (a.sunAzimuth) {

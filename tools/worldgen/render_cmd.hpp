@@ -20,6 +20,7 @@ struct RenderArgs {
   std::string stepBound = "along-ray";
   std::string look = "full";                          // full | plain
   bool noShadows = false;
+  bool antialias = false;
   std::optional<double> sunAzimuth, sunElevation;     // at the camera (degrees); default: the world's
 };
 

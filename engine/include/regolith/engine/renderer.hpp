@@ -55,6 +55,11 @@ struct RenderSettings {
   Look look = Look::Full;
   bool shadows = true;  // full look: terrain shadows from a second march towards the sun
   int shadowSteps = 32; // that march's step budget (a ray still unoccluded then counts as lit)
+  // Full look: adaptive supersampling, four more rays (a rotated grid) where a pixel's display
+  // colour differs from a neighbour's (silhouettes, coasts, shadow edges), in two more passes.
+  // Off by default: on lavapipe it costs 1.4-1.7x the frame, and compiling its pipeline about
+  // 15 s at load (docs/look.md); worldgen render --antialias.
+  bool antialias = false;
   RenderMethod method = RenderMethod::Hermite;
   int maxSteps = 256;
   bool aux = false;  // also return per-pixel normal and distance
@@ -157,6 +162,7 @@ class Renderer {
   struct Impl;
   void integrate(const Camera& cam, RenderStats* stats);
   void bindAll();
+  void bindPipeline(ComputePipeline& p);
   const Context& ctx_;
   const terrain::Body& body_;
   RenderSettings settings_;
