@@ -832,9 +832,11 @@ void FlyApp::drawHud(double frameMs) {
   if (!statusLine_.empty()) ImGui::TextUnformatted(statusLine_.c_str());
   if (body_) {
     const GeoPose g = geoPose(*body_, cam_);
-    ImGui::TextDisabled("worldgen render %s --camera %.6f,%.6f,%.1f,%.1f,%.1f",
+    char sunArg[64] = "";
+    if (sunOverride_) std::snprintf(sunArg, sizeof sunArg, " --sun %.1f,%.1f", sunAzimuth_, sunElevation_);
+    ImGui::TextDisabled("worldgen render %s --camera %.6f,%.6f,%.1f,%.1f,%.1f%s",
                         worldArg_.empty() ? "default" : worldArg_.c_str(), g.latDeg, g.lonDeg,
-                        g.altMeters, g.headingDeg, g.pitchDeg);
+                        g.altMeters, g.headingDeg, g.pitchDeg, sunArg);
   }
   if (ImGui::CollapsingHeader("controls")) {
     ImGui::TextUnformatted(
