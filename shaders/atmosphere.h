@@ -330,7 +330,9 @@ bool atmosphereSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
   return true;
 }
 // The ray's part in the atmosphere up to the ground sphere: [t0, t1]; false when it misses.
-bool viewSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
+// `ground`: whether the ground sphere ends it (the view volume and its pixels compare this).
+bool viewSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1, ATMO_OUT(bool) ground) {
+  ground = false;
   if (!atmosphereSegment(x, v, t0, t1)) return false;
   // Up to the ground sphere where the ray meets it (from above it: a viewer below it, in a deep
   // valley, ignores it).
@@ -338,8 +340,16 @@ bool viewSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
   float c = dot(x, x) - gMedium.bottom * gMedium.bottom;
   vec3 q = x - v * b;
   float disc = gMedium.bottom * gMedium.bottom - dot(q, q);
-  if (c > 0.0f && b < 0.0f && disc >= 0.0f) t1 = min(t1, c / (-b + sqrt(disc)));
+  if (c > 0.0f && b < 0.0f && disc >= 0.0f) {
+    float tg = c / (-b + sqrt(disc));
+    ground = tg < t1;
+    t1 = min(t1, tg);
+  }
   return t1 > t0;
+}
+bool viewSegment(vec3 x, vec3 v, ATMO_OUT(float) t0, ATMO_OUT(float) t1) {
+  bool ground;
+  return viewSegment(x, v, t0, t1, ground);
 }
 
 #endif

@@ -32,12 +32,13 @@ void main() {
   vec3 cA = frame.camDir.xyz * frame.camDir.w * k;
   vec3 dA = normalize(d * k);
   vec3 sA = normalize(frame.sun.xyz * k);
-  float t0, t1, tA0, tA1;
+  float t0, t1;
   vec3 L = vec3(0.0), T = vec3(1.0);
-  bool inside = viewSegment(cA, dA, t0, t1);
   // Whether the column's ray ends on the ground sphere (alpha of the inscatter layers): a pixel
   // whose neighbourhood disagrees with its own ray integrates itself (shading.glsl).
-  float ground = inside && atmosphereSegment(cA, dA, tA0, tA1) && t1 < tA1 - 1e-3 * tA1 ? 1.0 : 0.0;
+  bool onGround;
+  bool inside = viewSegment(cA, dA, t0, t1, onGround);
+  float ground = inside && onGround ? 1.0 : 0.0;
   float tMax = inside ? t1 - t0 : 0.0;
   vec3 x = cA + dA * (inside ? t0 : 0.0);
   float nu = dot(dA, sA);

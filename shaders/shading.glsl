@@ -20,14 +20,13 @@ vec3 toAtmosphere(vec3 X) { return vec3(X.xy, X.z * look.radii.z); }
 vec3 inScattered(vec2 at, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
   T = vec3(1.0);
   float t0, t1;
-  if (!viewSegment(cA, dA, t0, t1)) return vec3(0.0);
+  bool onGround;
+  if (!viewSegment(cA, dA, t0, t1, onGround)) return vec3(0.0);
   float t = tEnd >= 0.0 ? clamp(tEnd, t0, t1) : t1;
   // Near the horizon and the limb the columns around the pixel end on the ground sphere and
   // off it by turns, or their segments' lengths change fast: there the pixel integrates its own
   // ray (a thin band: few vectors pay for it).
-  float tA0, tA1;
-  atmosphereSegment(cA, dA, tA0, tA1);
-  float ownGround = t1 < tA1 - 1e-3 * tA1 ? 1.0 : 0.0;
+  float ownGround = onGround ? 1.0 : 0.0;
   vec2 uvc = at / (vec2(textureSize(viewInscatter, 0).xy) * float(kViewColumnPixels));
   float around = textureLod(viewInscatter, vec3(uvc, 0.0), 0.0).a;
   float lengthAround = textureLod(viewTransmittance, vec3(uvc, 0.0), 0.0).a;
