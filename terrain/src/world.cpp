@@ -344,16 +344,6 @@ PendingLayer readLayer(Table& t, const LayerContext& ctx, std::set<std::string>&
 
 namespace {
 
-// The body-frame direction of (azimuth clockwise from north, elevation) at geodetic (lat, lon).
-glm::dvec3 localDirection(double latDeg, double lonDeg, double azDeg, double elDeg) {
-  const double k = std::numbers::pi / 180.0;
-  const double la = latDeg * k, lo = lonDeg * k, az = azDeg * k, el = elDeg * k;
-  const glm::dvec3 up(std::cos(la) * std::cos(lo), std::cos(la) * std::sin(lo), std::sin(la));
-  const glm::dvec3 east(-std::sin(lo), std::cos(lo), 0.0);
-  const glm::dvec3 north(-std::sin(la) * std::cos(lo), -std::sin(la) * std::sin(lo), std::cos(la));
-  return std::cos(el) * (std::sin(az) * east + std::cos(az) * north) + std::sin(el) * up;
-}
-
 // [atmosphere], [[materials]] and [water] (look.hpp).
 void readLook(Table& top, WorldDesc& w, std::set<std::string>& features) {
   if (auto a = top.table("atmosphere")) {
@@ -440,6 +430,15 @@ void readLook(Table& top, WorldDesc& w, std::set<std::string>& features) {
   }
 }
 }  // namespace
+
+glm::dvec3 directionFromLocal(double latDeg, double lonDeg, double azimuthDeg, double elevationDeg) {
+  const double k = std::numbers::pi / 180.0;
+  const double la = latDeg * k, lo = lonDeg * k, az = azimuthDeg * k, el = elevationDeg * k;
+  const glm::dvec3 up(std::cos(la) * std::cos(lo), std::cos(la) * std::sin(lo), std::sin(la));
+  const glm::dvec3 east(-std::sin(lo), std::cos(lo), 0.0);
+  const glm::dvec3 north(-std::sin(la) * std::cos(lo), -std::sin(la) * std::sin(lo), std::cos(la));
+  return std::cos(el) * (std::sin(az) * east + std::cos(az) * north) + std::sin(el) * up;
+}
 
 WorldDesc parseWorld(std::string_view text, const std::string& file, const std::string& baseDir) {
   const Ctx c{file, baseDir};
@@ -677,7 +676,7 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
       const double az = sl->requiredNumber("azimuth", -360, 360, false, false, " deg");
       const double el = sl->requiredNumber("elevation", -90, 90, false, false, " deg");
       sl->finish({"azimuth", "elevation"});
-      w.sunDirection = localDirection(w.camera.latDeg, w.camera.lonDeg, az, el);
+      w.sunDirection = directionFromLocal(w.camera.latDeg, w.camera.lonDeg, az, el);
     }
     w.look.sunIlluminanceLux = r->number("sun_illuminance", 1e-3, 1e7, 120000.0, false, false, " lux");
     w.look.exposureEv100 = r->number("exposure", -10, 25, 15.0, false, false, " EV100");

@@ -135,9 +135,7 @@ void runLook(const Context& ctx, const std::string& worlds, const std::string& o
       const double h = std::max(b.surfaceAtLatLon(c0.latDeg, c0.lonDeg, Source::direct()).heightMeters, 0.0);
       const Camera c = cameraFromGeodetic(b, c0.latDeg, c0.lonDeg, h + v.alt, 60.0, v.pitch);
       const auto keys = tilesAroundCamera(b, c, 360, b.desc().maxLevel, 1000);
-      const glm::dmat3 enu = b.enuFrame(c0.latDeg, c0.lonDeg);
-      const double el = 8.0 * std::acos(-1.0) / 180, az = 100.0 * std::acos(-1.0) / 180;
-      const glm::dvec3 sun = std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2];
+      const glm::dvec3 sun = directionFromLocal(c0.latDeg, c0.lonDeg, 100.0, 8.0);
       double ms[4];
       for (int k = 0; k < 4; ++k) {
         RenderSettings s;

@@ -39,12 +39,6 @@ glm::dvec3 rowMean(const RenderImage& img, int y) {
   return s / double(img.width);
 }
 
-glm::dvec3 sunAt(const Body& b, double lat, double lon, double azDeg, double elDeg) {
-  const glm::dmat3 enu = b.enuFrame(lat, lon);
-  const double az = azDeg * kPi / 180, el = elDeg * kPi / 180;
-  return std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2];
-}
-
 }  // namespace
 
 TEST(Look, GpuLutsEqualTheCpuTwin) {
@@ -103,13 +97,13 @@ TEST(Look, RenderedSkyIsBlueAtTheZenithAndRedAtSunset) {
   const Camera cam = cameraFromGeodetic(*body, 0.0, 0.0, 2.0, 0.0, 20.0, 60.0);
   r.setTiles(uniformTiles(0));
   auto blueOverRed = [](const glm::dvec3& c) { return c.z / std::max(c.x, 1.0); };
-  r.setSun(sunAt(*body, 0, 0, 180.0, 60.0));  // noon, behind the camera
+  r.setSun(directionFromLocal(0, 0, 180.0, 60.0));  // noon, behind the camera
   const RenderImage noon = r.render(cam);
   // The horizon is at pitch 0: row (0.5 - tan(20 deg) / (2 tan(30 deg))) * H from the top... the
   // rows just above it and the top row.
   const int horizonRow = int(std::lround((0.5 + std::tan(20 * kPi / 180) / (2 * std::tan(30 * kPi / 180))) * s.height)) - 3;
   const glm::dvec3 zenithish = rowMean(noon, 0), horizonNoon = rowMean(noon, horizonRow);
-  r.setSun(sunAt(*body, 0, 0, 0.0, 1.0));  // sunset ahead of the camera
+  r.setSun(directionFromLocal(0, 0, 0.0, 1.0));  // sunset ahead of the camera
   const RenderImage sunset = r.render(cam);
   const glm::dvec3 horizonSunset = rowMean(sunset, horizonRow);
   std::printf("blue/red: top row at noon %.2f, horizon at noon %.2f, horizon at sunset %.2f (row %d)\n",
@@ -141,7 +135,7 @@ TEST(Look, PeakShadowHasItsAnalyticLength) {
   const auto body = bodyOf("[shape]\ntype = \"sphere\"\nradius = 1.0e7\n[[layers]]\ntype = \"peak\"\nheight = 400.0\n"
                            "radius = 1000.0\n[tiles]\nN = 65\nmax_level = 16\n");
   const Body& b = *body;
-  const glm::dvec3 sun = sunAt(b, 0, 0, 90.0, el);
+  const glm::dvec3 sun = directionFromLocal(0, 0, 90.0, el);
   const glm::dvec3 west = -b.enuFrame(0, 0)[0], up(1, 0, 0);
   auto groundPoint = [&](double d) {
     const glm::dvec3 dir = std::cos(d / R) * up + std::sin(d / R) * west;

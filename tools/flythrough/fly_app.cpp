@@ -863,9 +863,7 @@ void FlyApp::setTitle(double frameMs) {
 
 void FlyApp::applySun() {
   const GeoPose g = geoPose(*body_, cam_);
-  const glm::dmat3 enu = body_->enuFrame(g.latDeg, g.lonDeg);
-  const double k = std::acos(-1.0) / 180.0, az = sunAzimuth_ * k, el = sunElevation_ * k;
-  sunDir_ = std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2];
+  sunDir_ = terrain::directionFromLocal(g.latDeg, g.lonDeg, sunAzimuth_, sunElevation_);
   for (auto& s : slots_) s.r->setSun(sunDir_);
 }
 

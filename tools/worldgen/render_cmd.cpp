@@ -75,12 +75,7 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   s.antialias = a.antialias;
   const Context ctx;
   Renderer r(ctx, body, s);
-  if (a.sunAzimuth) {
-    // Azimuth clockwise from north and elevation above the horizon, at the camera's position.
-    const glm::dmat3 enu = body.enuFrame(lat, lon);
-    const double k = std::acos(-1.0) / 180.0, az = *a.sunAzimuth * k, el = *a.sunElevation * k;
-    r.setSun(std::cos(el) * (std::sin(az) * enu[0] + std::cos(az) * enu[1]) + std::sin(el) * enu[2]);
-  }
+  if (a.sunAzimuth) r.setSun(terrain::directionFromLocal(lat, lon, *a.sunAzimuth, *a.sunElevation));
   // Tiles: a uniform level when asked, else the streaming quadtree, waited for (an offscreen
   // render is deterministic: the same camera gives the same tiles and the same image).
   std::unique_ptr<terrain::TileStreamer> streamer;

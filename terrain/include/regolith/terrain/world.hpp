@@ -87,6 +87,12 @@ struct WorldDesc {
 // Whether this build can load shape-model (mesh) worlds (REGOLITH_WITH_OPENVDB).
 bool buildHasOpenVDB();
 
+// The body-frame unit direction at geodetic (lat, lon) with azimuth (degrees clockwise from
+// north) and elevation above the horizon: the local east-north-up frame of the ellipsoid (and of
+// a sphere), as Body::enuFrame gives it. render.sun_local, worldgen render --sun and the
+// flythrough's time of day place the sun with it.
+glm::dvec3 directionFromLocal(double latDeg, double lonDeg, double azimuthDeg, double elevationDeg);
+
 // Parse a world file. Relative paths inside resolve against the file's folder.
 WorldDesc loadWorld(const std::string& path);
 // Parse world text; `file` is used in messages, `baseDir` for relative paths.
