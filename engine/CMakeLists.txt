@@ -46,4 +46,15 @@ regolith_add_shaders(TARGET regolith_engine SOURCES ${PROJECT_SOURCE_DIR}/shader
   ${PROJECT_SOURCE_DIR}/shaders/atmosphere_view.comp
   INCLUDE_DIRS ${PROJECT_SOURCE_DIR}/shaders)
 target_include_directories(regolith_engine PRIVATE ${PROJECT_SOURCE_DIR}/shaders)
-target_compile_definitions(regolith_engine PRIVATE REGOLITH_SHADER_DIR="${PROJECT_SOURCE_DIR}/shaders")
+# The GLSL sources themselves are built into the library too (shippedShaderSources()): the
+# generated `reference` variant compiles from them at run time, so an installed or moved engine
+# reads no shader files.
+file(GLOB _shader_sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/shaders/*)
+set(_embedded ${CMAKE_CURRENT_BINARY_DIR}/embedded_shaders.cpp)
+add_custom_command(OUTPUT ${_embedded}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${_embedded} -DFUNCTION=shippedShaderSources
+          -DHEADER=regolith/engine/glsl.hpp "-DFILES=${_shader_sources}"
+          -P ${PROJECT_SOURCE_DIR}/cmake/EmbedText.cmake
+  DEPENDS ${_shader_sources} ${PROJECT_SOURCE_DIR}/cmake/EmbedText.cmake
+  COMMENT "Embedding the shader sources" VERBATIM)
+target_sources(regolith_engine PRIVATE ${_embedded})

@@ -18,7 +18,7 @@ PACKAGES=(
   # the SH oracle read its data files in place)
   libnifti2-dev python3-dipy
   # tests and benchmarks
-  libgtest-dev libbenchmark-dev
+  libgtest-dev libbenchmark-dev strace
   # headless display for window tests and screenshots; plots for `worldgen report`
   xvfb xauth x11-apps imagemagick gnuplot-nox
 )

@@ -22,6 +22,12 @@ cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH="$PWD/bui
 cmake --build build/consumer
 ./build/consumer/consumer
 ./build/consumer/consumer_engine
+echo "== consumer: the terrain component alone, with Vulkan made unfindable"
+rm -rf build/consumer-terrain
+cmake -S tests/consumer -B build/consumer-terrain -G Ninja -DCMAKE_PREFIX_PATH="$PWD/build/install" \
+  -DCONSUMER_TERRAIN_ONLY=ON -DCMAKE_DISABLE_FIND_PACKAGE_Vulkan=ON >/dev/null
+cmake --build build/consumer-terrain
+./build/consumer-terrain/consumer
 
 echo "== without OpenVDB: unit tier"
 cmake --preset novdb >/dev/null

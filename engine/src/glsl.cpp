@@ -52,12 +52,15 @@ EShLanguage toLanguage(VkShaderStageFlagBits stage) {
   throw Error(os.str());
 }
 
-// Resolves #include against the including file's folder ("..." only) and then includeDirs.
+// Resolves #include against the in-memory sources, then the including file's folder ("..."
+// only), then includeDirs.
 class DirIncluder : public glslang::TShader::Includer {
  public:
-  explicit DirIncluder(const std::vector<std::string>& dirs) : dirs_(dirs) {}
+  DirIncluder(const std::vector<std::string>& dirs, const GlslSources& sources)
+      : dirs_(dirs), sources_(sources) {}
 
   IncludeResult* includeLocal(const char* header, const char* includer, size_t) override {
+    if (auto* r = fromMemory(header)) return r;
     if (!includer || !*includer) return nullptr;
     fs::path base = fs::path(includer).parent_path();
     if (base.empty()) return nullptr;  // a bare name: no folder to be relative to
@@ -65,11 +68,14 @@ class DirIncluder : public glslang::TShader::Includer {
   }
 
   IncludeResult* includeSystem(const char* header, const char*, size_t) override {
+    if (auto* r = fromMemory(header)) return r;
     for (const auto& d : dirs_) {
       if (auto* r = tryOpen(fs::path(d) / header)) return r;
     }
     // Failure: empty headerName, the reason in the data (glslang prints it).
-    auto* msg = new std::string("cannot find \"" + std::string(header) + "\" in the include dirs [");
+    auto* msg = new std::string("cannot find \"" + std::string(header) + "\" in " +
+                                (sources_.empty() ? "" : std::to_string(sources_.size()) + " in-memory sources and ") +
+                                "the include dirs [");
     for (std::size_t i = 0; i < dirs_.size(); ++i) *msg += (i ? ", " : "") + dirs_[i];
     *msg += "]";
     return new IncludeResult("", msg->data(), msg->size(), msg);
@@ -82,6 +88,13 @@ class DirIncluder : public glslang::TShader::Includer {
   }
 
  private:
+  IncludeResult* fromMemory(const char* header) {
+    const auto it = sources_.find(header);
+    if (it == sources_.end()) return nullptr;
+    // The text lives in sources_ for the whole compile: no copy, nothing to free.
+    return new IncludeResult(it->first, it->second.data(), it->second.size(), nullptr);
+  }
+
   IncludeResult* tryOpen(const fs::path& p) {
     std::error_code ec;
     if (!fs::is_regular_file(p, ec)) return nullptr;
@@ -96,6 +109,7 @@ class DirIncluder : public glslang::TShader::Includer {
   }
 
   const std::vector<std::string>& dirs_;
+  const GlslSources& sources_;
 };
 
 std::string trimmed(std::string s) {
@@ -108,6 +122,14 @@ std::string trimmed(std::string s) {
 std::vector<uint32_t> compileGlsl(const std::string& source, const std::string& name,
                                   VkShaderStageFlagBits stage,
                                   const std::vector<std::string>& includeDirs) {
+  static const GlslSources none;
+  return compileGlsl(source, name, stage, includeDirs, none);
+}
+
+std::vector<uint32_t> compileGlsl(const std::string& source, const std::string& name,
+                                  VkShaderStageFlagBits stage,
+                                  const std::vector<std::string>& includeDirs,
+                                  const GlslSources& sources) {
   const EShLanguage lang = toLanguage(stage);
   initGlslangOnce();
 
@@ -119,10 +141,10 @@ std::vector<uint32_t> compileGlsl(const std::string& source, const std::string& 
   shader.setEnvInput(glslang::EShSourceGlsl, lang, glslang::EShClientVulkan, 100);
   shader.setEnvClient(glslang::EShClientVulkan, glslang::EShTargetVulkan_1_3);
   shader.setEnvTarget(glslang::EShTargetSpv, glslang::EShTargetSpv_1_6);
-  if (!includeDirs.empty()) shader.setPreamble("#extension GL_GOOGLE_include_directive : enable\n");
+  if (!includeDirs.empty() || !sources.empty()) shader.setPreamble("#extension GL_GOOGLE_include_directive : enable\n");
 
   const auto msgs = static_cast<EShMessages>(EShMsgSpvRules | EShMsgVulkanRules);
-  DirIncluder includer(includeDirs);
+  DirIncluder includer(includeDirs, sources);
   if (!shader.parse(GetDefaultResources(), 450, false, msgs, includer)) {
     throw Error("GLSL compile of '" + name + "' failed:\n" + trimmed(shader.getInfoLog()));
   }

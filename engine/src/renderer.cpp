@@ -164,35 +164,14 @@ std::vector<TileKey> tilesAroundCamera(const terrain::Body& body, const Camera& 
 namespace {
 
 std::vector<std::uint32_t> compileReference(const terrain::Body& body) {
-  namespace fs = std::filesystem;
-  const std::string graph = generateReferenceGlsl(body);
-  // The double march (raymarch64.comp) with the graph in place of the tiles.
-  std::ifstream in(std::string(REGOLITH_SHADER_DIR) + "/raymarch64.comp");
-  if (!in) throw Error(std::string("cannot read ") + REGOLITH_SHADER_DIR + "/raymarch64.comp");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  std::string src = ss.str();
+  // The double march (raymarch64.comp) with the graph in place of the tiles, compiled from the
+  // sources built into the library and the generated graph: no files are read or written.
+  GlslSources sources = shippedShaderSources();
+  sources["reference_graph.glsl"] = generateReferenceGlsl(body);
+  std::string src = sources.at("raymarch64.comp");
   const auto eol = src.find('\n');
   src.insert(eol + 1, "#define REGOLITH_REFERENCE 1\n");
-  static std::atomic<int> counter{0};
-  const fs::path dir = fs::temp_directory_path() /
-                       ("regolith-ref-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
-  fs::create_directories(dir);
-  {
-    std::ofstream g(dir / "reference_graph.glsl");
-    g << graph;
-    if (!g) throw Error("cannot write the generated reference shader to " + dir.string());
-  }
-  std::vector<std::uint32_t> spirv;
-  try {
-    spirv = compileGlsl(src, "raymarch.comp (reference)", VK_SHADER_STAGE_COMPUTE_BIT,
-                        {REGOLITH_SHADER_DIR, dir.string()});
-  } catch (...) {
-    fs::remove_all(dir);
-    throw;
-  }
-  fs::remove_all(dir);
-  return spirv;
+  return compileGlsl(src, "raymarch.comp (reference)", VK_SHADER_STAGE_COMPUTE_BIT, {}, sources);
 }
 
 }  // namespace

@@ -135,7 +135,8 @@ void saveObj(const TriangleMesh& m, const std::string& path) {
   for (const auto& v : m.vertices) out << "v " << v.x << ' ' << v.y << ' ' << v.z << '\n';
   for (const auto& t : m.triangles)
     out << "f " << t[0] + 1 << ' ' << t[1] + 1 << ' ' << t[2] + 1 << '\n';
-  if (!out) throw Error(path + ": write failed");
+  out.close();  // the last buffer is written here: a full disk shows only after it
+  if (!out) throw Error(path + ": write failed (disk full or over a file-size limit?)");
 }
 
 double meanVertexRadius(const TriangleMesh& m) {

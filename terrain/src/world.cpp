@@ -703,12 +703,20 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
 }
 
 WorldDesc loadWorld(const std::string& path) {
+  // Sized before it is read: a world file is a regular file of at most 1 MiB (so /dev/zero, a
+  // FIFO or a folder is refused at once, not read until memory runs out).
+  constexpr std::size_t kMaxBytes = std::size_t(1) << 20;
+  std::error_code ec;
+  const auto st = std::filesystem::status(path, ec);
+  if (ec || !std::filesystem::exists(st)) throw Error(path + ": cannot open world file (no such file)");
+  if (std::filesystem::is_directory(st)) throw Error(path + ": is a folder, not a world file");
+  if (!std::filesystem::is_regular_file(st)) throw Error(path + ": not a regular file (a world is a .toml file)");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open world file");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
-  if (text.size() > (1u << 20)) throw Error(path + ": world file larger than 1 MiB");
+  std::string text(kMaxBytes + 1, '\0');
+  in.read(text.data(), std::streamsize(text.size()));
+  text.resize(std::size_t(in.gcount()));
+  if (text.size() > kMaxBytes) throw Error(path + ": world file larger than 1 MiB");
   return parseWorld(text, path, std::filesystem::path(path).parent_path().string());
 }
 

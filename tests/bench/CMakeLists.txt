@@ -6,8 +6,7 @@ target_compile_definitions(bench_terrain PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_
 if(REGOLITH_WITH_ENGINE AND REGOLITH_BUILD_TOOLS)
   add_executable(bench_render bench_render.cpp)
   target_compile_definitions(bench_render PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_include_directories(bench_render PRIVATE ${PROJECT_SOURCE_DIR}/tools/worldgen)
-  target_link_libraries(bench_render PRIVATE regolith::engine OpenImageIO::OpenImageIO)
+  target_link_libraries(bench_render PRIVATE regolith::engine regolith_tools_common)
 endif()
 
 # The measurement that chose the band-limit margins (docs/streaming.md).

@@ -18,7 +18,7 @@
 
 #include <OpenImageIO/imageio.h>
 
-#include "image_io.hpp"
+#include "regolith/tools/images.hpp"
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
 #include "regolith/terrain/streaming.hpp"

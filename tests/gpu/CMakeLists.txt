@@ -19,7 +19,7 @@ regolith_add_shaders(TARGET gpu_tests
           shaders/project_face.comp
   INCLUDE_DIRS shaders ${PROJECT_SOURCE_DIR}/shaders)
 target_compile_definitions(gpu_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(gpu_tests PRIVATE OpenImageIO::OpenImageIO glfw TBB::tbb)
+target_link_libraries(gpu_tests PRIVATE regolith_tools_common glfw TBB::tbb)
 target_compile_definitions(gpu_tests PRIVATE
   REGOLITH_GPU_SHADER_DIR="${CMAKE_CURRENT_SOURCE_DIR}/shaders"
   REGOLITH_ENGINE_SPV_DIR="${PROJECT_BINARY_DIR}/engine/shaders")

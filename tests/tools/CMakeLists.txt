@@ -19,3 +19,8 @@ if(REGOLITH_SQLITE3_CLI)
 else()
   message(STATUS "sqlite3 CLI not found: tools.bake_kill_resume is not registered (apt-get install sqlite3)")
 endif()
+
+# The installed package, moved to another prefix, with the source and build trees hidden.
+add_test(NAME tools.installed_copy
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_installed_copy.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(tools.installed_copy PROPERTIES LABELS tools TIMEOUT 600)

@@ -23,13 +23,6 @@ target_include_directories(flythrough_imgui PUBLIC /usr/include/imgui /usr/inclu
 target_link_libraries(flythrough_imgui PUBLIC PkgConfig::IMGUI glfw Vulkan::Vulkan)
 target_compile_options(flythrough_imgui PRIVATE -w)
 
-# The default world is embedded (as for worldgen), so `flythrough` runs from anywhere.
-set(_default_world ${PROJECT_SOURCE_DIR}/worlds/default.toml)
-set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_default_world})
-file(READ ${_default_world} REGOLITH_DEFAULT_WORLD_TEXT)
-configure_file(${PROJECT_SOURCE_DIR}/tools/worldgen/default_world.hpp.in
-               ${CMAKE_CURRENT_BINARY_DIR}/default_world.hpp @ONLY)
-
 add_executable(flythrough
   main.cpp
   fly_app.cpp
@@ -37,8 +30,5 @@ add_executable(flythrough
   camera_path.cpp
   hud_presenter.cpp
   benchmark.cpp)
-target_include_directories(flythrough PRIVATE ${CMAKE_CURRENT_BINARY_DIR}
-                                              ${PROJECT_SOURCE_DIR}/tools/worldgen)
-target_compile_definitions(flythrough PRIVATE REGOLITH_WORLDS_DIR="${PROJECT_SOURCE_DIR}/worlds")
-target_link_libraries(flythrough PRIVATE regolith::engine flythrough_imgui OpenImageIO::OpenImageIO
+target_link_libraries(flythrough PRIVATE regolith::engine regolith_tools_common flythrough_imgui OpenImageIO::OpenImageIO
                                          CLI11::CLI11 regolith_warnings)

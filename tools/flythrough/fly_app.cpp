@@ -19,10 +19,9 @@
 #include <imgui_impl_vulkan.h>
 
 #include "camera_path.hpp"
-#include "default_world.hpp"
 #include "fly_camera.hpp"
 #include "hud_presenter.hpp"
-#include "image_io.hpp"
+#include "regolith/tools/images.hpp"
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
 #include "regolith/terrain/body.hpp"
@@ -36,25 +35,6 @@ namespace regolith::fly {
 using engine::Camera;
 using engine::RenderMethod;
 using Clock = std::chrono::steady_clock;
-
-terrain::WorldDesc openWorld(const std::string& arg) {
-  if (arg.empty())
-    return terrain::parseWorld(kDefaultWorldText, "<embedded>/default.toml", REGOLITH_WORLDS_DIR);
-  if (std::filesystem::exists(arg)) return terrain::loadWorld(arg);
-  const std::string shipped = std::string(REGOLITH_WORLDS_DIR) + "/" + arg + ".toml";
-  if (std::filesystem::exists(shipped)) return terrain::loadWorld(shipped);
-  throw Error(arg + ": no such world file, and no shipped world of that name in " +
-              REGOLITH_WORLDS_DIR);
-}
-
-std::vector<std::string> shippedWorlds() {
-  std::vector<std::string> v;
-  std::error_code ec;
-  for (const auto& e : std::filesystem::directory_iterator(REGOLITH_WORLDS_DIR, ec))
-    if (e.is_regular_file() && e.path().extension() == ".toml") v.push_back(e.path().string());
-  std::sort(v.begin(), v.end());
-  return v;
-}
 
 namespace {
 

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "regolith/tools/worlds.hpp"
 #include "regolith/terrain/world.hpp"
 
 namespace regolith::fly {
@@ -33,11 +34,8 @@ struct FlyOptions {
   bool unattended() const { return frames > 0; }
 };
 
-// Opens a world: a .toml path, a shipped world name (worlds/NAME.toml), or "" (embedded default).
-// Throws regolith::Error (with file:line:col for parse errors).
-terrain::WorldDesc openWorld(const std::string& arg);
-// The shipped worlds (worlds/*.toml), sorted, as paths.
-std::vector<std::string> shippedWorlds();
+using tools::openWorld;      // regolith/tools/worlds.hpp: a path, a shipped name or the default
+using tools::shippedWorlds;
 
 // Runs the application; returns the process exit code (0 ok, 1 no display / GPU failure,
 // 2 bad input in unattended mode).

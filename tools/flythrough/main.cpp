@@ -11,32 +11,10 @@
 #include "benchmark.hpp"
 #include "fly_app.hpp"
 #include "regolith/terrain/error.hpp"
+#include "regolith/tools/cli.hpp"
 
 using namespace regolith;
 
-namespace {
-
-std::array<double, 5> parseCamera(const std::string& text) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  for (std::string tok; std::getline(ss, tok, ',');) {
-    try {
-      v.push_back(std::stod(tok));
-    } catch (...) {
-      throw Error("--camera: '" + tok + "' is not a number (expected lat,lon,alt[,heading,pitch])");
-    }
-  }
-  if (v.size() != 3 && v.size() != 5)
-    throw Error("--camera expects lat,lon,alt or lat,lon,alt,heading,pitch; got " +
-                std::to_string(v.size()) + " numbers");
-  if (v.size() == 3) {  // heading and pitch: the world's start camera (as worldgen render)
-    v.push_back(std::nan(""));
-    v.push_back(std::nan(""));
-  }
-  return {v[0], v[1], v[2], v[3], v[4]};
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"Regolith flythrough: fly a world from orbit to the ground"};
@@ -69,20 +47,18 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 100));
   app.add_option("--bench-methods", bo.methods, "benchmark: all, or a comma-separated list");
   app.add_flag("--overlay", o.overlay, "start with the tile/level overlay on");
-  CLI11_PARSE(app, argc, argv);
+  if (const auto rc = tools::parseCommandLine(app, "flythrough", argc, argv)) return *rc;
   std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress lines appear at once when piped
-  try {
-    if (!camera.empty()) o.camera = parseCamera(camera);
-    const auto x = size.find('x');
-    if (x == std::string::npos) throw Error("--size expects WxH, got '" + size + "'");
-    try {
-      o.width = std::stoi(size.substr(0, x));
-      o.height = std::stoi(size.substr(x + 1));
-    } catch (...) {
-      throw Error("--size expects WxH, got '" + size + "'");
+  return tools::guarded("flythrough", [&]() -> int {
+    if (!camera.empty()) {
+      const tools::CameraArg c = tools::parseCamera("--camera", camera);
+      // heading and pitch left out: the world's start camera (as worldgen render)
+      o.camera = std::array<double, 5>{c.lat, c.lon, c.alt, c.heading.value_or(std::nan("")),
+                                       c.pitch.value_or(std::nan(""))};
     }
-    requireRange("--size width", o.width, 16, 8192);
-    requireRange("--size height", o.height, 16, 8192);
+    const tools::SizeArg sz = tools::parseSize("--size", size, 16, 8192, 8192LL * 8192);
+    o.width = sz.width;
+    o.height = sz.height;
     if (present == "fifo") o.presentMode = VK_PRESENT_MODE_FIFO_KHR;
     else if (present == "mailbox") o.presentMode = VK_PRESENT_MODE_MAILBOX_KHR;
     else if (present == "immediate") o.presentMode = VK_PRESENT_MODE_IMMEDIATE_KHR;
@@ -96,9 +72,6 @@ int main(int argc, char** argv) {
       bo.targetMs = o.targetMs;
       return fly::runBenchmark(bo);
     }
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "flythrough: error: %s\n", e.what());
-    return 2;
-  }
-  return fly::runFly(o);
+    return fly::runFly(o);
+  });
 }

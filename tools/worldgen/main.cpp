@@ -15,7 +15,6 @@
 #include <glm/geometric.hpp>
 
 #include "bake_cmd.hpp"
-#include "default_world.hpp"
 #include "export_cmd.hpp"
 #ifdef REGOLITH_HAS_ENGINE
 #include "render_cmd.hpp"
@@ -29,24 +28,20 @@
 #include "regolith/terrain/noise_simd.hpp"
 #include "regolith/terrain/tile_store.hpp"
 #include "regolith/terrain/world.hpp"
+#include "regolith/tools/cli.hpp"
+#include "regolith/tools/files.hpp"
+#include "regolith/tools/worlds.hpp"
 
 using namespace regolith;
 using namespace regolith::terrain;
+using tools::numberList;
+using tools::openWorld;
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
 double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
-WorldDesc openWorld(const std::string& arg) {
-  if (arg.empty()) return parseWorld(kDefaultWorldText, "<embedded>/default.toml", REGOLITH_WORLDS_DIR);
-  if (std::filesystem::exists(arg)) return loadWorld(arg);
-  const std::string shipped = std::string(REGOLITH_WORLDS_DIR) + "/" + arg + ".toml";
-  if (std::filesystem::exists(shipped)) return loadWorld(shipped);
-  throw Error(arg + ": no such world file, and no shipped world of that name in " +
-              REGOLITH_WORLDS_DIR);
 }
 
 void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
@@ -220,20 +215,6 @@ TriangleMesh makeBilobe(double radius, int subdiv, std::uint32_t seed) {
 
 }  // namespace
 
-// Comma-separated numbers, each token read whole (no "10abc"), finite.
-std::vector<double> numberList(const std::string& option, const std::string& text, const char* expected) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  for (std::string tok; std::getline(ss, tok, ',');) {
-    char* end = nullptr;
-    const double d = std::strtod(tok.c_str(), &end);
-    if (tok.empty() || end != tok.c_str() + tok.size() || !std::isfinite(d))
-      throw Error(option + ": '" + tok + "' is not a finite number (expected " + expected + ")");
-    v.push_back(d);
-  }
-  return v;
-}
-
 int main(int argc, char** argv) {
   CLI::App app{"worldgen: validate, query and sample Regolith worlds"};
   app.require_subcommand(1);
@@ -366,16 +347,18 @@ int main(int argc, char** argv) {
 #ifdef REGOLITH_HAS_ENGINE
   render->add_option("--store", storePath, "read tiles from this baked store (same world)");
 #endif
-  CLI11_PARSE(app, argc, argv);
+  if (const auto rc = tools::parseCommandLine(app, "worldgen", argc, argv)) return *rc;
 
-  try {
+  return tools::guarded("worldgen", [&]() -> int {
     if (*info && kinds) {
       std::fputs(layerKindsMarkdown().c_str(), stdout);
       return 0;
     }
     if (*mk) {
       const TriangleMesh m = makeBilobe(radius, subdiv, 7);
-      saveObj(m, out);
+      tools::PendingFile pf(out);
+      saveObj(m, pf.temp().string());
+      pf.commit();
       std::printf("wrote %s: %zu vertices, %zu triangles\n", out.c_str(), m.vertices.size(),
                   m.triangles.size());
       return 0;
@@ -397,11 +380,7 @@ int main(int argc, char** argv) {
         return replotReport(rep.outDir);
       }
       if (repWorlds.empty()) throw Error("report: name at least one world");
-      for (const auto& wname : repWorlds) {
-        const std::string shipped = std::string(REGOLITH_WORLDS_DIR) + "/" + wname + ".toml";
-        rep.worlds.push_back(std::filesystem::exists(wname) ? wname : shipped);
-        if (!std::filesystem::exists(rep.worlds.back())) throw Error(wname + ": no such world");
-      }
+      for (const auto& wname : repWorlds) rep.worlds.push_back(tools::worldFile(wname));
       if (rep.quick) {
         rep.width = 160;
         rep.height = 90;
@@ -413,21 +392,14 @@ int main(int argc, char** argv) {
       if (repViews.empty()) repViews = "orbit,mid,low,grazing,corner,pole,specular";
       rep.views = split(repViews);
       rep.methods = split(repMethods);
-      for (const auto& n : split(repNs)) {
-        int v = 0;
-        try {
-          v = std::stoi(n);
-        } catch (...) {
-          throw Error("--N: '" + n + "' is not an integer");
-        }
-        requireRange("--N", v, 4, 257);
-        rep.Ns.push_back(v);
-      }
+      for (const auto& n : split(repNs)) rep.Ns.push_back(tools::integerArg("--N", n, 4, 257));
+      if (rep.Ns.empty()) throw Error("--N: name at least one tile size");
+      if (rep.views.empty()) throw Error("--views: name at least one view");
+      if (rep.methods.empty()) throw Error("--methods: name at least one method (or all)");
       if (!repSize.empty()) {
-        const auto x = repSize.find('x');
-        if (x == std::string::npos) throw Error("--size expects WxH");
-        rep.width = std::stoi(repSize.substr(0, x));
-        rep.height = std::stoi(repSize.substr(x + 1));
+        const tools::SizeArg sz = tools::parseSize("--size", repSize, 16, 1920, 1920LL * 1080);
+        rep.width = sz.width;
+        rep.height = sz.height;
       }
       return runReport(rep);
     }
@@ -460,26 +432,16 @@ int main(int argc, char** argv) {
         ra.sunElevation = v[1];
       }
       if (!camera.empty()) {
-        const std::vector<double> v = numberList("--camera", camera, "lat,lon,alt[,heading,pitch]");
-        if (v.size() != 3 && v.size() != 5)
-          throw Error("--camera expects lat,lon,alt or lat,lon,alt,heading,pitch; got " +
-                      std::to_string(v.size()) + " numbers");
-        ra.lat = v[0];
-        ra.lon = v[1];
-        ra.alt = v[2];
-        if (v.size() == 5) {
-          ra.heading = v[3];
-          ra.pitch = v[4];
-        }
+        const tools::CameraArg c = tools::parseCamera("--camera", camera);
+        ra.lat = c.lat;
+        ra.lon = c.lon;
+        ra.alt = c.alt;
+        ra.heading = c.heading;
+        ra.pitch = c.pitch;
       }
-      const auto x = size.find('x');
-      if (x == std::string::npos) throw Error("--size expects WxH, got '" + size + "'");
-      try {
-        ra.width = std::stoi(size.substr(0, x));
-        ra.height = std::stoi(size.substr(x + 1));
-      } catch (...) {
-        throw Error("--size expects WxH, got '" + size + "'");
-      }
+      const tools::SizeArg sz = tools::parseSize("--size", size, 16, 8192, 4096LL * 4096);
+      ra.width = sz.width;
+      ra.height = sz.height;
       return runRender(body, ra);
     }
 #endif
@@ -490,9 +452,6 @@ int main(int argc, char** argv) {
       else printPoint(body, p);
       return 0;
     }
-  } catch (const regolith::Error& e) {
-    std::fprintf(stderr, "worldgen: error: %s\n", e.what());
-    return 2;
-  }
-  return 0;
+    return 0;
+  });
 }

@@ -1,7 +1,7 @@
 // `worldgen render`: one still image through regolith::engine, written with OpenImageIO.
 #include "render_cmd.hpp"
 
-#include "image_io.hpp"
+#include "regolith/tools/images.hpp"
 
 #include <algorithm>
 #include <chrono>

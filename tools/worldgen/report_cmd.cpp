@@ -12,7 +12,7 @@
 // also get the paper's Figs. 1, 2 and 5.
 #include "report_cmd.hpp"
 
-#include "image_io.hpp"
+#include "regolith/tools/images.hpp"
 
 #include <algorithm>
 #include <chrono>

@@ -7,6 +7,7 @@
 #include <vulkan/vulkan.h>
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -21,5 +22,18 @@ namespace regolith::engine {
 std::vector<uint32_t> compileGlsl(const std::string& source, const std::string& name,
                                   VkShaderStageFlagBits stage = VK_SHADER_STAGE_COMPUTE_BIT,
                                   const std::vector<std::string>& includeDirs = {});
+
+// Sources held in memory, by the name an #include gives: looked up before any folder, so that a
+// variant compiled at run time needs no shader files on disk (the engine's own shaders are built
+// into it: shippedShaderSources()).
+using GlslSources = std::map<std::string, std::string>;
+std::vector<uint32_t> compileGlsl(const std::string& source, const std::string& name,
+                                  VkShaderStageFlagBits stage,
+                                  const std::vector<std::string>& includeDirs,
+                                  const GlslSources& sources);
+
+// The GLSL sources of the engine's shaders (the shaders/ folder of the source tree), compiled
+// into the library: file name -> text.
+const GlslSources& shippedShaderSources();
 
 }  // namespace regolith::engine
