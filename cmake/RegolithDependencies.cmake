@@ -1,5 +1,6 @@
 # Dependency lookups, in the order that avoids the known pitfalls of Debian 12's packages:
-# Threads before glslang (P2), TBB (CONFIG) before OpenVDB (P1), OpenVDB's Find module scoped.
+# Threads before glslang (its config uses Threads::Threads), TBB (CONFIG) before OpenVDB (whose
+# Find module looks for TBB's targets), OpenVDB's Find module scoped.
 find_package(Threads REQUIRED)
 find_package(glm CONFIG REQUIRED)
 find_package(TBB CONFIG REQUIRED)
@@ -25,7 +26,7 @@ if(NOT TARGET regolith_nifti2)
   target_link_libraries(regolith_nifti2 INTERFACE ${NIFTI2_LIBRARY} ${NIFTI_ZNZ_LIBRARY} ZLIB::ZLIB m)
 endif()
 
-# GeographicLib ships a Find module that gives only variables; wrap them in a target (P9).
+# GeographicLib ships a Find module that gives only variables; wrap them in a target.
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED)
 if(NOT TARGET GeographicLib::GeographicLib)

@@ -1,15 +1,15 @@
 # Dependencies of regolith::engine, and
 # regolith_add_shaders(), the build-time GLSL -> SPIR-V step.
 #
-# Order matters: Threads (found in RegolithDependencies.cmake) before glslang (P2), and
+# Order matters: Threads (found in RegolithDependencies.cmake) before glslang (its package config uses Threads::Threads), and
 # SPIRV-Tools-opt before glslang so that glslang::SPIRV's bare "-lSPIRV-Tools-opt" items become
-# real targets (P7). GLOBAL makes the imported targets visible outside engine/ (tests/gpu, tools/,
+# real targets. GLOBAL makes the imported targets visible outside engine/ (tests/gpu, tools/,
 # shaders/ call regolith_add_shaders and link Vulkan::Vulkan through regolith::engine).
 if(NOT TARGET Threads::Threads)
   find_package(Threads REQUIRED)
 endif()
 find_package(Vulkan 1.3 REQUIRED GLOBAL)     # Vulkan::Vulkan, Vulkan::Headers
-find_package(SPIRV-Tools-opt CONFIG GLOBAL)  # optional (P7)
+find_package(SPIRV-Tools-opt CONFIG GLOBAL)  # optional (glslang::SPIRV names it as a bare library)
 find_package(glslang CONFIG REQUIRED GLOBAL) # glslang::SPIRV, glslang::glslang-default-resource-limits,
                                              # glslang::glslangValidator
 

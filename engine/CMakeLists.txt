@@ -24,7 +24,7 @@ target_link_libraries(regolith_engine
   PUBLIC regolith::terrain Vulkan::Vulkan
   PRIVATE glslang::SPIRV glslang::glslang-default-resource-limits Threads::Threads
           $<BUILD_INTERFACE:regolith_warnings>)
-# VkFoo x{VK_STRUCTURE_TYPE_FOO} is the Vulkan idiom (P10).
+# VkFoo x{VK_STRUCTURE_TYPE_FOO} is the Vulkan idiom.
 target_compile_options(regolith_engine PRIVATE
   $<$<CXX_COMPILER_ID:GNU,Clang>:-Wno-missing-field-initializers>)
 # Debian's glslang is built without RTTI: UBSan's vptr check would make glsl.cpp reference

@@ -21,10 +21,10 @@ inline constexpr double kGradientFdRel = 1e-5;
 // data (docs/math.md section 6 measured 2.2e-14).
 inline constexpr double kBicubicReproduction = 1e-12;
 
-// Fitted log-log convergence slopes must be within +-0.3 of the theoretical order (issue 2).
+// Fitted log-log convergence slopes must be within +-0.3 of the theoretical order.
 inline constexpr double kConvergenceSlope = 0.3;
 
-// Noise at lattice coordinate 1e9 against a long-double exact-offset reference (issue 2): 1e-5.
+// Noise at lattice coordinate 1e9 against a long-double exact-offset reference: 1e-5.
 inline constexpr double kLatticePrecision = 1e-5;
 
 // SIMD (float offsets, FMA) against the double scalar reference, in units of the noise range:

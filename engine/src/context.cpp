@@ -359,11 +359,9 @@ void Context::Impl::pickDevice(const ContextOptions& opt, std::vector<std::strin
       DeviceFeatures f;
       vkGetPhysicalDeviceFeatures2(pd, &f.core);
       std::vector<std::string> feats;
-      if (!f.v13.dynamicRendering) feats.emplace_back("dynamicRendering");
       if (!f.v13.synchronization2) feats.emplace_back("synchronization2");
       if (!f.v13.maintenance4) feats.emplace_back("maintenance4");
       if (!f.v12.hostQueryReset) feats.emplace_back("hostQueryReset");
-      if (!f.v12.timelineSemaphore) feats.emplace_back("timelineSemaphore");
       if (!feats.empty()) why.push_back("missing feature(s) " + joinNames(feats));
     }
 
@@ -385,8 +383,8 @@ void Context::Impl::pickDevice(const ContextOptions& opt, std::vector<std::strin
   }
   if (!physical) {
     std::string what = "no suitable Vulkan device: regolith::engine looks for a Vulkan 1.3 device "
-                       "with a graphics+compute queue family (features dynamicRendering, "
-                       "synchronization2, maintenance4, hostQueryReset, timelineSemaphore";
+                       "with a graphics+compute queue family (features synchronization2, maintenance4, "
+                       "hostQueryReset";
     if (!opt.deviceExtensions.empty()) what += "; extensions " + joinNames(opt.deviceExtensions);
     what += "). Devices seen: " + (seen.empty() ? std::string("none") : seen) + ". " + kLavapipeHint;
     throw Error(what);
@@ -399,11 +397,9 @@ void Context::Impl::createDevice(const std::vector<std::string>& deviceExts) {
   vkGetPhysicalDeviceFeatures2(physical, &have.core);
 
   DeviceFeatures on;
-  on.v13.dynamicRendering = VK_TRUE;
   on.v13.synchronization2 = VK_TRUE;
-  on.v13.maintenance4 = VK_TRUE;  // glslang's LocalSizeId under SPIR-V 1.6 needs it (P6)
+  on.v13.maintenance4 = VK_TRUE;  // glslang's LocalSizeId under SPIR-V 1.6 needs it
   on.v12.hostQueryReset = VK_TRUE;
-  on.v12.timelineSemaphore = VK_TRUE;
   on.v12.scalarBlockLayout = have.v12.scalarBlockLayout;
   on.v12.bufferDeviceAddress = have.v12.bufferDeviceAddress;
   on.core.features.shaderFloat64 = have.core.features.shaderFloat64;

@@ -1,6 +1,6 @@
 #include "regolith/engine/glsl.hpp"
 
-#include <glslang/Public/ResourceLimits.h>  // ::GetDefaultResources() (global namespace, P8)
+#include <glslang/Public/ResourceLimits.h>  // ::GetDefaultResources() (in the global namespace)
 #include <glslang/Public/ShaderLang.h>
 #include <glslang/SPIRV/GlslangToSpv.h>
 

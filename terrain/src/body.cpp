@@ -157,9 +157,9 @@ struct Body::Impl {
   mutable std::vector<std::unique_ptr<TileBakeScratch>> scratches;
   Impl(double a, double f) : geo(a, f), geod(a, f) {}
 
-  // Bakes with a scratch taken from the pool and returned to it.
-  HermiteTile bake(const HeightNode& f, const TileKey& key, const TileBakeSettings& s,
-                   double rRef) const {
+  // Runs fn(scratch) with a scratch taken from the pool and returned to it.
+  template <class Fn>
+  auto withScratch(Fn&& fn) const {
     std::unique_ptr<TileBakeScratch> sc;
     {
       const std::lock_guard<std::mutex> lock(scratchMu);
@@ -177,7 +177,17 @@ struct Body::Impl {
         impl.scratches.push_back(std::move(sc));
       }
     } ret{*this, sc};
-    return terrain::bakeTile<float>(f, key, s, rRef, *sc);
+    return fn(*sc);
+  }
+  HermiteTile bake(const HeightNode& f, const TileKey& key, const TileBakeSettings& s,
+                   double rRef) const {
+    return withScratch([&](TileBakeScratch& sc) { return terrain::bakeTile<float>(f, key, s, rRef, sc); });
+  }
+  // The cached tile, or nullptr (never bakes or reads).
+  std::shared_ptr<const HermiteTile> cached(std::uint64_t id) const {
+    std::lock_guard<std::mutex> lk(mu);
+    auto it = cache.find(id);
+    return it == cache.end() ? nullptr : it->second.tile;
   }
 };
 
@@ -301,7 +311,8 @@ glm::dvec3 Body::directionAt(double lat, double lon) const {
   return glm::normalize(geodeticToBody(lat, lon, 0.0));
 }
 
-double Body::radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS, int* level) const {
+double Body::radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS, int* level,
+                      bool cellOk) const {
   if (src.reference) {
     glm::dvec3 g0;
     const double r0 = shape_->radius(w, &g0);
@@ -314,9 +325,21 @@ double Body::radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS,
   const int L = src.level >= 0 ? src.level : queryLevel_;
   const Projection pr = desc_.tiles.projection;
   const TileKey key = tileContaining(pr, w, L);
-  const auto t = tile(key);
   const glm::dvec2 st = key.tileCoord(projectOntoFace(pr, key.face, w));
-  const SurfaceSample s = sampleSurface(*t, src.method, st, rRef_);
+  SurfaceSample s;
+  std::shared_ptr<const HermiteTile> t = impl_->cached(key.pack());
+  bool hasStore;
+  {
+    std::lock_guard<std::mutex> lk(impl_->mu);
+    hasStore = impl_->store != nullptr;
+  }
+  if (!t && cellOk && src.method == SampleMethod::Hermite && !hasStore) {
+    // A tile nobody has asked for: bake only the query's cell (docs/architecture.md).
+    s = sampleSurfaceCell(bakeCell(key, st), st, rRef_);
+  } else {
+    if (!t) t = tile(key);
+    s = sampleSurface(*t, src.method, st, rRef_);
+  }
   if (gradS) *gradS = s.gradS;
   if (level) *level = L;
   return rRef_ + s.height;
@@ -344,7 +367,7 @@ SurfacePoint Body::surfaceAt(const glm::dvec3& direction, const Source& src) con
   const glm::dvec3 w = direction / len;
   glm::dvec3 g;
   int level;
-  const double r = radiusAt(w, src, &g, &level);
+  const double r = radiusAt(w, src, &g, &level, true);
   return finish(w, r, g, level);
 }
 
@@ -514,7 +537,45 @@ double Body::seaRadius(const glm::dvec3& w) const {
 
 void Body::surfaceBatch(const glm::dvec3* dirs, std::size_t n, const Source& src,
                         SurfacePoint* out) const {
-  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { out[i] = surfaceAt(dirs[i], src); });
+  if (src.reference || src.method != SampleMethod::Hermite) {
+    tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { out[i] = surfaceAt(dirs[i], src); });
+    return;
+  }
+  // Queries grouped by tile: a tile holding more queries than its bake costs in cells is baked
+  // whole (and cached); the others bake their cells (Body::bakeCell). Either way the same nodes
+  // and the same blend.
+  const int L = src.level >= 0 ? src.level : queryLevel_;
+  requireRange("tile level", L, 0, kMaxTileLevel);
+  const Projection pr = desc_.tiles.projection;
+  std::vector<std::uint64_t> keys(n);
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    const double len = glm::length(dirs[i]);
+    if (!(len > 0) || !std::isfinite(len)) throw Error("query direction must be finite and non-zero");
+    keys[i] = tileContaining(pr, dirs[i] / len, L).pack();
+  });
+  std::unordered_map<std::uint64_t, std::size_t> count;
+  for (const auto k : keys) ++count[k];
+  const int ext = desc_.tiles.pad + (desc_.tiles.twist == TwistMode::FiniteDifference ? 1 : 0);
+  const double tileCost = std::pow(desc_.tiles.N + 2.0 * ext, 2), cellCost = 36.0;
+  std::vector<std::uint64_t> whole;
+  for (const auto& [k, c] : count)
+    if (double(c) * cellCost > tileCost) whole.push_back(k);
+  std::sort(whole.begin(), whole.end());
+  std::vector<std::shared_ptr<const HermiteTile>> baked(whole.size());
+  tbb::parallel_for(std::size_t(0), whole.size(),
+                    [&](std::size_t i) { baked[i] = tile(TileKey::unpack(whole[i])); });
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
+    const auto it = std::lower_bound(whole.begin(), whole.end(), keys[i]);
+    if (it == whole.end() || *it != keys[i]) {
+      out[i] = surfaceAt(dirs[i], src);
+      return;
+    }
+    const HermiteTile& t = *baked[std::size_t(it - whole.begin())];
+    const glm::dvec3 w = dirs[i] / glm::length(dirs[i]);  // as surfaceAt
+    const glm::dvec2 st = t.key.tileCoord(projectOntoFace(pr, t.key.face, w));
+    const SurfaceSample sm = sampleSurface(t, src.method, st, rRef_);
+    out[i] = finish(w, rRef_ + sm.height, sm.gradS, L);
+  });
 }
 
 void Body::raycastBatch(const glm::dvec3* o, const glm::dvec3* d, std::size_t n, const Source& src,
@@ -524,6 +585,14 @@ void Body::raycastBatch(const glm::dvec3* o, const glm::dvec3* d, std::size_t n,
 }
 
 HermiteTile Body::bakeTile(const TileKey& key) const { return bakeTile(key, desc_.bandLimit); }
+
+TileCell Body::bakeCell(const TileKey& key, glm::dvec2 st) const {
+  const glm::ivec2 c = cellOf(desc_.tiles.N, st);
+  TileBakeSettings s = desc_.tiles;
+  return impl_->withScratch([&](TileBakeScratch& sc) {
+    return bakeTileCell(*levelFn_[key.level], key, s, c.x, c.y, rRef_, sc);
+  });
+}
 
 HermiteTile Body::bakeTile(const TileKey& key, bool bandLimited) const {
   TileBakeSettings s = desc_.tiles;

@@ -46,12 +46,13 @@ struct Grid {
 struct Axis {
   std::vector<double> u, c;
 };
-Axis axisOf(const TileKey& key, const TileBakeSettings& s, int ext, int M, bool rows) {
+Axis axisOf(const TileKey& key, const TileBakeSettings& s, int ext, int M, bool rows, int origin) {
   Axis a;
   for (int g = 0; g < M; ++g) {
     // i / (N - 1), not i * d: the last node lands exactly on s = 1, so the shared edge nodes of
-    // neighbouring tiles get identical directions and identical bits.
-    const double st = (g - ext) / double(s.N - 1);
+    // neighbouring tiles get identical directions and identical bits. `origin` is the tile node
+    // of the grid's first inner node (0 for a whole tile, i0 for a cell).
+    const double st = (g - ext + origin) / double(s.N - 1);
     const glm::dvec2 UV = key.projectionCoord(rows ? glm::dvec2(0.0, st) : glm::dvec2(st, 0.0));
     const double U = rows ? UV.y : UV.x;
     a.u.push_back(planeFromProjection(s.projection, U));
@@ -124,10 +125,21 @@ BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
   return bakeTile<Real>(f, key, s, radiusMeters, scratch);
 }
 
+namespace {
+
+// The height function at the tile's centre, (s, t) = (1/2, 1/2), through the batch path.
+double centreHeight(const HeightNode& f, const TileKey& key, Projection projection, RowScratch& r) {
+  r.x.assign(1, directionFromFace(projection, key.face, key.projectionCoord({0.5, 0.5})));
+  r.out.resize(1);
+  f.evalBatch(r.x.data(), 1, r.out.data(), r.batch);
+  return r.out[0].value;
+}
+
+// The nodes [i0, i0 + n) x [j0, j0 + n) of tile `key` (N = s.N) with s.pad nodes of padding, as a
+// tile of n nodes per edge: a whole tile for (0, 0, N).
 template <class Real>
-BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
-                                const TileBakeSettings& s, double radiusMeters,
-                                TileBakeScratch& scratch) {
+BasicHermiteTile<Real> bakeNodes(const HeightNode& f, const TileKey& key, const TileBakeSettings& s,
+                                 double radiusMeters, TileBakeScratch& scratch, int i0, int j0, int n) {
   s.validate();
   requireAbove("radius", radiusMeters, 0.0);
   TileBakeScratch::Impl& sc = scratch.impl();
@@ -137,11 +149,11 @@ BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
     ~Busy() { b = false; }
   } busy{sc.busy};
   sc.busy = true;
-  const int N = s.N, pad = s.pad;
+  const int N = n, pad = s.pad;
   const int ext = pad + (s.twist == TwistMode::FiniteDifference ? 1 : 0);
   Grid& g = sc.grid;
   g.resize(N + 2 * ext);
-  const Axis ax = axisOf(key, s, ext, g.M, false), ay = axisOf(key, s, ext, g.M, true);
+  const Axis ax = axisOf(key, s, ext, g.M, false, i0), ay = axisOf(key, s, ext, g.M, true, j0);
 
   const int rowsPerBlock = std::max(1, kBatchPoints / g.M);
   const int blocks = (g.M + rowsPerBlock - 1) / rowsPerBlock;
@@ -180,8 +192,10 @@ BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
       hi = std::max(hi, g.h[k]);
       slope = std::max(slope, g.slope[k]);
     }
-  // Midrange reference: stored |H| <= (max - min) / 2, the smallest float error for the tile.
-  t.heightRef = 0.5 * (lo + hi);
+  // The reference height is the function at the tile's centre: a value any part of the tile can
+  // compute without the rest, so a cell baked alone (bakeTileCell) stores the tile's very bits.
+  // Stored |H| <= max - min (the midrange would halve that, but needs every node first).
+  t.heightRef = centreHeight(f, key, s.projection, sc.rows);
   t.minHeight = lo;
   t.maxHeight = hi;
   t.maxSlopeRad = std::sqrt(slope) / radiusMeters;
@@ -199,6 +213,31 @@ BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
                                                  Real(g.T[k]), Real(X));
     }
   return t;
+}
+
+}  // namespace
+
+template <class Real>
+BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
+                                const TileBakeSettings& s, double radiusMeters,
+                                TileBakeScratch& scratch) {
+  return bakeNodes<Real>(f, key, s, radiusMeters, scratch, 0, 0, s.N);
+}
+
+TileCell bakeTileCell(const HeightNode& f, const TileKey& key, const TileBakeSettings& settings,
+                      int i0, int j0, double radiusMeters, TileBakeScratch& scratch) {
+  settings.validate();
+  requireRange("cell column", i0, 0, settings.N - 2);
+  requireRange("cell row", j0, 0, settings.N - 2);
+  TileBakeSettings s = settings;
+  s.pad = 1;       // the Hermite 2x2 reads nodes 0..2 of the cell's 3 x 3 (the far edge: x = 1)
+  s.threads = 1;   // 36 evaluations: not worth a task
+  TileCell c;
+  c.nodes = bakeNodes<float>(f, key, s, radiusMeters, scratch, i0, j0, 2);
+  c.i0 = i0;
+  c.j0 = j0;
+  c.tileN = settings.N;
+  return c;
 }
 
 template BasicHermiteTile<float> bakeTile<float>(const HeightNode&, const TileKey&,

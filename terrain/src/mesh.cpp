@@ -1,6 +1,7 @@
 #include "regolith/terrain/mesh.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -117,6 +118,14 @@ TriangleMesh loadPly(std::istream& in, const std::string& path) {
 }  // namespace
 
 TriangleMesh loadMesh(const std::string& path) {
+  // Sized and typed before it is read: a regular file of at most 512 MiB.
+  std::error_code ec;
+  const auto st = std::filesystem::status(path, ec);
+  if (ec || !std::filesystem::exists(st)) throw Error(path + ": cannot open mesh file (no such file)");
+  if (std::filesystem::is_directory(st)) throw Error(path + ": is a folder, not a mesh file (.obj or .ply)");
+  if (!std::filesystem::is_regular_file(st)) throw Error(path + ": not a regular file (a mesh is an .obj or .ply file)");
+  if (std::filesystem::file_size(path, ec) > (std::uintmax_t(512) << 20))
+    throw Error(path + ": mesh file larger than 512 MiB");
   std::ifstream in(path);
   if (!in) throw Error(path + ": cannot open mesh file");
   const bool ply = path.size() > 4 && (path.substr(path.size() - 4) == ".ply" ||

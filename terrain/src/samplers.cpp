@@ -171,20 +171,50 @@ TileSample sampleTile(const BasicHermiteTile<Real>& tile, SampleMethod method, g
   return out;
 }
 
+namespace {
+
+SurfaceSample toSurface(const TileKey& key, Projection projection, glm::dvec2 st, const TileSample& ts,
+                        double radiusMeters) {
+  const glm::dvec2 UV = key.projectionCoord(st);
+  const double dsdU = std::ldexp(1.0, key.level - 1);  // h_U = h_s ds/dU
+  SurfaceSample out;
+  out.height = ts.height;
+  out.direction = directionFromFace(projection, key.face, UV);
+  out.gradS = sphereGradientFromFace(projection, key.face, UV, ts.hs * dsdU, ts.ht * dsdU);
+  out.normal = radialNormal(out.direction, radiusMeters + ts.height, out.gradS);
+  return out;
+}
+
+}  // namespace
+
 template <class Real>
 SurfaceSample sampleSurface(const BasicHermiteTile<Real>& tile, SampleMethod method,
                             glm::dvec2 st, double radiusMeters) {
   st = glm::clamp(st, glm::dvec2(0.0), glm::dvec2(1.0));
-  const TileSample ts = sampleTile(tile, method, st, true);
-  const glm::dvec2 UV = tile.key.projectionCoord(st);
-  const double dsdU = std::ldexp(1.0, tile.key.level - 1);  // h_U = h_s ds/dU
-  SurfaceSample out;
-  out.height = ts.height;
-  out.direction = directionFromFace(tile.projection, tile.key.face, UV);
-  out.gradS = sphereGradientFromFace(tile.projection, tile.key.face, UV, ts.hs * dsdU,
-                                     ts.ht * dsdU);
-  out.normal = radialNormal(out.direction, radiusMeters + ts.height, out.gradS);
-  return out;
+  return toSurface(tile.key, tile.projection, st, sampleTile(tile, method, st, true), radiusMeters);
+}
+
+glm::ivec2 cellOf(int tileN, glm::dvec2 st) {
+  st = glm::clamp(st, glm::dvec2(0.0), glm::dvec2(1.0));
+  const double n1 = tileN - 1;
+  // The whole tile's cell(x, -pad, N - 2 + pad) picks floor(x) (N - 1 at the far edge, whose
+  // blend reads nodes N - 1 and N); the cell starting at N - 2 holds both at its x = 1.
+  return {std::clamp(int(std::floor(st.x * n1)), 0, tileN - 2),
+          std::clamp(int(std::floor(st.y * n1)), 0, tileN - 2)};
+}
+
+TileSample sampleTileCell(const TileCell& c, glm::dvec2 st) {
+  st = glm::clamp(st, glm::dvec2(0.0), glm::dvec2(1.0));
+  const double n1 = c.tileN - 1;
+  // The cell's own (s', t') = tile texel coordinate - (i0, j0), in [0, 1] (N = 2: one cell).
+  const glm::dvec2 local(st.x * n1 - c.i0, st.y * n1 - c.j0);
+  const TileSample t = sampleTile(c.nodes, SampleMethod::Hermite, local, true);
+  return {t.height, t.hs * n1, t.ht * n1};  // d/ds = (N - 1) d/ds'
+}
+
+SurfaceSample sampleSurfaceCell(const TileCell& c, glm::dvec2 st, double radiusMeters) {
+  st = glm::clamp(st, glm::dvec2(0.0), glm::dvec2(1.0));
+  return toSurface(c.nodes.key, c.nodes.projection, st, sampleTileCell(c, st), radiusMeters);
 }
 
 template TileSample sampleTile<float>(const BasicHermiteTile<float>&, SampleMethod, glm::dvec2,

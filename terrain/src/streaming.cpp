@@ -187,6 +187,7 @@ struct TileStreamer::Impl {
   std::vector<std::shared_ptr<const HermiteTile>> done;
   std::unordered_set<std::uint64_t> inFlight;  // requested, not yet collected (incl. done)
   std::unordered_set<std::uint64_t> failed;
+  std::string firstFailure;  // why the first failed tile could not be produced
   // The last selection's tiles that are not resident: a worker that finishes a tile goes on with
   // its children among them, without waiting for the next update() (guarded by mu).
   std::unordered_set<std::uint64_t> wanted;
@@ -308,6 +309,7 @@ const Selection& TileStreamer::update(const View& view) {
     // Deterministic mode: select and produce until the selection is resident, level by level,
     // on the calling thread's arena (all cores), after anything already in flight.
     waitIdle();
+    std::atomic<std::size_t> madeSoFar{0};
     for (int pass = 0; pass < 2 * kMaxTileLevel + 4; ++pass) {
       if (pass > 0) {
         sel_ = selectTiles(body_, view, s_.lod, range);
@@ -320,9 +322,14 @@ const Selection& TileStreamer::update(const View& view) {
       tbb::parallel_for(std::size_t(0), want.size(), [&](std::size_t i) {
         try {
           made[i] = body_.tile(want[i]);
+        } catch (const std::exception& e) {
+          bad[i] = 1;
+          std::lock_guard<std::mutex> lk(impl_->mu);
+          if (impl_->firstFailure.empty()) impl_->firstFailure = e.what();
         } catch (...) {
           bad[i] = 1;
         }
+        if (s_.onProduced) s_.onProduced(want[i], ++madeSoFar);
       });
       const double ms =
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -409,10 +416,15 @@ void TileStreamer::produce(const TileKey& key) {
   impl_->arena.enqueue([this, key] {
     const auto t0 = std::chrono::steady_clock::now();
     std::shared_ptr<const HermiteTile> t;
+    std::string why;
     try {
       t = body_.tile(key);
-    } catch (...) {
+    } catch (const std::exception& e) {
       t = nullptr;  // cannot be produced: stays missing, its parent keeps standing in
+      why = e.what();
+    } catch (...) {
+      t = nullptr;
+      why = "unknown error";
     }
     const double ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -433,6 +445,7 @@ void TileStreamer::produce(const TileKey& key) {
       } else {
         impl_->failed.insert(key.pack());
         impl_->inFlight.erase(key.pack());
+        if (impl_->firstFailure.empty()) impl_->firstFailure = why;
       }
       next = takeReady();
       impl_->cv.notify_all();
@@ -462,6 +475,8 @@ StreamStats TileStreamer::stats() const {
     std::lock_guard<std::mutex> lk(impl_->mu);
     st.pending = impl_->inFlight.size() - impl_->done.size();
     st.produceMsMean = impl_->produced ? impl_->produceMsSum / double(impl_->produced) : 0.0;
+    st.failed = impl_->failed.size();
+    st.firstFailure = impl_->firstFailure;
   }
   st.missing = impl_->missing;
   st.produced = impl_->produced;

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <bit>
+#include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -366,6 +368,17 @@ struct TileStore::Impl {
 namespace {
 // A metadata value; found = false when the row or the table is absent. Other failures (a locked
 // or damaged file) throw.
+// A metadata integer, read whole and in [lo, hi].
+int metaInt(const std::string& path, const char* key, const std::string& v, int lo, int hi) {
+  char* end = nullptr;
+  errno = 0;
+  const long x = std::strtol(v.c_str(), &end, 10);
+  if (v.empty() || end != v.c_str() + v.size() || errno == ERANGE || x < lo || x > hi)
+    throw Error("tile store " + path + ": metadata '" + key + "' is '" + v + "', not an integer in [" +
+                std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return int(x);
+}
+
 std::string metaValue(sqlite3* db, const std::string& path, const std::string& key, bool& found) {
   sqlite3_stmt* s = nullptr;
   found = false;
@@ -381,7 +394,8 @@ std::string metaValue(sqlite3* db, const std::string& path, const std::string& k
   rc = sqlite3_step(s);
   if (rc == SQLITE_ROW) {
     found = true;
-    v = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+    const auto* text = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
+    if (text) v = text;  // a NULL value (a crafted store) reads as empty, and fails its check
   } else if (rc != SQLITE_DONE) {
     const std::string msg = sqlite3_errmsg(db);
     sqlite3_finalize(s);
@@ -426,11 +440,6 @@ TileStore::TileStore(const std::string& path, StoreMode mode, const TileStoreMet
   if (rc != SQLITE_OK) impl_->fail("cannot open", rc);
   sqlite3_busy_timeout(impl_->db, 30000);
   sqlite3_extended_result_codes(impl_->db, 1);
-  if (!impl_->readOnly) {
-    // Rollback journal (the store stays one file at rest) and a full sync at every commit.
-    impl_->exec("PRAGMA journal_mode = DELETE", "setting the journal mode");
-    impl_->exec("PRAGMA synchronous = FULL", "setting synchronous");
-  }
   // Page size, set before the first table is created: small tiles (a quarter page or less) pack
   // several to a 64 kB page; larger ones spill into overflow pages, where 4 kB pages waste the
   // least (under 4 kB per tile).
@@ -440,6 +449,23 @@ TileStore::TileStore(const std::string& path, StoreMode mode, const TileStoreMet
     Stmt q;
     impl_->prepare(q, "SELECT COUNT(*) FROM sqlite_master");
     if (sqlite3_step(q.s) == SQLITE_ROW && sqlite3_column_int64(q.s, 0) == 0) fresh = true;
+  }
+  // Another program's database is refused before anything in it changes (the journal mode
+  // included): a store that is not fresh must hold our meta table's format_version.
+  if (!fresh) {
+    bool found = false;
+    (void)metaValue(impl_->db, path, "format_version", found);
+    Stmt q;
+    impl_->prepare(q, "SELECT COUNT(*) FROM sqlite_master");
+    const bool empty = sqlite3_step(q.s) == SQLITE_ROW && sqlite3_column_int64(q.s, 0) == 0;
+    if (!found && !empty)
+      throw Error("tile store " + path + ": not a Regolith tile store (no format_version in a meta "
+                  "table); it was not changed");
+  }
+  if (!impl_->readOnly) {
+    // Rollback journal (the store stays one file at rest) and a full sync at every commit.
+    impl_->exec("PRAGMA journal_mode = DELETE", "setting the journal mode");
+    impl_->exec("PRAGMA synchronous = FULL", "setting synchronous");
   }
   if (fresh) {
     const std::size_t s = std::size_t(expect->N + 2 * expect->pad), raw = kHeaderBytes + s * s * 16;
@@ -470,7 +496,7 @@ TileStore::TileStore(const std::string& path, StoreMode mode, const TileStoreMet
       throw Error("tile store " + path + ": not a Regolith tile store (no format_version in a meta table)");
     }
     TileStoreMeta m;
-    m.formatVersion = std::stoi(fv);
+    m.formatVersion = metaInt(path, "format_version", fv, 0, 1 << 20);
     if (m.formatVersion != kTileStoreFormatVersion)
       throw Error("tile store " + path + ": format version " + fv + ", this build reads version " +
                   std::to_string(kTileStoreFormatVersion) + "; rebake the store");
@@ -480,14 +506,22 @@ TileStore::TileStore(const std::string& path, StoreMode mode, const TileStoreMet
       if (!f) throw Error("tile store " + path + ": metadata lacks '" + k + "'");
       return v;
     };
-    m.worldHash = std::stoull(get("world_hash"), nullptr, 16);
+    // Every value checked, so odd metadata is an error, never a layout nothing else expects.
+    const std::string wh = get("world_hash");
+    if (wh.size() != 16 || wh.find_first_not_of("0123456789abcdef") != std::string::npos)
+      throw Error("tile store " + path + ": metadata 'world_hash' is '" + wh + "', not 16 hex digits");
+    m.worldHash = std::stoull(wh, nullptr, 16);
     m.worldName = get("world_name");
-    m.N = std::stoi(get("N"));
-    m.pad = std::stoi(get("pad"));
-    m.projection = get("projection") == toString(Projection::Gnomonic) ? Projection::Gnomonic
-                                                                      : Projection::EquiAngular;
-    m.twist = get("twist") == toString(TwistMode::Zero) ? TwistMode::Zero : TwistMode::FiniteDifference;
-    m.maxLevel = std::stoi(get("max_level"));
+    m.N = metaInt(path, "N", get("N"), kMinTileN, kMaxTileN);
+    m.pad = metaInt(path, "pad", get("pad"), kMinTilePad, kMaxTilePad);
+    const std::string pr = get("projection"), tw = get("twist");
+    if (pr != toString(Projection::Gnomonic) && pr != toString(Projection::EquiAngular))
+      throw Error("tile store " + path + ": metadata 'projection' is '" + pr + "'");
+    if (tw != toString(TwistMode::Zero) && tw != toString(TwistMode::FiniteDifference))
+      throw Error("tile store " + path + ": metadata 'twist' is '" + tw + "'");
+    m.projection = pr == toString(Projection::Gnomonic) ? Projection::Gnomonic : Projection::EquiAngular;
+    m.twist = tw == toString(TwistMode::Zero) ? TwistMode::Zero : TwistMode::FiniteDifference;
+    m.maxLevel = metaInt(path, "max_level", get("max_level"), 0, kMaxTileLevel);
     m.creator = get("creator");
     meta_ = m;
     if (expect) {
@@ -607,6 +641,11 @@ std::optional<TileStore::RawTile> TileStore::getRaw(const TileKey& key) const {
   return r;
 }
 
+std::uint64_t TileStore::checksumSeed(std::uint64_t key) const {
+  const std::uint64_t words[2] = {key, meta_.worldHash};
+  return xxh64(words, sizeof words, 0);
+}
+
 HermiteTile TileStore::unpack(const RawTile& raw) const {
   const TileKey key = TileKey::unpack(raw.key);
   auto bad = [&](const std::string& why) {
@@ -615,6 +654,12 @@ HermiteTile TileStore::unpack(const RawTile& raw) const {
                                 "rebake: `worldgen bake` resumes and fills it in",
                             key);
   };
+  // Sized before anything is allocated: every row of this store holds one tile of its layout.
+  const std::size_t side = std::size_t(meta_.N + 2 * meta_.pad);
+  const std::size_t expected = kHeaderBytes + side * side * 16;
+  if (raw.rawSize != expected)
+    throw bad("its size " + std::to_string(raw.rawSize) + " is not the store's tile size " + std::to_string(expected));
+  if (raw.blob.size() > ZSTD_compressBound(expected)) throw bad("the compressed blob is larger than a tile can be");
   const unsigned long long frame = ZSTD_getFrameContentSize(raw.blob.data(), raw.blob.size());
   if (frame == ZSTD_CONTENTSIZE_ERROR || frame == ZSTD_CONTENTSIZE_UNKNOWN || frame != raw.rawSize)
     throw bad("the compressed blob is damaged");
@@ -623,14 +668,20 @@ HermiteTile TileStore::unpack(const RawTile& raw) const {
   if (ZSTD_isError(got) || got != raw.rawSize)
     throw bad(std::string("decompression failed: ") + (ZSTD_isError(got) ? ZSTD_getErrorName(got) : "short"));
   shuffle(shuffled.data(), bytes.data(), bytes.size(), false);
-  const std::uint64_t sum = xxh64(raw.blob.data(), raw.blob.size(), xxh64(bytes.data(), bytes.size(), raw.key));
+  const std::uint64_t sum =
+      xxh64(raw.blob.data(), raw.blob.size(), xxh64(bytes.data(), bytes.size(), checksumSeed(raw.key)));
   if (sum != raw.checksum)
     throw bad("checksum mismatch: stored " + hashHex(raw.checksum) + ", computed " + hashHex(sum));
+  HermiteTile t;
   try {
-    return decode(bytes.data(), bytes.size(), key);
+    t = decode(bytes.data(), bytes.size(), key);
   } catch (const TileCorruptError& e) {
     throw bad(e.what());
   }
+  if (t.N != meta_.N || t.pad != meta_.pad || t.projection != meta_.projection || t.twist != meta_.twist)
+    throw bad("its layout (N=" + std::to_string(t.N) + ", pad " + std::to_string(t.pad) +
+              ") is not the store's (N=" + std::to_string(meta_.N) + ", pad " + std::to_string(meta_.pad) + ")");
+  return t;
 }
 
 std::optional<HermiteTile> TileStore::get(const TileKey& key) const {
@@ -689,7 +740,7 @@ void TileStore::put(const std::vector<HermiteTile>& tiles) {
     RawTile r;
     r.key = t.key.pack();
     r.rawSize = static_cast<std::uint32_t>(bytes.size());
-    const std::uint64_t content = xxh64(bytes.data(), bytes.size(), r.key);
+    const std::uint64_t content = xxh64(bytes.data(), bytes.size(), checksumSeed(r.key));
     r.blob.resize(ZSTD_compressBound(shuffled.size()));
     const std::size_t n = ZSTD_compress(r.blob.data(), r.blob.size(), shuffled.data(), shuffled.size(), kZstdLevel);
     if (ZSTD_isError(n)) throw Error(std::string("zstd: ") + ZSTD_getErrorName(n));
@@ -709,9 +760,17 @@ void TileStore::compact() {
 
 TileStore::CheckResult TileStore::verify() const {
   CheckResult res;
+  res.perLevel.assign(std::size_t(meta_.maxLevel) + 1, 0);
   for (const std::uint64_t k : keys()) {
-    const TileKey key = TileKey::unpack(k);
     ++res.checked;
+    TileKey key;
+    try {
+      key = TileKey::unpack(k);
+    } catch (const Error& e) {
+      res.badRows.push_back("tile store " + path_ + ": row key " + hashHex(k) + " is not a tile key (" + e.what() + ")");
+      continue;
+    }
+    if (key.level <= meta_.maxLevel) ++res.perLevel[std::size_t(key.level)];
     try {
       auto raw = getRaw(key);
       if (raw) (void)unpack(*raw);
@@ -734,6 +793,7 @@ std::size_t TileStore::mergeFrom(const TileStore& other, std::size_t batch) {
     const TileKey key = TileKey::unpack(k);
     auto raw = other.getRaw(key);
     if (!raw) continue;
+    (void)other.unpack(*raw);  // a damaged input row is reported as the input's
     if (auto mine = getRaw(key)) {
       // Equal checksums mean equal blobs; otherwise (another zstd version) compare the content.
       if (mine->checksum != raw->checksum && !identicalTiles(unpack(*mine), unpack(*raw)))

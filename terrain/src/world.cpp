@@ -228,6 +228,8 @@ class Table {
     }
   }
   static std::string hint(const std::string& got, const std::vector<std::string>& options) {
+    // Quadratic in the lengths: no hint for a name longer than any key could be.
+    if (got.size() > 64) return "";
     std::string best;
     std::size_t bd = std::numeric_limits<std::size_t>::max();
     for (const auto& o : options) {
@@ -440,8 +442,46 @@ glm::dvec3 directionFromLocal(double latDeg, double lonDeg, double azimuthDeg, d
   return std::cos(el) * (std::sin(az) * east + std::cos(az) * north) + std::sin(el) * up;
 }
 
+namespace {
+
+// toml++ limits the nesting of inline values, not of table headers or dotted keys: a header of
+// thousands of dotted parts nests that deep, and recursion over it overflows the stack. A world
+// nests a few levels, so deeper keys are refused before parsing, with their line.
+void refuseDeepKeys(std::string_view text, const Ctx& c) {
+  constexpr int kMaxDepth = 16;
+  std::size_t line = 1, pos = 0;
+  while (pos < text.size()) {
+    const std::size_t end = std::min(text.find('\n', pos), text.size());
+    const std::string_view l = text.substr(pos, end - pos);
+    std::size_t i = l.find_first_not_of(" \t");
+    if (i != std::string_view::npos && l[i] != '#') {
+      const bool header = l[i] == '[';
+      int dots = 0;
+      char quote = 0;
+      for (; i < l.size(); ++i) {
+        const char ch = l[i];
+        if (quote) {
+          if (ch == quote) quote = 0;
+          continue;
+        }
+        if (ch == '"' || ch == '\'') quote = ch;
+        else if (ch == '.') ++dots;
+        else if ((header && ch == ']') || (!header && ch == '=')) break;
+      }
+      if (dots > kMaxDepth)
+        throw WorldError(c.file, int(line), 1, "a key nested " + std::to_string(dots + 1) +
+                                                  " levels deep (at most " + std::to_string(kMaxDepth + 1) + ")");
+    }
+    pos = end + 1;
+    ++line;
+  }
+}
+
+}  // namespace
+
 WorldDesc parseWorld(std::string_view text, const std::string& file, const std::string& baseDir) {
   const Ctx c{file, baseDir};
+  refuseDeepKeys(text, c);
   toml::table root;
   try {
     root = toml::parse(text, file);
@@ -622,6 +662,44 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
   w.height = visible.empty() ? makeConstant(0.0)
              : visible.size() == 1 ? visible[0]
                                    : makeSum(visible);
+  // The height graph must be usable, checked at load (so `info` refuses what a query, bake or
+  // render would fail on later, without a file): a finite height and slope bound, relief below
+  // the body's radius, and finite values and gradients at a spread of directions (a warp that
+  // throws the lattice coordinates past what a double holds gives NaN, whatever the bounds say).
+  {
+    const double bound = w.height->maxAbsHeight(), slope = w.height->maxGradient();
+    const double R = w.shape.radiusMeters;
+    auto perLayer = [&] {
+      std::string v;
+      for (std::size_t i = 0; i < visible.size(); ++i)
+        v += (i ? ", " : "") + std::string("layer ") + std::to_string(i + 1) + ": " + num(visible[i]->maxAbsHeight()) + " m";
+      return v.empty() ? std::string() : " (" + v + ")";
+    };
+    if (!std::isfinite(bound) || !std::isfinite(slope))
+      top.failHere("the layers' height bound is " + num(bound) + " m and slope bound " + num(slope) +
+                   ": not finite; lower the amplitudes" + perLayer());
+    // Bounds may be loose (a rubble pile's is 1.5 x its radius while its relief is not), so
+    // only a bound far past any body is refused here; a surface that reaches the centre is
+    // caught by the samples below.
+    if (R > 0 && bound > 10.0 * R)
+      top.failHere("the layers' height bound is " + num(bound) + " m, more than 10 times the body's radius (" +
+                   num(R) + " m); lower the amplitudes" + perLayer());
+    for (int i = 0; i < 64; ++i) {
+      // A Fibonacci sphere: 64 directions spread over the whole body.
+      const double z = 1.0 - (2.0 * i + 1.0) / 64.0, r = std::sqrt(1.0 - z * z);
+      const double phi = 2.399963229728653 * i;
+      const glm::dvec3 d(r * std::cos(phi), r * std::sin(phi), z);
+      const HeightSample hs = w.height->eval(d);
+      if (!std::isfinite(hs.value) || !std::isfinite(hs.grad.x) || !std::isfinite(hs.grad.y) || !std::isfinite(hs.grad.z))
+        top.failHere("the height graph is not finite at direction (" + num(d.x) + ", " + num(d.y) + ", " + num(d.z) +
+                     "): a warp or amplitude too large for double precision");
+      if (std::abs(hs.value) > 1.001 * bound + 1e-9)
+        top.failHere("the height graph reaches " + num(hs.value) + " m, above its own bound " + num(bound) + " m");
+      if (R > 0 && hs.value <= -R)
+        top.failHere("the layers reach " + num(hs.value) + " m at direction (" + num(d.x) + ", " + num(d.y) + ", " +
+                     num(d.z) + "), below the body's centre (radius " + num(R) + " m); lower the amplitudes" + perLayer());
+    }
+  }
 
   if (auto s = top.number("sea_level", -1e7, 1e7, false, false, " m")) {
     w.seaLevelMeters = *s;

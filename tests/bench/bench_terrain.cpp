@@ -381,6 +381,8 @@ const Registrar samplerRegistrar(registerSamplerBenchmarks);
 // the Hermite tiles (resident in the body's cache after the first pass) and by direct evaluation.
 #include "regolith/terrain/body.hpp"
 #include "regolith/terrain/world.hpp"
+#include <memory>
+#include "regolith/terrain/cube_sphere.hpp"
 
 namespace {
 
@@ -403,6 +405,41 @@ void BM_Query(benchmark::State& st, bool reference) {
 }
 BENCHMARK_CAPTURE(BM_Query, tiles_level10, false);
 BENCHMARK_CAPTURE(BM_Query, reference, true);
+
+// 1000 random default queries (Source{}: level-12 Hermite tiles) on a body that has baked
+// nothing: each query bakes only its cell (what Body::surfaceAt does), against baking each
+// query's whole tile first (what it did before cells; the tile is then sampled the same way).
+// Time per 1000 queries; the body is built outside the timing.
+void BM_ColdQueries(benchmark::State& st, const char* world, bool wholeTiles) {
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> lat(-90, 90), lon(-180, 180);
+  std::vector<std::pair<double, double>> pts(1000);
+  for (auto& p : pts) p = {lat(rng), lon(rng)};
+  for (auto _ : st) {
+    st.PauseTiming();
+    auto b = std::make_unique<Body>(loadWorld(std::string(REGOLITH_SOURCE_DIR "/worlds/") + world + ".toml"));
+    st.ResumeTiming();
+    for (const auto& [la, lo] : pts) {
+      if (!wholeTiles) {
+        benchmark::DoNotOptimize(b->surfaceAtLatLon(la, lo, Source{}).heightMeters);
+        continue;
+      }
+      const glm::dvec3 w = b->directionAt(la, lo);
+      const TileKey k = tileContaining(b->desc().tiles.projection, w, b->defaultLevel());
+      const auto t = b->tile(k);
+      benchmark::DoNotOptimize(
+          sampleSurface(*t, SampleMethod::Hermite, k.tileCoord(projectOntoFace(b->desc().tiles.projection, k.face, w)),
+                        b->referenceRadius()).height);
+    }
+    st.PauseTiming();
+    b.reset();
+    st.ResumeTiming();
+  }
+}
+BENCHMARK_CAPTURE(BM_ColdQueries, earth_cells, "earth", false)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK_CAPTURE(BM_ColdQueries, earth_whole_tiles, "earth", true)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK_CAPTURE(BM_ColdQueries, default_cells, "default", false)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK_CAPTURE(BM_ColdQueries, default_whole_tiles, "default", true)->Unit(benchmark::kMillisecond)->Iterations(1);
 
 }  // namespace
 

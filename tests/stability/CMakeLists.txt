@@ -1,4 +1,4 @@
-# Stability tier: stiff and extreme cases on the CPU (issue 8 grows this).
+# Stability tier: stiff and extreme cases on the CPU.
 add_executable(stability_tests test_stability.cpp)
 target_include_directories(stability_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 target_compile_definitions(stability_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -24,3 +24,7 @@ endif()
 add_test(NAME tools.installed_copy
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_installed_copy.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(tools.installed_copy PROPERTIES LABELS tools TIMEOUT 600)
+
+# Hostile input, one case per class of bad behaviour (exit code, one error line, files untouched).
+add_test(NAME tools.hostile_input COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_hostile.sh $<TARGET_FILE:worldgen>)
+set_tests_properties(tools.hostile_input PROPERTIES LABELS tools TIMEOUT 300)

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -168,11 +169,20 @@ TEST_F(Export, HermiteFaceExrHoldsTheTiles) {
 TEST_F(Export, MeshesParseWithTheMeshLoader) {
   ASSERT_EQ(worldgen("--what mesh --level 1 --mesh-n 5 -o " + file("m.obj")), 0) << log();
   ASSERT_EQ(worldgen("--what mesh --level 1 --mesh-n 5 -o " + file("m.ply")), 0) << log();
-  const std::size_t nv = 6 * 9 * 9, nt = 6 * 4 * 16 * 2;  // 2 x 2 tiles of 4 x 4 quads per face
+  // 2 x 2 tiles of 4 x 4 quads per face, 8 x 8 quads: a closed cube sphere shares its face
+  // edges, so V = 6 x 8^2 + 2 (Euler: V - E + F = 2 with E = 3F / 2).
+  const std::size_t nv = 6 * 8 * 8 + 2, nt = 6 * 4 * 16 * 2;
   for (const char* name : {"m.obj", "m.ply"}) {
     const TriangleMesh m = loadMesh(file(name));
     EXPECT_EQ(m.vertices.size(), nv) << name;
     EXPECT_EQ(m.triangles.size(), nt) << name;
+    // Watertight: every edge belongs to exactly two triangles, once in each direction.
+    std::map<std::pair<std::uint32_t, std::uint32_t>, int> edges;
+    for (const auto& tr : m.triangles)
+      for (int e = 0; e < 3; ++e) ++edges[{tr[e], tr[(e + 1) % 3]}];
+    std::size_t open = 0;
+    for (const auto& [e, n] : edges) open += n != 1 || edges.count({e.second, e.first}) == 0;
+    EXPECT_EQ(open, 0u) << name << ": open or repeated edges";
     double vol = 0;
     for (const auto& tr : m.triangles)
       vol += glm::dot(m.vertices[tr[0]], glm::cross(m.vertices[tr[1]], m.vertices[tr[2]])) / 6.0;

@@ -10,6 +10,7 @@ add_executable(unit_tests
   test_streaming.cpp
   test_tile_store.cpp
   test_sh.cpp
+  test_queries.cpp
 )
 target_compile_definitions(unit_tests PRIVATE REGOLITH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_include_directories(unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)

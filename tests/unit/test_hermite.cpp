@@ -1,6 +1,7 @@
 // Hermite tiles: exact reproduction of bicubics, convergence orders, continuity across tile and
 // cube-face edges and corners, determinism, and bad settings.
 #include <cmath>
+#include <numbers>
 #include <cstdio>
 #include <cstring>
 #include <random>
@@ -215,9 +216,14 @@ TEST(Hermite, ContinuousAcrossTileEdgesWithinAFace) {
       const SurfaceSample sa = sampleSurface(a, SampleMethod::Hermite, {1.0, t}, 1e6);
       const SurfaceSample sb = sampleSurface(b, SampleMethod::Hermite, {0.0, t}, 1e6);
       ASSERT_NEAR(sa.height, sb.height, tolV);
-      // Same-level edges share node data, so the gradient is continuous too (to float rounding
-      // of the stored slopes, relative to the slope scale).
-      ASSERT_NEAR(glm::length(sa.gradS - sb.gradS), 0.0, 1e-5 * glm::length(sa.gradS) + 1e-3);
+      // Same-level edges share node data, so the gradient is continuous too: to float rounding
+      // of the stored slopes (relative to the slope scale), and of the stored heights, which the
+      // derivative along the edge takes differences of over a cell (|H| is at most the tile's
+      // range: the reference is the centre's height). The cell is taken at its narrowest (0.7 of
+      // the face centre's angle, both projections).
+      const double cellRad = 0.7 * (std::numbers::pi / 2) / 8.0 / 32.0;
+      ASSERT_NEAR(glm::length(sa.gradS - sb.gradS), 0.0, 1e-5 * glm::length(sa.gradS) + tolV / cellRad)
+          << "height rounding " << tolV << " m over " << cellRad << " rad";
     }
   }
 }

@@ -1,5 +1,8 @@
 #include "regolith/tools/images.hpp"
 
+#include <cstdio>
+#include <cstring>
+
 #include "regolith/terrain/error.hpp"
 #include "regolith/tools/files.hpp"
 
@@ -14,7 +17,20 @@ void writeImage(const std::string& path, const OIIO::ImageSpec& spec, const void
     if (!out->open(tmp, spec) || !out->write_image(type, data) || !out->close())
       throw Error(path + ": write failed: " + out->geterror());
   }
-  // Read every pixel back: a truncated file (a full disk the writer did not report) fails here.
+  // A PNG ends with its IEND chunk: a file cut short (a full disk the writer did not report)
+  // lacks it. Checked by hand, as libpng would print its own error lines reading it back.
+  if (pf.destination().extension() == ".png" || pf.destination().extension() == ".PNG") {
+    static const unsigned char iend[12] = {0, 0, 0, 0, 'I', 'E', 'N', 'D', 0xAE, 0x42, 0x60, 0x82};
+    unsigned char tail[12] = {};
+    std::FILE* f = std::fopen(tmp.c_str(), "rb");
+    const bool whole = f && std::fseek(f, -12, SEEK_END) == 0 && std::fread(tail, 1, 12, f) == 12 &&
+                       std::memcmp(tail, iend, 12) == 0;
+    if (f) std::fclose(f);
+    if (!whole) throw Error(path + ": write failed: the PNG is cut short (disk full or over a file-size limit?)");
+    pf.commit();
+    return;
+  }
+  // Other formats: read every pixel back; a truncated file fails here.
   auto in = OIIO::ImageInput::open(tmp);
   if (!in) throw Error(path + ": write failed: the file does not read back (" + OIIO::geterror() + "; disk full?)");
   const OIIO::ImageSpec& got = in->spec();

@@ -22,6 +22,7 @@
 #include "fly_camera.hpp"
 #include "hud_presenter.hpp"
 #include "regolith/tools/images.hpp"
+#include "regolith/tools/progress.hpp"
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
 #include "regolith/terrain/body.hpp"
@@ -63,8 +64,7 @@ class FlyApp {
   void initWindowAndGpu();
   void initImGui();
   bool openWorldNamed(const std::string& arg, bool firstLoad);
-  // The tile choice: the one place that decides which tiles are resident (see docs/flythrough.md;
-  // the streaming quadtree of issue 5 replaces the body of this function).
+  // The tile choice: the one place that decides which tiles are resident (docs/flythrough.md).
   void updateTiles(bool force);
   engine::Renderer* activeRenderer(int w, int h);
   int collisionLevel(const glm::dvec3& dir) const;
@@ -897,7 +897,11 @@ int FlyApp::run() {
   auto last = Clock::now();
   double frameMs = 0;
   const int frames = opt_.frames;
+  // Unattended runs count their frames on stderr (the first one waits for every tile).
+  std::optional<tools::Progress> progress;
+  if (unattended_) progress.emplace("flythrough", "frames", std::size_t(frames));
   for (int f = 0; unattended_ ? f < frames : !glfwWindowShouldClose(window_); ++f) {
+    if (progress) progress->set(std::size_t(f));
     ++frameNo_;
     glfwPollEvents();
     const auto now = Clock::now();
@@ -1010,6 +1014,10 @@ int FlyApp::run() {
       setTitle(frameMs);
       titleTimer_ = 0;
     }
+  }
+  if (progress) {
+    progress->set(std::size_t(frames));
+    progress->finish();
   }
   if (recording_) toggleRecording();
   if (unattended_) {

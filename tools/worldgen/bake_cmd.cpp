@@ -252,6 +252,22 @@ int runBake(const Body& body, const BakeArgs& a) {
   return 0;
 }
 
+namespace {
+// What each level holds of the whole body (a region or a shard holds part of it).
+std::string coverage(const std::vector<std::size_t>& perLevel, int maxLevel, bool* completeOut = nullptr) {
+  std::string cov;
+  bool complete = true;
+  for (std::size_t L = 0; L < perLevel.size(); ++L) {
+    const std::size_t all = std::size_t(6) << (2 * L);
+    complete = complete && perLevel[L] == all;
+    cov += (L ? ", " : "") + ("L" + std::to_string(L) + " " + std::to_string(perLevel[L]) + "/" + std::to_string(all));
+  }
+  if (completeOut) *completeOut = complete;
+  return "coverage up to max level " + std::to_string(maxLevel) + ": " + cov + ": " +
+         (complete ? "complete" : "INCOMPLETE (a region, a missing shard, or a bake that has not finished)");
+}
+}  // namespace
+
 int runMerge(const MergeArgs& a) {
   if (a.inputs.empty()) throw Error("merge: no input stores");
   std::unique_ptr<TileStore> out;
@@ -268,6 +284,16 @@ int runMerge(const MergeArgs& a) {
     copied += c;
   }
   std::printf("merge: %s now holds %zu tiles (%zu copied)\n", a.output.c_str(), out->count(), copied);
+  // A merge of shards that leaves levels short is most often a missing shard: say so.
+  std::vector<std::size_t> perLevel(std::size_t(out->meta().maxLevel) + 1, 0);
+  for (const std::uint64_t k : out->keys()) {
+    const int L = int((k >> 56) & 31);  // the key's level bits (tile_key.hpp)
+    if (L < int(perLevel.size())) ++perLevel[std::size_t(L)];
+  }
+  bool complete = true;
+  const std::string cov = coverage(perLevel, out->meta().maxLevel, &complete);
+  std::printf("merge: %s\n", cov.c_str());
+  if (!complete) std::fprintf(stderr, "merge: warning: %s is incomplete; was a shard left out?\n", a.output.c_str());
   return 0;
 }
 
@@ -292,8 +318,11 @@ int runVerify(const Body* body, const VerifyArgs& a) {
   const auto res = store.verify();
   const double s = secondsSince(t0);
   for (const auto& [k, why] : res.bad) std::printf("CORRUPT %s: %s\n", k.toString().c_str(), why.c_str());
-  std::printf("checked %zu tiles in %.2f s: %zu corrupted\n", res.checked, s, res.bad.size());
-  if (!res.bad.empty()) rc = 1;
+  for (const auto& why : res.badRows) std::printf("CORRUPT row: %s\n", why.c_str());
+  std::printf("checked %zu tiles of %s in %.2f s: %zu corrupted\n", res.checked, a.store.c_str(), s,
+              res.bad.size() + res.badRows.size());
+  if (!res.bad.empty() || !res.badRows.empty()) rc = 1;
+  std::printf("%s\n", coverage(res.perLevel, m.maxLevel).c_str());
   if (a.bench > 0 && body && rc == 0) {
     const auto keys = store.keys();
     const std::size_t n = std::min<std::size_t>(a.bench, keys.size());

@@ -22,6 +22,10 @@
 #include "regolith/terrain/cube_sphere.hpp"
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/tile_store.hpp"
+#include "regolith/tools/cli.hpp"
+#include "regolith/tools/files.hpp"
+#include "regolith/tools/images.hpp"
+#include "regolith/tools/progress.hpp"
 
 namespace regolith::tools {
 
@@ -63,36 +67,62 @@ void commonMeta(OIIO::ImageSpec& spec, const Body& body, bool text) {
   spec.attribute("DateTime", "");
 }
 
-void writeImage(const std::string& path, OIIO::ImageSpec spec, const void* data, OIIO::TypeDesc t) {
-  auto out = OIIO::ImageOutput::create(path);
-  if (!out) throw Error(path + ": cannot create an image writer: " + OIIO::geterror());
-  if (!out->open(path, spec) || !out->write_image(t, data) || !out->close())
-    throw Error(path + ": write failed: " + out->geterror());
+// The coarsest level whose texels are no wider than the pixels: finer tiles would add detail the
+// pixels cannot hold (and alias), and cost a tile bake per pixel.
+int heightmapLevel(const Body& body, int W, int H) {
+  const double pixel = std::min(2.0 * std::numbers::pi / W, std::numbers::pi / H);  // radians
+  int L = 0;
+  while (L < body.defaultLevel() && body.levelTexel(L) > pixel) ++L;
+  return L;
 }
 
 int exportHeightmap(const Body& body, const ExportArgs& a) {
-  const auto x = a.size.find('x');
-  if (x == std::string::npos) throw Error("--size expects WxH, got '" + a.size + "'");
-  const int W = std::stoi(a.size.substr(0, x)), H = std::stoi(a.size.substr(x + 1));
-  requireRange("--size width", W, 2, 65536);
-  requireRange("--size height", H, 1, 32768);
+  // Sized before any work: two float buffers of 4 values per pixel, and the image.
+  constexpr long long kMaxPixels = 64LL << 20;
+  const SizeArg sz = parseSize("--size", a.size, 1, 65536, kMaxPixels);
+  const int W = sz.width, H = sz.height;
+  if (W < 2) throw Error("--size: a heightmap is at least 2 pixels wide");
   const std::string e = ext(a.output);
   if (e != "exr" && e != "png") throw Error("heightmap: -o must end in .exr or .png, got " + a.output);
-  const int level = a.level >= 0 ? a.level : body.defaultLevel();
+  const int level = a.level >= 0 ? a.level : heightmapLevel(body, W, H);
   const Source src = a.reference ? Source::direct() : Source::tiles(level);
+  if (!a.reference)
+    std::printf("export: heightmap %dx%d from level-%d tiles (texel %.3g km, pixel %.3g km at the equator%s)\n", W, H,
+                level, body.levelTexel(level) * body.referenceRadius() / 1e3,
+                2.0 * std::numbers::pi / W * body.referenceRadius() / 1e3,
+                a.level >= 0 ? "" : "; --level for finer tiles");
+  std::fflush(stdout);
   // Equirectangular, pixel centres: lon = -180 + 360 (i + 0.5) / W, lat = 90 - 180 (j + 0.5) / H.
+  // Rows in bands, each band's queries grouped by tile (Body::surfaceBatch).
   std::vector<float> hgt(std::size_t(W) * H), nrm(std::size_t(W) * H * 3);
-  tbb::parallel_for(0, H, [&](int j) {
-    const double lat = 90.0 - 180.0 * (j + 0.5) / H;
-    for (int i = 0; i < W; ++i) {
-      const double lon = -180.0 + 360.0 * (i + 0.5) / W;
-      const SurfacePoint p = body.surfaceAtLatLon(lat, lon, src);
-      const glm::dmat3 enu = body.enuFrame(lat, lon);
-      const std::size_t k = std::size_t(j) * W + i;
-      hgt[k] = float(p.heightMeters);
-      for (int c = 0; c < 3; ++c) nrm[3 * k + c] = float(glm::dot(p.normal, enu[c]));
-    }
-  });
+  Progress progress("export", "heightmap rows", std::size_t(H));
+  const int band = std::max(1, int((1 << 18) / W));
+  std::vector<glm::dvec3> dirs;
+  std::vector<SurfacePoint> pts;
+  for (int j0 = 0; j0 < H; j0 += band) {
+    const int j1 = std::min(H, j0 + band);
+    dirs.resize(std::size_t(j1 - j0) * W);
+    pts.resize(dirs.size());
+    tbb::parallel_for(j0, j1, [&](int j) {
+      const double lat = 90.0 - 180.0 * (j + 0.5) / H;
+      for (int i = 0; i < W; ++i)
+        dirs[std::size_t(j - j0) * W + i] = body.directionAt(lat, -180.0 + 360.0 * (i + 0.5) / W);
+    });
+    body.surfaceBatch(dirs.data(), dirs.size(), src, pts.data());
+    tbb::parallel_for(j0, j1, [&](int j) {
+      const double lat = 90.0 - 180.0 * (j + 0.5) / H;
+      for (int i = 0; i < W; ++i) {
+        const double lon = -180.0 + 360.0 * (i + 0.5) / W;
+        const SurfacePoint& p = pts[std::size_t(j - j0) * W + i];
+        const glm::dmat3 enu = body.enuFrame(lat, lon);
+        const std::size_t k = std::size_t(j) * W + i;
+        hgt[k] = float(p.heightMeters);
+        for (int c = 0; c < 3; ++c) nrm[3 * k + c] = float(glm::dot(p.normal, enu[c]));
+      }
+    });
+    progress.add(std::size_t(j1 - j0));
+  }
+  progress.finish();
   const auto [mn, mx] = std::minmax_element(hgt.begin(), hgt.end());
   const double lo = *mn, hi = *mx;
   auto meta = [&](OIIO::ImageSpec& s, bool text) {
@@ -204,12 +234,28 @@ struct Mesh {
 
 Mesh buildMesh(const Body& body, int L, int G, const std::string& region) {
   requireRange("--mesh-n", G, 2, 257);
+  // Sized before any work: the whole body's vertex count bounds a region's, and key selection
+  // walks every level up to L.
+  constexpr double kMaxVertices = 2e7;
+  requireRange("mesh --level", L, 0, 10);
+  const double whole = 6.0 * std::ldexp(1.0, 2 * L) * double(G) * double(G);
+  if (region.empty() && whole > kMaxVertices)
+    throw Error("mesh: level " + std::to_string(L) + " with " + std::to_string(G) + " vertices per tile edge is " +
+                num(whole) + " vertices, more than " + num(kMaxVertices) + "; lower --level or --mesh-n, or give --region");
   std::vector<TileKey> keys;
   for (const TileKey& k : selectKeys(body, L, "", region))
     if (k.level == L) keys.push_back(k);
+  if (double(keys.size()) * G * G > kMaxVertices)
+    throw Error("mesh: the region holds " + std::to_string(keys.size()) + " level-" + std::to_string(L) + " tiles, " +
+                num(double(keys.size()) * G * G) + " vertices, more than " + num(kMaxVertices) +
+                "; lower --level or --mesh-n");
   const Projection proj = body.desc().tiles.projection;
   Mesh m;
-  // Vertices shared inside a face: global grid index (face, X, Y). Face edges are not welded.
+  // Vertices on a face's outer edge are shared with the neighbouring face: welded by direction
+  // (rounded to 1e-10 rad, far below any vertex spacing), so the whole-body mesh is watertight.
+  std::map<std::array<long long, 3>, std::uint32_t> edge;
+  const std::uint64_t faceSpan = (std::uint64_t(1) << L) * std::uint64_t(G - 1);
+  // Vertices shared inside a face: global grid index (face, X, Y); face edges are welded below.
   std::map<std::tuple<int, std::uint64_t, std::uint64_t>, std::uint32_t> index;
   std::vector<std::pair<TileKey, std::vector<SurfacePoint>>> grids(keys.size());
   tbb::parallel_for(std::size_t(0), keys.size(), [&](std::size_t t) {
@@ -229,9 +275,20 @@ Mesh buildMesh(const Body& body, int L, int G, const std::string& region) {
         const auto key = std::make_tuple(k.face, std::uint64_t(k.x) * (G - 1) + i, std::uint64_t(k.y) * (G - 1) + j);
         auto it = index.find(key);
         if (it == index.end()) {
-          it = index.emplace(key, std::uint32_t(m.p.size())).first;
-          m.p.push_back(g[std::size_t(j) * G + i].position);
-          m.n.push_back(g[std::size_t(j) * G + i].normal);
+          const SurfacePoint& sp = g[std::size_t(j) * G + i];
+          const std::uint64_t X = std::get<1>(key), Y = std::get<2>(key);
+          std::uint32_t v = std::uint32_t(m.p.size());
+          if (X == 0 || Y == 0 || X == faceSpan || Y == faceSpan) {
+            const std::array<long long, 3> q{std::llround(sp.direction.x * 1e10), std::llround(sp.direction.y * 1e10),
+                                             std::llround(sp.direction.z * 1e10)};
+            const auto [e, fresh] = edge.emplace(q, v);
+            v = e->second;
+          }
+          if (v == m.p.size()) {
+            m.p.push_back(sp.position);
+            m.n.push_back(sp.normal);
+          }
+          it = index.emplace(key, v).first;
         }
         id[std::size_t(j) * G + i] = it->second;
       }
@@ -254,8 +311,7 @@ int exportMesh(const Body& body, const ExportArgs& a) {
   const std::string e = ext(a.output);
   if (e != "obj" && e != "ply") throw Error("mesh: -o must end in .obj or .ply, got " + a.output);
   const Mesh m = buildMesh(body, L, a.meshN, a.region);
-  std::FILE* f = std::fopen(a.output.c_str(), "w");
-  if (!f) throw Error(a.output + ": cannot open for writing");
+  writeFileAtomically(a.output, [&](std::FILE* f) {
   if (e == "obj") {
     std::fprintf(f, "# regolith worldgen export: %s, level %d tiles, %d vertices per tile edge, metres, body frame\n",
                  body.desc().name.c_str(), L, a.meshN);
@@ -273,8 +329,7 @@ int exportMesh(const Body& body, const ExportArgs& a) {
       std::fprintf(f, "%.10g %.10g %.10g %.7f %.7f %.7f\n", m.p[i].x, m.p[i].y, m.p[i].z, m.n[i].x, m.n[i].y, m.n[i].z);
     for (const auto& t : m.tri) std::fprintf(f, "3 %u %u %u\n", t[0], t[1], t[2]);
   }
-  const bool ok = std::ferror(f) == 0;
-  if (std::fclose(f) != 0 || !ok) throw Error(a.output + ": write failed (disk full?)");
+  });
   std::printf("export: %s: %zu vertices, %zu triangles (level %d)\n", a.output.c_str(), m.p.size(), m.tri.size(), L);
   return 0;
 }
@@ -286,14 +341,23 @@ int exportVdb(const Body& body, const ExportArgs& a) {
     throw Error("vdb: --region is not supported: a level set needs a closed surface, and a region's "
                 "mesh is open (export --what mesh --region for a region)");
   const double rMax = body.maxRadius();
+  if (!std::isfinite(a.voxel) || a.voxel < 0)
+    throw Error("vdb: --voxel must be a positive number of metres (0 or left out: the body's radius / 96), got " + num(a.voxel));
   const double voxel = a.voxel > 0 ? a.voxel : rMax / 96.0;
+  // A level set is for bodies whose relief a voxel grid of at most 1024 across can show: the
+  // default voxel must be finer than the relief, or the export is a smooth ball.
+  const double relief = body.maxRadius() - body.minRadius();
+  if (a.voxel == 0 && voxel > relief)
+    throw Error("vdb: the default voxel (" + num(voxel) + " m, the radius / 96) is coarser than the body's relief (" +
+                num(relief) + " m): the level set would show none of it, and a voxel fine enough needs more than 1024 "
+                "across; export --what mesh instead, or give --voxel");
   if (rMax / voxel > 1024)
     throw Error("vdb: the body spans " + num(2 * rMax / voxel) +
                 " voxels; a level set export is for small bodies (raise --voxel to at least " + num(rMax / 1024) + " m)");
   const int L = a.level >= 0 ? a.level : 2;
   // Mesh spacing at about a voxel: G - 1 segments per tile edge.
   const double tileArc = (std::numbers::pi / 2) * body.minRadius() / (1 << L);
-  const int G = std::clamp(static_cast<int>(std::ceil(tileArc / voxel)) + 1, a.meshN, 129);
+  const int G = std::max(a.meshN, std::min(static_cast<int>(std::ceil(tileArc / voxel)) + 1, 129));
   const Mesh m = buildMesh(body, L, G, "");
   openvdb::initialize();
   std::vector<openvdb::Vec3s> pts(m.p.size());
@@ -309,9 +373,13 @@ int exportVdb(const Body& body, const ExportArgs& a) {
   grid->insertMeta("regolith:body_radius", openvdb::DoubleMetadata(body.referenceRadius()));
   grid->insertMeta("regolith:level", openvdb::Int32Metadata(L));
   grid->insertMeta("regolith:units", openvdb::StringMetadata("metres, body frame"));
-  openvdb::io::File file(a.output);
-  file.write({grid});
-  file.close();
+  {
+    PendingFile pf(a.output);
+    openvdb::io::File file(pf.temp().string());
+    file.write({grid});
+    file.close();
+    pf.commit();
+  }
   std::printf("export: %s: level set 'surface', voxel %.4g m, %llu active voxels, from a %zu-triangle mesh (level %d)\n",
               a.output.c_str(), voxel, static_cast<unsigned long long>(grid->activeVoxelCount()), m.tri.size(), L);
   return 0;

@@ -357,7 +357,11 @@ int main(int argc, char** argv) {
     if (*mk) {
       const TriangleMesh m = makeBilobe(radius, subdiv, 7);
       tools::PendingFile pf(out);
-      saveObj(m, pf.temp().string());
+      try {
+        saveObj(m, pf.temp().string());
+      } catch (const Error& e) {
+        throw Error(out + ": write failed (disk full or over a file-size limit?)");
+      }
       pf.commit();
       std::printf("wrote %s: %zu vertices, %zu triangles\n", out.c_str(), m.vertices.size(),
                   m.triangles.size());

@@ -2,6 +2,7 @@
 #include "render_cmd.hpp"
 
 #include "regolith/tools/images.hpp"
+#include "regolith/tools/progress.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -42,15 +43,12 @@ void writeImage(const std::string& path, const RenderImage& img, bool exr) {
     px[8 * i + 6] = a.y;
     px[8 * i + 7] = a.z;
   }
-  auto out = OIIO::ImageOutput::create(path);
-  if (!out) throw Error(path + ": cannot create image writer: " + OIIO::geterror());
   OIIO::ImageSpec spec(img.width, img.height, 8, OIIO::TypeDesc::FLOAT);
   spec.channelnames = {"R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z"};
   spec.alpha_channel = 3;
   spec.z_channel = 4;
   spec.attribute("compression", "zip");
-  if (!out->open(path, spec) || !out->write_image(OIIO::TypeDesc::FLOAT, px.data()) || !out->close())
-    throw Error(path + ": write failed: " + out->geterror());
+  tools::writeImage(path, spec, px.data(), OIIO::TypeDesc::FLOAT);
 }
 
 }  // namespace
@@ -61,6 +59,16 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   const double alt = a.alt.value_or(cam0.altitudeMeters);
   const double heading = a.heading.value_or(cam0.headingDeg), pitch = a.pitch.value_or(cam0.pitchDeg);
   const Camera cam = cameraFromGeodetic(body, lat, lon, alt, heading, pitch);
+  // Sized before the device is touched: a uniform level is 6 x 4^L tiles, all resident at once.
+  if (a.level >= 0) {
+    const auto& t = body.desc().tiles;
+    const double tiles = 6.0 * std::ldexp(1.0, 2 * a.level);
+    const double mib = tiles * double(t.N + 2 * t.pad) * double(t.N + 2 * t.pad) * 16.0 / (1 << 20);
+    if (tiles > a.maxTiles)
+      throw Error("render --level " + std::to_string(a.level) + " is " + std::to_string(std::llround(tiles)) +
+                  " tiles (" + std::to_string(std::llround(mib)) + " MiB), more than --max-tiles " +
+                  std::to_string(a.maxTiles) + "; leave --level out to stream the tiles the camera needs");
+  }
   RenderSettings s;
   s.width = a.width;
   s.height = a.height;
@@ -78,6 +86,7 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   if (a.sunAzimuth) r.setSun(terrain::directionFromLocal(lat, lon, *a.sunAzimuth, *a.sunElevation));
   // Tiles: a uniform level when asked, else the streaming quadtree, waited for (an offscreen
   // render is deterministic: the same camera gives the same tiles and the same image).
+  std::unique_ptr<tools::Progress> progress;  // outlives the streamer, which calls it
   std::unique_ptr<terrain::TileStreamer> streamer;
   std::vector<terrain::TileKey> keys;
   using clock = std::chrono::steady_clock;
@@ -93,6 +102,12 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
     const std::size_t tileBytes = std::size_t(t.N + 2 * t.pad) * (t.N + 2 * t.pad) * 16;
     ss.cpuBudgetBytes = std::max(ss.cpuBudgetBytes, tileBytes * (ss.lod.maxTiles + 64));
     ss.wait = true;
+    // Tile production is most of a cold render: counted on stderr (a bar on a terminal).
+    progress = std::make_unique<tools::Progress>("render", "tiles produced", 0);
+    ss.onProduced = [p = progress.get()](const terrain::TileKey& k, std::size_t) {
+      p->setNote("level " + std::to_string(k.level));
+      p->add();
+    };
     streamer = std::make_unique<terrain::TileStreamer>(body, ss);
     GpuStreamSettings g;
     g.atlasLayers = std::uint32_t(a.maxTiles);
@@ -103,6 +118,7 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   RenderStats st;
   RenderImage img = r.render(cam, &st);  // first frame: tile production and JIT warm-up, not counted
   const double firstMs = std::chrono::duration<double, std::milli>(clock::now() - t0).count();
+  if (progress) progress->finish();
   if (streamer) keys = streamer->selection().tiles;
   std::vector<double> ms;
   for (int i = 0; i < std::max(a.frames, 1); ++i) {
@@ -139,5 +155,12 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
     std::printf("steps per pixel: mean %.1f, p95 %.0f, max %.0f (safe-step Lambda %.4f)%s\n",
                 st.stepsMean, st.stepsP95, st.stepsMax, st.lambda,
                 nan ? " WARNING: non-finite normals" : "");
-  return nan ? 3 : 0;
+  // A tile that could not be produced (a corrupted stored tile, say) is never drawn: its parent
+  // stands in. The image is written, but the run says so and fails.
+  const std::size_t failed = streamer ? st.stream.cpu.failed : 0;
+  if (failed)
+    std::fprintf(stderr, "worldgen: error: %zu tile%s could not be produced and coarser tiles stand in for "
+                 "them in %s (first: %s)\n", failed, failed == 1 ? "" : "s", a.output.c_str(),
+                 st.stream.cpu.firstFailure.c_str());
+  return nan || failed ? 3 : 0;
 }

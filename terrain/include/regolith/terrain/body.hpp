@@ -190,6 +190,9 @@ class Body {
   // Tiles of the tile function; tile() caches within the byte budget (thread-safe).
   HermiteTile bakeTile(const TileKey& key) const;  // band-limited as the world says
   HermiteTile bakeTile(const TileKey& key, bool bandLimited) const;
+  // The Hermite cell of tile `key` that holds tile-local (s, t), band-limited as bakeTile(key):
+  // what a query of a tile nobody has baked evaluates (36 nodes; hermite_tile.hpp).
+  TileCell bakeCell(const TileKey& key, glm::dvec2 st) const;
   // A tile of another height graph over this body's shape, at N nodes per edge (the world's other
   // tile settings): a fixed function baked at several N, for convergence studies. exact = true
   // evaluates every node through its scalar double path (no SIMD float rounding in the texels).
@@ -204,7 +207,9 @@ class Body {
 
  private:
   struct Impl;
-  double radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS, int* level) const;
+  // cellOk: a Hermite query whose tile is neither cached nor in a store bakes only its cell.
+  double radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS, int* level,
+                  bool cellOk = false) const;
   SurfacePoint finish(const glm::dvec3& w, double r, const glm::dvec3& gradSr, int level) const;
 
   WorldDesc desc_;

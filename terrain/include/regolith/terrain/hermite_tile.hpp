@@ -50,7 +50,7 @@ struct BasicHermiteTile {
   int pad = 0;
   Projection projection = Projection::EquiAngular;
   TwistMode twist = TwistMode::FiniteDifference;
-  double heightRef = 0;   // metres; stored H are relative to this
+  double heightRef = 0;   // metres; stored H are relative to this: the function at the centre
   double minHeight = 0;   // metres (absolute), over the stored nodes incl. padding
   double maxHeight = 0;
   double maxSlopeRad = 0; // max |grad_S h| / R over the nodes (tangent of the steepest slope)
@@ -92,5 +92,19 @@ template <class Real>
 BasicHermiteTile<Real> bakeTile(const HeightNode& f, const TileKey& key,
                                 const TileBakeSettings& settings, double radiusMeters,
                                 TileBakeScratch& scratch);
+
+// One cell of a tile, baked on its own: the nodes (i0, j0) .. (i0 + 1, j0 + 1) of tile `key` with
+// one ring of padding, in a tile of N = 2 (its `key` stays the whole tile's). Its nodes are the
+// whole tile's nodes: the same directions, the same evaluation (lanes of a batch never interact)
+// and the same reference height (the function at the tile's centre), so its texels are the
+// tile's bits and a query gets the tile's answer exactly. What one Hermite query needs: 36 evaluations where a tile
+// needs (N + 2 pad + 2)^2 (5041 at N = 65). Sample it with sampleTileCell (samplers.hpp).
+struct TileCell {
+  HermiteTile nodes;
+  int i0 = 0, j0 = 0;  // the cell's first node in the whole tile
+  int tileN = 0;       // the whole tile's N
+};
+TileCell bakeTileCell(const HeightNode& f, const TileKey& key, const TileBakeSettings& settings,
+                      int i0, int j0, double radiusMeters, TileBakeScratch& scratch);
 
 }  // namespace regolith::terrain

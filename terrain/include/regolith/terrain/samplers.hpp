@@ -11,6 +11,7 @@
 
 #include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
+#include <glm/vec2.hpp>
 
 #include "regolith/terrain/hermite_tile.hpp"
 
@@ -47,5 +48,13 @@ struct SurfaceSample {
 template <class Real>
 SurfaceSample sampleSurface(const BasicHermiteTile<Real>& tile, SampleMethod method,
                             glm::dvec2 st, double radiusMeters);
+
+// The cell of a Hermite query at tile-local (s, t) in [0, 1]^2: (i0, j0) as the whole tile's
+// Hermite sampler picks it (the last cell at the far edges).
+glm::ivec2 cellOf(int tileN, glm::dvec2 st);
+// The Hermite 2x2 over a baked cell (hermite_tile.hpp), at the whole tile's (s, t): the same
+// blend as sampleTile(tile, Hermite, st) on the whole tile's texels.
+TileSample sampleTileCell(const TileCell& cell, glm::dvec2 st);
+SurfaceSample sampleSurfaceCell(const TileCell& cell, glm::dvec2 st, double radiusMeters);
 
 }  // namespace regolith::terrain

@@ -25,6 +25,7 @@
 #include <memory>
 #include <mutex>
 #include <unordered_map>
+#include <string>
 #include <vector>
 
 #include <glm/vec3.hpp>
@@ -82,11 +83,17 @@ struct StreamSettings {
   int maxInFlight = 32;       // tiles being produced at once (a finished tile's wanted children
                               // are produced next, without waiting for the next update())
   bool wait = false;          // update() blocks until the selection is resident (deterministic)
+  // Waiting mode: called on a producer thread after each tile is made, with the tile's key and
+  // the tiles made so far in this update() (for progress displays; must be thread-safe).
+  std::function<void(const TileKey& key, std::size_t madeSoFar)> onProduced;
 };
 
 struct StreamStats {
   std::size_t selected = 0, resident = 0, pending = 0, missing = 0;
   std::size_t produced = 0, evicted = 0;  // totals
+  std::size_t failed = 0;                 // tiles that could not be produced (e.g. corrupted in a
+                                          // store): never drawn, their parents stand in
+  std::string firstFailure;               // why the first of them failed
   std::size_t requests = 0, hits = 0;     // selection lookups, of which resident
   double hitRate = 0;
   double producedPerSecond = 0;           // over the last update interval

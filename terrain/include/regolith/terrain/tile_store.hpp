@@ -40,7 +40,9 @@ std::string worldCanonicalText(const Body& body);
 std::uint64_t worldHash(const Body& body);  // xxh64 of worldCanonicalText
 std::string hashHex(std::uint64_t h);       // 16 lowercase hex digits
 
-inline constexpr int kTileStoreFormatVersion = 1;
+// 2: checksums seeded with the world hash (a row spliced in from another store fails them), and
+// rows checked against the store's tile layout before anything is allocated for them.
+inline constexpr int kTileStoreFormatVersion = 2;
 
 struct TileStoreMeta {
   int formatVersion = kTileStoreFormatVersion;
@@ -110,6 +112,8 @@ class TileStore {
   struct CheckResult {
     std::size_t checked = 0;
     std::vector<std::pair<TileKey, std::string>> bad;
+    std::vector<std::string> badRows;  // rows whose key is no tile key at all (with the reason)
+    std::vector<std::size_t> perLevel;  // tiles held at each level 0..max_level
   };
   CheckResult verify() const;
 
@@ -131,6 +135,9 @@ class TileStore {
   std::unique_ptr<Impl> impl_;
   HermiteTile unpack(const RawTile& raw) const;
   void writeMeta(bool begin = true);  // begin: in its own transaction
+  // The checksum seed of a row: its key and the store's world hash, so a row is valid only in
+  // the place, and the store, it was written for.
+  std::uint64_t checksumSeed(std::uint64_t key) const;
 };
 
 // Every tile of `tiles` equal bit for bit (key, layout, header doubles, texels).

@@ -1,0 +1,90 @@
+// Queries of tiles nobody has baked evaluate only their cell (Body::bakeCell): the same nodes, the
+// same reference height and the same blend as the whole tile, so the answer is the tile's, bit for
+// bit. And batches grouped by tile (Body::surfaceBatch) agree with single queries exactly.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+
+#include "regolith/terrain/body.hpp"
+#include "regolith/terrain/samplers.hpp"
+#include "regolith/terrain/world.hpp"
+
+using namespace regolith::terrain;
+
+namespace {
+
+const std::string kWorlds = std::string(REGOLITH_SOURCE_DIR) + "/worlds";
+
+class CellQuery : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(CellQuery, CellIsTheTileBitForBit) {
+  const Body body(loadWorld(kWorlds + "/" + GetParam() + ".toml"));
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (const int level : {3, 9}) {
+    for (int k = 0; k < 3; ++k) {
+      const TileKey key = TileKey::make(int(rng() % 6), level, std::uint32_t(rng() % (1u << level)),
+                                        std::uint32_t(rng() % (1u << level)));
+      const HermiteTile t = body.bakeTile(key);
+      for (int q = 0; q < 40; ++q) {
+        // Interior points, and the far edges and corners (the last cell's x = 1).
+        glm::dvec2 st(u(rng), u(rng));
+        if (q == 0) st = {1.0, 1.0};
+        if (q == 1) st = {0.0, 1.0};
+        if (q == 2) st = {1.0, u(rng)};
+        const TileCell c = body.bakeCell(key, st);
+        // The cell's texels are the tile's, bit for bit (the lanes of a batch never interact, and
+        // the reference height is the function at the tile's centre).
+        ASSERT_EQ(c.nodes.heightRef, t.heightRef);
+        for (int j = 0; j < 3; ++j)
+          for (int i = 0; i < 3; ++i) {
+            const auto& a = c.nodes.at(i, j);
+            const auto& b = t.at(c.i0 + i, c.j0 + j);
+            ASSERT_EQ(a.x, b.x) << GetParam() << " " << key.toString() << " node " << i << "," << j;
+            ASSERT_EQ(a.y, b.y);
+            ASSERT_EQ(a.z, b.z);
+            ASSERT_EQ(a.w, b.w);
+          }
+        const SurfaceSample whole = sampleSurface(t, SampleMethod::Hermite, st, body.referenceRadius());
+        const SurfaceSample cell = sampleSurfaceCell(c, st, body.referenceRadius());
+        ASSERT_EQ(cell.height, whole.height) << GetParam() << " " << key.toString();
+        ASSERT_EQ(cell.gradS, whole.gradS) << GetParam() << " " << key.toString();
+      }
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(ShippedWorlds, CellQuery, ::testing::Values("default", "earth", "mars", "moon", "rubble"));
+
+TEST(Queries, SingleQueriesBakeNoTiles) {
+  const Body body(loadWorld(kWorlds + "/earth.toml"));
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> lat(-90, 90), lon(-180, 180);
+  for (int i = 0; i < 200; ++i) (void)body.surfaceAtLatLon(lat(rng), lon(rng), Source{});
+  EXPECT_EQ(body.cachedBytes(), 0u) << "a default query baked (and cached) a whole tile";
+}
+
+TEST(Queries, GroupedBatchMatchesSingleQueries) {
+  const Body body(loadWorld(kWorlds + "/default.toml"));
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> nd;
+  // Half the queries spread over the sphere (cells), half packed in one level-4 tile (whole).
+  std::vector<glm::dvec3> dirs;
+  for (int i = 0; i < 300; ++i) dirs.push_back({nd(rng), nd(rng), nd(rng)});
+  const glm::dvec3 c = glm::normalize(glm::dvec3(1, 0.2, 0.1));
+  for (int i = 0; i < 3000; ++i) dirs.push_back(c + 1e-3 * glm::dvec3(nd(rng), nd(rng), nd(rng)));
+  const Source src = Source::tiles(4);
+  std::vector<SurfacePoint> batch(dirs.size());
+  body.surfaceBatch(dirs.data(), dirs.size(), src, batch.data());
+  EXPECT_GT(body.cachedBytes(), 0u) << "the packed tile was not baked whole";
+  const Body fresh(loadWorld(kWorlds + "/default.toml"));  // nothing cached: every query a cell
+  for (std::size_t i = 0; i < dirs.size(); i += 7) {
+    const SurfacePoint one = fresh.surfaceAt(dirs[i], src);
+    ASSERT_EQ(batch[i].heightMeters, one.heightMeters) << i;
+    ASSERT_EQ(batch[i].normal, one.normal) << i;
+  }
+}
+
+}  // namespace
