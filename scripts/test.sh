@@ -40,4 +40,8 @@ cmake --build --preset asan-ubsan -j "$jobs"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
   ctest --preset asan-ubsan -j "$jobs" --timeout 1200
 
+echo "== fuzz: the world parser and the tile decoder (clang libFuzzer, ASan + UBSan), fixed runs"
+cmake --preset fuzz >/dev/null
+cmake --build --preset fuzz -j "$jobs"
+ctest --preset fuzz --timeout 600
 echo "== all tiers passed"

@@ -52,6 +52,11 @@ float ramp(float x, float e, float f) {
   return u * u * (3.0 - 2.0 * u);
 }
 float band(float x, float lo, float hi, float f) { return ramp(x, lo, f) * (1.0 - ramp(x, hi, f)); }
+// A band over an angle in [0, 90] degrees (slope, |latitude|): an edge at the end of the range
+// is open, so the equator, the poles and flat ground get the whole weight, not half of it.
+float angleBand(float x, float lo, float hi, float f) {
+  return (lo <= 0.0 ? 1.0 : ramp(x, lo, f)) * (hi >= 90.0 ? 1.0 : 1.0 - ramp(x, hi, f));
+}
 
 // Value noise in [-1, 1], two octaves, each faded out where its cell is under two pixel
 // footprints (fp: the footprint in cells of the first octave), so it never aliases.
@@ -98,7 +103,7 @@ vec3 materialAt(float hSea, float slopeDeg, float absLat, vec3 X, float footprin
     float nz = Sb.w > 0.0 ? Sb.w * bandNoise(X / Lb.w, footprint / Lb.w) : 0.0;
     float h = hSea + Hb.w * sinLat + nz;
     float fh = sqrt(Hb.z * Hb.z + dh * dh);
-    float wgt = band(h, Hb.x, Hb.y, fh) * band(slopeDeg, Sb.x, Sb.y, Sb.z) * band(absLat, Lb.x, Lb.y, Lb.z);
+    float wgt = band(h, Hb.x, Hb.y, fh) * angleBand(slopeDeg, Sb.x, Sb.y, Sb.z) * angleBand(absLat, Lb.x, Lb.y, Lb.z);
     albedo = mix(albedo, A.xyz, wgt);
     rough = mix(rough, A.w, wgt);
   }

@@ -99,7 +99,7 @@ Camera cameraFromGeodetic(const terrain::Body& body, double lat, double lon, dou
   const double h = heading * k, p = pitch * k;
   const glm::dvec3 horiz = std::sin(h) * enu[0] + std::cos(h) * enu[1];
   Camera c;
-  c.position = body.geodeticToBody(lat, lon, alt);
+  c.position = body.positionAt(lat, lon, alt);
   c.forward = glm::normalize(std::cos(p) * horiz + std::sin(p) * enu[2]);
   c.up = glm::normalize(-std::sin(p) * horiz + std::cos(p) * enu[2]);
   c.fovYDeg = fov;

@@ -311,6 +311,23 @@ glm::dvec3 Body::directionAt(double lat, double lon) const {
   return glm::normalize(geodeticToBody(lat, lon, 0.0));
 }
 
+namespace {
+bool radialAltitudes(ShapeKind k) { return k == ShapeKind::Mesh || k == ShapeKind::Sh; }
+}  // namespace
+
+glm::dvec3 Body::positionAt(double lat, double lon, double alt) const {
+  if (!radialAltitudes(desc_.shape.kind)) return geodeticToBody(lat, lon, alt);
+  const glm::dvec3 w = directionAt(lat, lon);
+  return (shape_->radius(w, nullptr) + alt) * w;
+}
+
+void Body::altitudeOf(const glm::dvec3& p, double& lat, double& lon, double& alt) const {
+  bodyToGeodetic(p, lat, lon, alt);
+  if (!radialAltitudes(desc_.shape.kind)) return;
+  const double r = glm::length(p);
+  alt = r > 0 ? r - shape_->radius(p / r, nullptr) : -shape_->minRadius();
+}
+
 double Body::radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS, int* level,
                       bool cellOk) const {
   if (src.reference) {

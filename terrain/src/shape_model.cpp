@@ -1,4 +1,4 @@
-// Shape-model base shapes: mesh -> OpenVDB level set -> rays from the centre -> Hermite tiles.
+// Shape-model base shapes: mesh -> a BVH -> exact rays from the centre -> Hermite tiles.
 #include "regolith/terrain/shape_model.hpp"
 
 #include <atomic>
@@ -10,11 +10,8 @@
 
 #include "regolith/terrain/error.hpp"
 
-#ifdef REGOLITH_HAS_OPENVDB
-#include <openvdb/openvdb.h>
-#include <openvdb/tools/Interpolation.h>
-#include <openvdb/tools/MeshToVolume.h>
-#endif
+#include <algorithm>
+#include <vector>
 
 namespace regolith::terrain {
 
@@ -40,85 +37,176 @@ double meshRadiusAlong(const TriangleMesh& mesh, const glm::dvec3& w) {
   return best;
 }
 
-#ifdef REGOLITH_HAS_OPENVDB
-
 namespace {
 
-using Sampler = openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor,
-                                            openvdb::tools::BoxSampler>;
-
-// r0 along w by stepping the signed distance inward from the bounding radius (steps of |sdf|
-// never pass a crossing), then bisection; continues inward to count further crossings.
-class LevelSetRays final : public HeightNode {
+// A bounding volume hierarchy over the mesh's triangles (median splits on the longest axis,
+// up to 4 triangles a leaf), for exact rays from the body centre.
+class TriangleBvh {
  public:
-  LevelSetRays(openvdb::FloatGrid::Ptr g, double voxel, double rOuter, double rRef)
-      : grid_(std::move(g)), voxel_(voxel), rOuter_(rOuter), rRef_(rRef) {}
+  explicit TriangleBvh(const TriangleMesh& m) : m_(m) {
+    order_.resize(m.triangles.size());
+    for (std::uint32_t i = 0; i < order_.size(); ++i) order_[i] = i;
+    centroid_.resize(m.triangles.size());
+    for (std::size_t i = 0; i < m.triangles.size(); ++i) {
+      const auto& t = m.triangles[i];
+      centroid_[i] = (m.vertices[t[0]] + m.vertices[t[1]] + m.vertices[t[2]]) / 3.0;
+    }
+    if (order_.empty()) throw Error("shape model: the mesh has no triangles");
+    nodes_.reserve(order_.size());
+    nodes_.emplace_back();
+    build(0, 0, std::uint32_t(order_.size()));
+  }
+
+  // Every crossing of the ray from the origin along unit w (t > 0): the outermost one's
+  // distance and triangle, and how many distinct crossings there are.
+  struct Hits {
+    double outer = -1;
+    std::uint32_t triangle = 0;
+    int crossings = 0;
+  };
+  Hits cast(const glm::dvec3& w) const {
+    Hits h;
+    double ts[16];
+    int nt = 0;
+    const glm::dvec3 inv(1.0 / w.x, 1.0 / w.y, 1.0 / w.z);
+    std::uint32_t stack[64];
+    int sp = 0;
+    stack[sp++] = 0;
+    while (sp > 0) {
+      const Node& n = nodes_[stack[--sp]];
+      if (!hitsBox(n, inv)) continue;
+      if (n.count > 0) {
+        for (std::uint32_t k = n.first; k < n.first + n.count; ++k) {
+          const double t = intersect(order_[k], w);
+          if (t <= 0) continue;
+          // A ray through an edge or a vertex meets two or more triangles at one distance: one
+          // crossing.
+          bool seen = false;
+          for (int q = 0; q < nt; ++q) seen = seen || std::abs(ts[q] - t) <= 1e-9 * t;
+          if (!seen && nt < 16) ts[nt++] = t;
+          if (t > h.outer) {
+            h.outer = t;
+            h.triangle = order_[k];
+          }
+        }
+      } else {
+        stack[sp++] = n.first;
+        stack[sp++] = n.first + 1;
+      }
+    }
+    h.crossings = nt;
+    return h;
+  }
+
+  glm::dvec3 normal(std::uint32_t tri) const {
+    const auto& t = m_.triangles[tri];
+    const glm::dvec3 a = m_.vertices[t[0]], b = m_.vertices[t[1]], c = m_.vertices[t[2]];
+    return glm::normalize(glm::cross(b - a, c - a));
+  }
+
+ private:
+  struct Node {
+    glm::dvec3 lo, hi;
+    std::uint32_t first = 0, count = 0;  // leaf: triangles [first, first + count); inner: children first, first + 1
+  };
+
+  // Fills node `id` with the triangles [begin, end); an inner node's two children are allocated
+  // together, so it names them by one index.
+  void build(std::uint32_t id, std::uint32_t begin, std::uint32_t end) {
+    glm::dvec3 lo(std::numeric_limits<double>::infinity()), hi(-lo), clo = lo, chi = hi;
+    for (std::uint32_t k = begin; k < end; ++k) {
+      const auto& t = m_.triangles[order_[k]];
+      for (int v = 0; v < 3; ++v) {
+        lo = glm::min(lo, m_.vertices[t[v]]);
+        hi = glm::max(hi, m_.vertices[t[v]]);
+      }
+      clo = glm::min(clo, centroid_[order_[k]]);
+      chi = glm::max(chi, centroid_[order_[k]]);
+    }
+    const double pad = 1e-9 * std::max(glm::length(hi - lo), 1e-300);
+    nodes_[id].lo = lo - pad;
+    nodes_[id].hi = hi + pad;
+    if (end - begin <= 4) {
+      nodes_[id].first = begin;
+      nodes_[id].count = end - begin;
+      return;
+    }
+    const glm::dvec3 ext = chi - clo;
+    const int axis = ext.x >= ext.y && ext.x >= ext.z ? 0 : ext.y >= ext.z ? 1 : 2;
+    const std::uint32_t mid = begin + (end - begin) / 2;
+    std::nth_element(order_.begin() + begin, order_.begin() + mid, order_.begin() + end,
+                     [&](std::uint32_t a, std::uint32_t b) { return centroid_[a][axis] < centroid_[b][axis]; });
+    const std::uint32_t c = std::uint32_t(nodes_.size());
+    nodes_.emplace_back();
+    nodes_.emplace_back();
+    nodes_[id].first = c;
+    nodes_[id].count = 0;
+    build(c, begin, mid);
+    build(c + 1, mid, end);
+  }
+
+  bool hitsBox(const Node& n, const glm::dvec3& inv) const {
+    // Slab test for the ray from the origin, t in (0, inf).
+    double t0 = 0, t1 = std::numeric_limits<double>::infinity();
+    for (int a = 0; a < 3; ++a) {
+      double ta = n.lo[a] * inv[a], tb = n.hi[a] * inv[a];
+      if (ta > tb) std::swap(ta, tb);
+      if (std::isnan(ta) || std::isnan(tb)) {  // w[a] = 0: inside the slab or never
+        if (n.lo[a] > 0 || n.hi[a] < 0) return false;
+        continue;
+      }
+      t0 = std::max(t0, ta);
+      t1 = std::min(t1, tb);
+    }
+    return t0 <= t1;
+  }
+
+  // Moller-Trumbore from the origin along w; the distance, or -1.
+  double intersect(std::uint32_t tri, const glm::dvec3& w) const {
+    const auto& t = m_.triangles[tri];
+    const glm::dvec3 a = m_.vertices[t[0]], b = m_.vertices[t[1]], c = m_.vertices[t[2]];
+    const glm::dvec3 e1 = b - a, e2 = c - a;
+    const glm::dvec3 p = glm::cross(w, e2);
+    const double det = glm::dot(e1, p);
+    if (std::abs(det) < 1e-300) return -1;
+    const double inv = 1.0 / det;
+    const glm::dvec3 s = -a;
+    const double u = glm::dot(s, p) * inv;
+    if (u < 0 || u > 1) return -1;
+    const glm::dvec3 q = glm::cross(s, e1);
+    const double v = glm::dot(w, q) * inv;
+    if (v < 0 || u + v > 1) return -1;
+    return glm::dot(e2, q) * inv;
+  }
+
+  const TriangleMesh& m_;
+  std::vector<std::uint32_t> order_;
+  std::vector<glm::dvec3> centroid_;
+  std::vector<Node> nodes_;
+};
+
+// r0 along w, exactly: the outermost crossing of the ray from the centre with the mesh (a BVH),
+// and grad_S r0 = r0 (w - n / (n . w)) from that triangle's normal. Counts the directions whose
+// ray crosses the surface more than once (not star-shaped).
+class MeshRays final : public HeightNode {
+ public:
+  MeshRays(const TriangleMesh& mesh, double rOuter, double rRef) : bvh_(mesh), rOuter_(rOuter), rRef_(rRef) {}
 
   HeightSample eval(const glm::dvec3& x) const override {
     const glm::dvec3 w = glm::normalize(x);
-    const openvdb::FloatGrid::ConstAccessor acc = grid_->getConstAccessor();  // the sampler keeps a reference
-    Sampler smp(acc, grid_->transform());
-    auto sdf = [&](double r) {
-      const glm::dvec3 p = r * w;
-      return double(smp.wsSample(openvdb::Vec3R(p.x, p.y, p.z)));
-    };
-    const double minStep = 0.25 * voxel_;
-    double r = rOuter_, v = sdf(r);
-    double r0 = -1;
-    while (r > 0) {
-      const double rn = r - std::max(std::abs(v), minStep);
-      const double vn = sdf(std::max(rn, 0.0));
-      if (vn <= 0) {  // crossing in [rn, r]
-        double lo = std::max(rn, 0.0), hi = r;
-        for (int i = 0; i < 40; ++i) {
-          const double mid = 0.5 * (lo + hi);
-          (sdf(mid) > 0 ? lo : hi) = mid;
-        }
-        r0 = 0.5 * (lo + hi);
-        break;
-      }
-      r = rn;
-      v = vn;
-    }
+    const TriangleBvh::Hits h = bvh_.cast(w);
     ++rays_;
-    if (r0 <= 0) {
-      ++failed_;
-      r0 = voxel_;  // no surface along this ray: degenerate, reported by the caller
+    if (h.outer <= 0) {
+      ++failed_;  // no surface along this ray: reported by the caller
+      return {-rRef_, glm::dvec3(0.0)};
     }
-    // Further crossings inward (inside -> outside -> inside ...)?
-    double ri = r0 - voxel_;
-    bool inside = true;
-    int crossings = 1;
-    while (ri > voxel_) {
-      const double vi = sdf(ri);
-      if ((vi > 0) == inside) {
-        inside = !inside;
-        ++crossings;
-      }
-      ri -= std::max(std::abs(vi), 0.5 * voxel_);
-    }
-    if (crossings > 1) ++nonStar_;
-    // grad_S r0 = r0 (w - n / (n . w)) from the level set's normal at the hit.
-    const glm::dvec3 p = r0 * w;
-    glm::dvec3 n;
-    // Central differences over 2 voxels: the gradient of a trilinear field jumps at voxel faces,
-    // and a half-voxel stencil shows those jumps as terraces in the shading.
-    const double h = 2.0 * voxel_;
-    for (int a = 0; a < 3; ++a) {
-      glm::dvec3 e(0.0);
-      e[a] = h;
-      const glm::dvec3 pp = p + e, pm = p - e;
-      n[a] = smp.wsSample(openvdb::Vec3R(pp.x, pp.y, pp.z)) -
-             smp.wsSample(openvdb::Vec3R(pm.x, pm.y, pm.z));
-    }
-    const double nl = glm::length(n);
+    if (h.crossings > 1) ++nonStar_;
+    glm::dvec3 n = bvh_.normal(h.triangle);
+    if (glm::dot(n, w) < 0) n = -n;  // outward along the ray, whatever the winding
+    const double nw = glm::dot(n, w);
     glm::dvec3 gradS(0.0);
-    if (nl > 0) {
-      n /= nl;
-      const double nw = glm::dot(n, w);
-      if (nw > 0.05) gradS = r0 * (w - n / nw);  // beyond ~87 degrees the radial model breaks
-    }
-    return {r0 - rRef_, gradS};
+    if (nw > 0.05) gradS = h.outer * (w - n / nw);  // beyond ~87 degrees the radial model breaks
+    return {h.outer - rRef_, gradS};
   }
   double maxAbsHeight() const override { return rOuter_; }
   double maxGradient() const override { return 20.0 * rOuter_; }
@@ -130,8 +218,8 @@ class LevelSetRays final : public HeightNode {
   std::size_t failed() const { return failed_; }
 
  private:
-  openvdb::FloatGrid::Ptr grid_;
-  double voxel_, rOuter_, rRef_;
+  TriangleBvh bvh_;
+  double rOuter_, rRef_;
   mutable std::atomic<std::size_t> rays_{0}, nonStar_{0}, failed_{0};
 };
 
@@ -182,18 +270,8 @@ std::unique_ptr<BaseShape> makeMeshShape(const ShapeDesc& desc, const ShapeModel
     rmax = std::max(rmax, glm::length(v));
   }
   const double rRef = desc.radiusMeters;
-  const double voxel = desc.meshVoxelMeters > 0 ? desc.meshVoxelMeters : rRef / 128.0;
-  openvdb::initialize();
-  auto xform = openvdb::math::Transform::createLinearTransform(voxel);
-  std::vector<openvdb::Vec3s> pts;
-  std::vector<openvdb::Vec3I> tris;
-  pts.reserve(mesh.vertices.size());
-  for (const auto& v : mesh.vertices) pts.emplace_back(float(v.x), float(v.y), float(v.z));
-  for (const auto& t : mesh.triangles) tris.emplace_back(t[0], t[1], t[2]);
-  auto grid = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, pts, tris, 3.0f);
+  auto rays = std::make_shared<MeshRays>(mesh, rmax, rRef);
   const auto t1 = clock::now();
-
-  auto rays = std::make_shared<LevelSetRays>(grid, voxel, rmax + 4.0 * voxel, rRef);
   TileBakeSettings s;
   s.N = opt.bakeN;
   s.pad = 2;
@@ -219,7 +297,7 @@ std::unique_ptr<BaseShape> makeMeshShape(const ShapeDesc& desc, const ShapeModel
   auto shape = std::make_unique<MeshShape>(std::move(tiles), opt.bakeLevel, rRef);
   if (report) {
     report->triangles = mesh.triangles.size();
-    report->voxelMeters = voxel;
+    report->voxelMeters = 0;  // exact ray/mesh intersection: no voxels
     report->meanRadius = rRef;
     report->minRadius = shape->minRadius();
     report->maxRadius = shape->maxRadius();
@@ -233,14 +311,5 @@ std::unique_ptr<BaseShape> makeMeshShape(const ShapeDesc& desc, const ShapeModel
   return shape;
 }
 
-#else
-
-std::unique_ptr<BaseShape> makeMeshShape(const ShapeDesc& desc, const ShapeModelOptions&,
-                                         ShapeModelReport*) {
-  throw Error(desc.meshPath + ": shape models need OpenVDB, which this build leaves out; "
-              "reconfigure with -DREGOLITH_WITH_OPENVDB=ON");
-}
-
-#endif
 
 }  // namespace regolith::terrain

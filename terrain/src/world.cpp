@@ -600,10 +600,6 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
     w.shape.meshPath = p.lexically_normal().string();
     w.shape.meshScale = shape->number("scale", 0, 1e9, 1.0, true);
     w.shape.meshVoxelMeters = shape->number("voxel_size", 0, 1e9, 0.0);
-    if (!buildHasOpenVDB())
-      shape->fail(*shape->get("type"),
-                  "shape.type = \"mesh\" needs OpenVDB, which this build leaves out; reconfigure "
-                  "with -DREGOLITH_WITH_OPENVDB=ON (and install libopenvdb-dev)");
     try {
       const TriangleMesh m = loadMesh(w.shape.meshPath);
       w.shape.radiusMeters = meanVertexRadius(m) * w.shape.meshScale;
@@ -770,7 +766,7 @@ WorldDesc parseWorld(std::string_view text, const std::string& file, const std::
     if (!k->label.empty()) optional.emplace_back("layer:" + k->name, k->label);
   for (const auto& [f, what] : std::initializer_list<std::pair<const char*, const char*>>{
       {"warp", "domain warp"},                {"mask", "layer masks"},
-      {"sea", "sea level / water"},           {"shape:mesh", "shape model (OpenVDB)"},
+      {"sea", "sea level / water"},           {"shape:mesh", "shape model (mesh)"},
       {"shape:sh", "spherical-harmonic shape"},
       {"shape:ellipsoid", "ellipsoid base shape"},
       {"atmosphere", "atmosphere (scattering LUTs)"}, {"materials", "material rules"}})

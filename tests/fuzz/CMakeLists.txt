@@ -14,7 +14,7 @@ add_executable(fuzz_tile_seeds fuzz_tile_seeds.cpp)
 target_link_libraries(fuzz_tile_seeds PRIVATE regolith::terrain)
 
 add_test(NAME fuzz.world_parser
-         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzz.sh $<TARGET_FILE:fuzz_world> 6000 -
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzz.sh $<TARGET_FILE:fuzz_world> 20000 -
                  ${PROJECT_SOURCE_DIR}/worlds ${PROJECT_SOURCE_DIR}/tests/unit/bad_worlds)
 add_test(NAME fuzz.tile_decoder
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzz.sh $<TARGET_FILE:fuzz_tile_decode> 200000

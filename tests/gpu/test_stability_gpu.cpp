@@ -1,4 +1,4 @@
-// The extreme cases on the GPU (issue: numerical stability): an Earth-sized body with
+// The extreme cases on the GPU (numerical stability): an Earth-sized body with
 // centimetre detail seen from 1 m above the ground while the camera moves by 1 mm per frame, a
 // gas-giant radius, a camera exactly on the surface, and a 50 m asteroid from 1e10 m. Streamed
 // tiles (waited for), so these are the images a user gets.

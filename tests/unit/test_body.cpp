@@ -49,7 +49,7 @@ glm::dvec3 randomUnit(std::mt19937_64& rng) {
 }  // namespace
 
 TEST(Body, GeodeticRoundTripsOnEveryShippedBody) {
-  // Issue 3: geodetic <-> Cartesian round trips to 1e-6 m on every shipped body.
+  // Geodetic <-> Cartesian round trips to 1e-6 m on every shipped body.
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> lat(-90, 90), lon(-180, 180), u(0, 1);
   for (const auto& name : shippedNames()) {
@@ -343,15 +343,17 @@ TEST(Body, ShapeModelRadiusMatchesTheMesh) {
     sum += std::abs(e);
     worst = std::max(worst, std::abs(e));
   }
-  std::printf("shape model vs mesh: mean |dr| %.3f m, max %.3f m (voxel %.3f m); level set %.2f s, "
+  std::printf("shape model vs mesh: mean |dr| %.4f m, max %.4f m; mesh and BVH %.2f s, "
               "ray bake %.2f s; not star-shaped %.3f %%\n",
-              sum / n, worst, rep.voxelMeters, rep.levelSetSeconds, rep.bakeSeconds,
-              100 * rep.nonStarFraction);
-  // The level set resolves the surface to a fraction of a voxel (trilinear narrow band);
-  // Hermite tiles at level 2 add their own reconstruction error between ray nodes.
-  EXPECT_LT(sum / n, 0.5 * rep.voxelMeters);
-  EXPECT_LT(worst, 2.0 * rep.voxelMeters);
-  EXPECT_LT(rep.nonStarFraction, 0.02);
+              sum / n, worst, rep.levelSetSeconds, rep.bakeSeconds, 100 * rep.nonStarFraction);
+  // The nodes are exact (ray/triangle intersection); between them the level-2 N=33 Hermite
+  // tiles (cells of 0.7 degrees, 4.3 m on this 350 m body) round the mesh's creases off, which
+  // is the only error left. Held to a twentieth of a cell at worst and a hundredth on average
+  // (measured: 0.085 m and 0.008 m; the level set this replaced missed by 2.7 m and 0.36 m).
+  EXPECT_LT(sum / n, 0.043);
+  EXPECT_LT(worst, 0.215);
+  // bilobe.obj is star-shaped by construction: no direction crosses it twice.
+  EXPECT_EQ(rep.nonStarFraction, 0.0);
 }
 
 TEST(Body, NonStarShapedMeshIsRefused) {

@@ -181,7 +181,7 @@ TEST(Noise, MatchesLongDoubleReferenceAtModerateCoordinates) {
 
 TEST(Noise, PrecisionAtLatticeCoordinate1e9) {
   // p = k w with k = 1e9, formed in double (as the layers do). The reference forms k w in long
-  // double and splits it there (exact offset to ~1e-10). Issue 2: agreement to 1e-5. The naive
+  // double and splits it there (exact offset to ~1e-10). Agreement to 1e-5. The naive
   // float formulation must fail the same check, which shows the test can tell them apart.
   std::mt19937_64 rng(5);
   const double k = 1e9;

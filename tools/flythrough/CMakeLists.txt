@@ -28,7 +28,6 @@ add_executable(flythrough
   fly_app.cpp
   fly_camera.cpp
   camera_path.cpp
-  hud_presenter.cpp
   benchmark.cpp)
 target_link_libraries(flythrough PRIVATE regolith::engine regolith_tools_common flythrough_imgui OpenImageIO::OpenImageIO
                                          CLI11::CLI11 regolith_warnings)

@@ -20,7 +20,7 @@
 
 #include "camera_path.hpp"
 #include "fly_camera.hpp"
-#include "hud_presenter.hpp"
+#include "regolith/engine/presenter.hpp"
 #include "regolith/tools/images.hpp"
 #include "regolith/tools/progress.hpp"
 #include "regolith/engine/context.hpp"
@@ -38,6 +38,16 @@ using engine::RenderMethod;
 using Clock = std::chrono::steady_clock;
 
 namespace {
+
+const char* presentModeName(VkPresentModeKHR m) {
+  switch (m) {
+    case VK_PRESENT_MODE_FIFO_KHR: return "fifo";
+    case VK_PRESENT_MODE_MAILBOX_KHR: return "mailbox";
+    case VK_PRESENT_MODE_IMMEDIATE_KHR: return "immediate";
+    case VK_PRESENT_MODE_FIFO_RELAXED_KHR: return "fifo-relaxed";
+    default: return "other";
+  }
+}
 
 constexpr RenderMethod kMethods[] = {RenderMethod::Nearest,     RenderMethod::Bilinear,
                                      RenderMethod::Bicubic,     RenderMethod::FastBicubic,
@@ -88,7 +98,7 @@ class FlyApp {
   GLFWwindow* window_ = nullptr;
   std::unique_ptr<engine::Context> ctx_;
   VkSurfaceKHR surface_ = VK_NULL_HANDLE;
-  std::unique_ptr<HudPresenter> presenter_;
+  std::unique_ptr<engine::Presenter> presenter_;  // with an overlay: the Dear ImGui HUD
   VkDescriptorPool imguiPool_ = VK_NULL_HANDLE;
   bool imguiReady_ = false;
 
@@ -217,8 +227,8 @@ void FlyApp::initWindowAndGpu() {
                 "glfwCreateWindowSurface");
   int fw = 0, fh = 0;
   glfwGetFramebufferSize(window_, &fw, &fh);
-  presenter_ = std::make_unique<HudPresenter>(*ctx_, surface_, std::uint32_t(fw), std::uint32_t(fh),
-                                              opt_.presentMode);
+  presenter_ = std::make_unique<engine::Presenter>(*ctx_, surface_, std::uint32_t(fw), std::uint32_t(fh),
+                                                   engine::PresenterOptions{opt_.presentMode, true});
   std::printf("flythrough: %s, window %ux%u, present mode %s (asked %s)\n",
               ctx_->deviceName().c_str(), presenter_->width(), presenter_->height(),
               presentModeName(presenter_->presentMode()), presentModeName(opt_.presentMode));
@@ -377,7 +387,7 @@ engine::Renderer* FlyApp::activeRenderer(int w, int h) {
     s.width = w;
     s.height = h;
     s.method = method_;
-    s.bgra = presenter_ ? presenter_->bgra() : false;
+    s.bgra = presenter_ ? presenter_->swizzleBgra() : false;
     slots_.push_back({method_, w, h, std::make_unique<engine::Renderer>(*ctx_, *body_, s), 0, 0, 0});
     slot = &slots_.back();
     if (sunOverride_) slot->r->setSun(sunDir_);
@@ -577,7 +587,7 @@ void FlyApp::orbitStep(double dt, double dx, double dy) {
                                     cam_.fovYDeg);
   keepAboveGround(cam_);
   double lat, lon, alt;
-  body_->bodyToGeodetic(cam_.position, lat, lon, alt);
+  body_->altitudeOf(cam_.position, lat, lon, alt);
   orbitAlt_ = alt;
   speed_ = dt > 0 ? glm::length(cam_.position - before) / dt : 0;
 }
@@ -993,7 +1003,10 @@ int FlyApp::run() {
       statusLine_ = e.what();
       r = nullptr;
     }
-    if (!presenter_->present(r, ImGui::GetDrawData())) {
+    ImDrawData* hud = ImGui::GetDrawData();
+    if (!presenter_->present(r, [hud](VkCommandBuffer cb) {
+          if (hud) ImGui_ImplVulkan_RenderDrawData(hud, cb);
+        })) {
       glfwGetFramebufferSize(window_, &fw, &fh);
       presenter_->resize(std::uint32_t(std::max(fw, 1)), std::uint32_t(std::max(fh, 1)));
     }

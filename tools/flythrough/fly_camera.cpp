@@ -44,7 +44,7 @@ void yawPitch(engine::Camera& cam, double yaw, double pitch) {
 
 GeoPose geoPose(const terrain::Body& body, const engine::Camera& cam) {
   GeoPose g;
-  body.bodyToGeodetic(cam.position, g.latDeg, g.lonDeg, g.altMeters);
+  body.altitudeOf(cam.position, g.latDeg, g.lonDeg, g.altMeters);
   const glm::dmat3 enu = body.enuFrame(g.latDeg, g.lonDeg);
   const double e = glm::dot(cam.forward, enu[0]), n = glm::dot(cam.forward, enu[1]),
                u = glm::dot(cam.forward, enu[2]);

@@ -64,10 +64,10 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
       break;
   }
   if (const auto& r = b.shapeReport())
-    std::printf("shape model: %zu triangles, level set voxel %.3f m in %.2f s; %zu rays baked into "
+    std::printf("shape model: %zu triangles, loaded with its BVH in %.2f s; %zu exact rays baked into "
                 "level-%d N=%d Hermite tiles in %.2f s; radius %.3f .. %.3f m; not star-shaped: "
                 "%.3f %% of directions\n",
-                r->triangles, r->voxelMeters, r->levelSetSeconds, r->raysCast, r->bakeLevel,
+                r->triangles, r->levelSetSeconds, r->raysCast, r->bakeLevel,
                 r->bakeN, r->bakeSeconds, r->minRadius, r->maxRadius, 100.0 * r->nonStarFraction);
   std::printf("bounding shell: %.3f .. %.3f m (reference radius %.3f m)\n", b.minRadius(),
               b.maxRadius(), b.referenceRadius());

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include <OpenImageIO/imageio.h>
+#include <glm/geometric.hpp>
 
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
@@ -59,6 +60,15 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   const double alt = a.alt.value_or(cam0.altitudeMeters);
   const double heading = a.heading.value_or(cam0.headingDeg), pitch = a.pitch.value_or(cam0.pitchDeg);
   const Camera cam = cameraFromGeodetic(body, lat, lon, alt, heading, pitch);
+  {
+    // A camera under the ground sees the inside of the body: render it, but say so.
+    const double rc = glm::length(cam.position);
+    const double rs = body.surfaceAt(cam.position, terrain::Source::direct()).radiusMeters;
+    if (rc < rs)
+      std::fprintf(stderr, "worldgen: warning: the camera is %.1f m below the surface at lat %.4f lon %.4f "
+                   "(altitude %.1f m above the reference surface); raise --camera's altitude\n",
+                   rs - rc, lat, lon, alt);
+  }
   // Sized before the device is touched: a uniform level is 6 x 4^L tiles, all resident at once.
   if (a.level >= 0) {
     const auto& t = body.desc().tiles;

@@ -53,11 +53,11 @@ std::unique_ptr<BaseShape> makeShShape(const ShapeDesc& d);
 // What building a shape-model base shape did (shape_model.hpp).
 struct ShapeModelReport {
   std::size_t triangles = 0;
-  double voxelMeters = 0;
+  double voxelMeters = 0;  // 0: shapes are cast exactly (no level set)
   double meanRadius = 0, minRadius = 0, maxRadius = 0;
   std::size_t raysCast = 0;
   double nonStarFraction = 0;   // fraction of ray directions that cross the surface > once
-  double levelSetSeconds = 0, bakeSeconds = 0;
+  double levelSetSeconds = 0, bakeSeconds = 0;  // levelSetSeconds: loading the mesh and its BVH
   int bakeLevel = 0, bakeN = 0;
 };
 
@@ -171,6 +171,12 @@ class Body {
                       double& lat2, double& lon2) const;
   // Direction of the reference-surface point at geodetic (lat, lon, 0).
   glm::dvec3 directionAt(double latDeg, double lonDeg) const;
+  // Altitudes of cameras and points, from the one surface query heights are measured from:
+  // geodetic height above the ellipsoid (or sphere) for those shapes; for shape models and
+  // SH shapes, radial height above the base shape r0(w), w = directionAt(lat, lon). So altitude
+  // 5 m over an asteroid is 5 m over its mesh, wherever the mean sphere lies.
+  glm::dvec3 positionAt(double latDeg, double lonDeg, double altitudeMeters) const;
+  void altitudeOf(const glm::dvec3& p, double& latDeg, double& lonDeg, double& altitudeMeters) const;
 
   // Queries.
   SurfacePoint surfaceAt(const glm::dvec3& direction, const Source& src) const;

@@ -1,10 +1,10 @@
 #pragma once
-// Shape-model bodies (OpenVDB): a closed OBJ/PLY mesh becomes a narrow-band level set; rays cast
-// from the body centre give r0(w) (the outermost crossing) and, from the level set's gradient,
-// grad_S r0 = r0 (w - n / (n . w)); these are baked into Hermite tiles at a fixed level, and r0 is
-// then reconstructed from those tiles (C1). Directions whose ray crosses the surface more than
-// once (not star-shaped) are counted; the radial model keeps the outermost crossing.
-// Only available when built with REGOLITH_WITH_OPENVDB (buildHasOpenVDB()).
+// Shape-model bodies: rays cast from the body centre against a closed OBJ/PLY mesh, exactly (a
+// bounding volume hierarchy over its triangles), give r0(w) (the outermost crossing) and, from the
+// hit triangle's normal, grad_S r0 = r0 (w - n / (n . w)); these are baked into Hermite tiles at
+// a fixed level, and r0 is then reconstructed from those tiles (C1). Directions whose ray crosses
+// the surface more than once (not star-shaped) are counted exactly; the radial model keeps the
+// outermost crossing.
 #include <memory>
 #include <string>
 
@@ -21,8 +21,8 @@ struct ShapeModelOptions {
   int bakeN = 33;
 };
 
-// Throws regolith::Error (naming the file) on unreadable meshes, non-star-shaped meshes beyond
-// the allowed fraction, or a build without OpenVDB.
+// Throws regolith::Error (naming the file) on unreadable meshes, rays that find no surface, or
+// non-star-shaped meshes beyond the allowed fraction.
 std::unique_ptr<BaseShape> makeMeshShape(const ShapeDesc& desc, const ShapeModelOptions& opt,
                                          ShapeModelReport* report);
 
