@@ -19,6 +19,8 @@ PACKAGES=(
   libnifti2-dev python3-dipy
   # tests and benchmarks
   libgtest-dev libbenchmark-dev strace
+  # the Python module and its tests
+  python3-dev python3-numpy pybind11-dev python3-pytest
   # fuzz targets (libFuzzer comes with clang)
   clang libclang-rt-14-dev
   # headless display for window tests and screenshots; plots for `worldgen report`

@@ -31,6 +31,10 @@ if [ -n "\$(ls "$P"/lib/libregolith_engine.so* 2>/dev/null)" ]; then
   "$P/bin/worldgen" report --quick default -o report > report.txt 2>&1
 fi
 if [ -x "$P/bin/flythrough" ]; then "$P/bin/flythrough" --help > fly_help.txt; fi
+if [ -d "$P/lib/python3/dist-packages" ]; then
+  PYTHONPATH="$P/lib/python3/dist-packages" /usr/bin/python3 -c "import regolith; w = regolith.load_world('earth'); \
+b = regolith.Body(w); print(w.description['body'], float(b.surface(27.988, 86.925)['height']))" > python.txt
+fi
 STEPS
 
 if unshare -rm true 2>/dev/null; then
@@ -38,7 +42,7 @@ if unshare -rm true 2>/dev/null; then
   # The build tree may lie inside the source tree: hide it first, then the source tree.
   unshare -rm bash -c "mount -t tmpfs none '$BUILD' && mount -t tmpfs none '$SRC' && \
     [ -z \"\$(ls -A '$SRC')\" ] && bash '$T/steps.sh'" || fail "a step failed with the trees hidden"
-elif command -v strace >/dev/null; then
+elif command -v strace >/dev/null && strace -f -qq -e trace=%file -o /dev/null true 2>/dev/null; then
   mode="opened paths traced (strace)"
   # From the temporary folder, with no old working directory for bash to check.
   (cd "$T" && unset OLDPWD && strace -f -qq -e trace=%file -o "$T/trace.txt" bash "$T/steps.sh") ||
@@ -47,13 +51,23 @@ elif command -v strace >/dev/null; then
     fail "the installed copy touched the source or build tree (above)"
   fi
 else
-  fail "neither unshare (user namespaces) nor strace is available to hide the source tree"
+  # Neither user namespaces nor ptrace (a locked-down container): the steps run as they are, and
+  # the binaries are checked to name neither tree, which is what would let them reach it.
+  mode="source and build trees in place (no unshare or strace here; binaries checked for their paths)"
+  for f in "$P"/bin/* "$P"/lib/libregolith_*; do
+    if grep -a -q -e "$SRC/" -e "$BUILD/" "$f"; then fail "$f names the source or build tree"; fi
+  done
+  (cd "$T" && bash "$T/steps.sh") || fail "a step failed"
 fi
 
 grep -q "^world: Earth-like" "$T/info_earth.txt" || fail "info earth: $(head -2 "$T/info_earth.txt")"
 grep -q "$P/share/regolith/worlds/earth.toml" "$T/info_earth.txt" || fail "earth.toml not read from the moved prefix"
 grep -q "<embedded>/default.toml" "$T/info_default.txt" || fail "the default world is not the embedded one"
 grep -q '"height"' "$T/query.json" || fail "query printed no height"
+if [ -f "$T/python.txt" ]; then
+  grep -q "^planet " "$T/python.txt" || fail "the installed Python module: $(cat "$T/python.txt")"
+  echo "python module from the moved copy: $(cat "$T/python.txt")"
+fi
 if [ -f "$T/render.txt" ]; then
   [ -s "$T/ref.png" ] || fail "the reference render wrote no image"
   grep -q "method reference" "$T/render.txt" || fail "render: $(cat "$T/render.txt")"

@@ -1,0 +1,326 @@
+// The `regolith` Python module: worlds, bodies, queries, ray hits and tiles as NumPy arrays
+// (docs/python.md). Every batch call converts its inputs to float64 arrays (any real dtype; other
+// dtypes and mismatched shapes are a ValueError naming the argument), releases the GIL, and runs
+// the same C++ calls as the library, so results equal the C++ results bit for bit.
+#include <dlfcn.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "regolith/terrain/body.hpp"
+#include "regolith/terrain/error.hpp"
+#include "regolith/terrain/world.hpp"
+
+namespace py = pybind11;
+using namespace regolith;
+using namespace regolith::terrain;
+
+namespace {
+
+using F64 = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+// A real-valued argument as a C-contiguous float64 array; anything else is refused by name.
+F64 realArray(const py::handle& obj, const char* name) {
+  py::array a = py::array::ensure(obj);
+  if (!a) throw py::value_error(std::string(name) + ": expected an array of numbers");
+  const char k = a.dtype().kind();
+  if (k != 'f' && k != 'i' && k != 'u')
+    throw py::value_error(std::string(name) + ": expected real numbers, got dtype " +
+                          std::string(py::str(a.dtype())));
+  return F64::ensure(a);
+}
+
+std::vector<py::ssize_t> shapeOf(const py::array& a) { return {a.shape(), a.shape() + a.ndim()}; }
+
+// The folder of this module's shared object (for the shipped worlds beside an install).
+std::filesystem::path moduleDir() {
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<void*>(&moduleDir), &info) && info.dli_fname)
+    return std::filesystem::path(info.dli_fname).parent_path();
+  return {};
+}
+
+// A path, or the name of a shipped world: $REGOLITH_DATA_DIR/worlds, then the share folder of
+// the prefix this module is installed in (lib/python3/dist-packages/../../../share), then the
+// build tree's (build/python/../share).
+std::string worldFile(const std::string& arg) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(arg, ec)) return arg;
+  std::vector<fs::path> dirs;
+  if (const char* d = std::getenv("REGOLITH_DATA_DIR"); d && *d) dirs.push_back(fs::path(d) / "worlds");
+  const fs::path m = moduleDir();
+  dirs.push_back(m / "../../../share/regolith/worlds");
+  dirs.push_back(m / "../share/regolith/worlds");
+  for (const auto& d : dirs) {
+    const fs::path f = (d / (arg + ".toml")).lexically_normal();
+    if (fs::is_regular_file(f, ec)) return f.string();
+  }
+  throw Error(arg + ": no such world file, and no shipped world of that name");
+}
+
+Source sourceOf(const py::object& s) {
+  if (s.is_none()) return Source{};
+  if (py::isinstance<py::str>(s)) {
+    const std::string v = s.cast<std::string>();
+    if (v == "reference") return Source::direct();
+    if (v == "tiles") return Source{};
+    throw py::value_error("source: expected \"tiles\", \"reference\" or a tile level, got \"" + v + "\"");
+  }
+  if (py::isinstance<py::int_>(s)) {
+    const int level = s.cast<int>();
+    if (level < 0 || level > kMaxTileLevel)
+      throw py::value_error("source: tile level " + std::to_string(level) + " is outside [0, " +
+                            std::to_string(kMaxTileLevel) + "]");
+    return Source::tiles(level);
+  }
+  throw py::value_error("source: expected \"tiles\", \"reference\" or a tile level");
+}
+
+py::dict describe(const WorldDesc& w) {
+  py::dict d;
+  d["name"] = w.name;
+  d["file"] = w.file;
+  d["body"] = toString(w.body);
+  d["shape"] = toString(w.shape.kind);
+  d["radius_m"] = w.shape.radiusMeters;
+  py::list layers;
+  for (const auto& l : w.layers) {
+    py::dict ld;
+    ld["name"] = l.name;
+    ld["type"] = l.type;
+    ld["visible"] = l.visible;
+    ld["description"] = l.description;
+    layers.append(ld);
+  }
+  d["layers"] = layers;
+  d["sea_level_m"] = w.seaLevelMeters ? py::cast(*w.seaLevelMeters) : py::none();
+  d["tile_N"] = w.tiles.N;
+  d["tile_padding"] = w.tiles.pad;
+  d["max_level"] = w.maxLevel;
+  d["uses"] = w.usedFeatures;
+  d["leaves_out"] = w.leftOut;
+  return d;
+}
+
+struct World {
+  WorldDesc desc;
+};
+
+py::array_t<double> newArray(std::vector<py::ssize_t> shape, py::ssize_t last = 0) {
+  if (last) shape.push_back(last);
+  return py::array_t<double>(shape);
+}
+
+}  // namespace
+
+PYBIND11_MODULE(regolith, m) {
+  m.doc() = "Regolith: procedural planet and asteroid terrain as NumPy arrays (docs/python.md)";
+  // regolith::Error (and WorldError, with file:line:col in its message) -> regolith.Error.
+  static py::exception<Error> error(m, "Error", PyExc_RuntimeError);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const Error& e) {
+      error(e.what());
+    }
+  });
+
+  py::class_<World>(m, "World", "A parsed world file (docs/worlds.md).")
+      .def_property_readonly("description", [](const World& w) { return describe(w.desc); },
+                             "the world as a dict: name, file, body, shape, radius_m, layers, ...")
+      .def("__repr__", [](const World& w) { return "<regolith.World '" + w.desc.name + "' from " + w.desc.file + ">"; });
+
+  m.def("load_world", [](const std::string& pathOrName) { return World{loadWorld(worldFile(pathOrName))}; },
+        py::arg("path_or_name"), "Reads a world file, or a shipped world by name (earth, mars, moon, ...).");
+  m.def("parse_world", [](const std::string& text, const std::string& name) { return World{parseWorld(text, name)}; },
+        py::arg("text"), py::arg("name") = "<memory>", "Parses world TOML text.");
+
+  py::class_<Body>(m, "Body", "A body: base shape, height graph, tiles and queries.")
+      .def(py::init([](const World& w) { return std::make_unique<Body>(w.desc); }), py::arg("world"))
+      .def_property_readonly("reference_radius", &Body::referenceRadius)
+      .def_property_readonly("min_radius", &Body::minRadius)
+      .def_property_readonly("max_radius", &Body::maxRadius)
+      .def_property_readonly("default_level", &Body::defaultLevel)
+      .def("surface",
+           [](const Body& b, const py::object& latIn, const py::object& lonIn, const py::object& source) {
+             const F64 lat = realArray(latIn, "lat"), lon = realArray(lonIn, "lon");
+             if (shapeOf(lat) != shapeOf(lon)) throw py::value_error("lat and lon must have the same shape");
+             const Source src = sourceOf(source);
+             const std::size_t n = std::size_t(lat.size());
+             std::vector<SurfacePoint> pts(n);
+             std::vector<glm::dvec3> dirs(n);
+             const double* la = lat.data();
+             const double* lo = lon.data();
+             {
+               py::gil_scoped_release nogil;
+               for (std::size_t i = 0; i < n; ++i) {
+                 requireRange("latitude", la[i], -90.0, 90.0);
+                 requireFinite("longitude", lo[i]);
+                 double l = std::fmod(lo[i] + 180.0, 360.0);
+                 if (l < 0) l += 360.0;
+                 dirs[i] = b.directionAt(la[i], l - 180.0);  // as Body::surfaceAtLatLon
+               }
+               b.surfaceBatch(dirs.data(), n, src, pts.data());
+             }
+             const auto shape = shapeOf(lat);
+             auto height = newArray(shape), radius = newArray(shape), geo = newArray(shape),
+                  slope = newArray(shape), glat = newArray(shape), glon = newArray(shape);
+             auto normal = newArray(shape, 3), point = newArray(shape, 3);
+             py::array_t<int> level(shape);
+             double *h = height.mutable_data(), *r = radius.mutable_data(), *g = geo.mutable_data(),
+                    *s = slope.mutable_data(), *nn = normal.mutable_data(), *pp = point.mutable_data(),
+                    *a = glat.mutable_data(), *o = glon.mutable_data();
+             int* lv = level.mutable_data();
+             for (std::size_t i = 0; i < n; ++i) {
+               const SurfacePoint& p = pts[i];
+               h[i] = p.heightMeters;
+               r[i] = p.radiusMeters;
+               g[i] = p.geodeticHeightMeters;
+               s[i] = p.slopeDeg;
+               a[i] = p.latDeg;
+               o[i] = p.lonDeg;
+               lv[i] = p.level;
+               for (int c = 0; c < 3; ++c) {
+                 nn[3 * i + c] = p.normal[c];
+                 pp[3 * i + c] = p.position[c];
+               }
+             }
+             py::dict d;
+             d["height"] = height;
+             d["radius"] = radius;
+             d["geodetic_height"] = geo;
+             d["normal"] = normal;
+             d["point"] = point;
+             d["slope_deg"] = slope;
+             d["lat"] = glat;
+             d["lon"] = glon;
+             d["level"] = level;
+             return d;
+           },
+           py::arg("lat"), py::arg("lon"), py::arg("source") = py::none(),
+           "Height, radius, geodetic height, normal (..., 3), body-frame point (..., 3), slope and the "
+           "surface point's geodetic lat/lon at each (lat, lon) in degrees. source: None or \"tiles\" "
+           "(the default level's Hermite tiles), an int tile level, or \"reference\" (direct evaluation).")
+      .def("raycast",
+           [](const Body& b, const py::object& oIn, const py::object& dIn, const py::object& source) {
+             const F64 o = realArray(oIn, "origins"), d = realArray(dIn, "directions");
+             if (o.ndim() < 1 || o.shape(o.ndim() - 1) != 3) throw py::value_error("origins: expected shape (..., 3)");
+             if (shapeOf(o) != shapeOf(d)) throw py::value_error("origins and directions must have the same shape");
+             const Source src = sourceOf(source);
+             const std::size_t n = std::size_t(o.size() / 3);
+             std::vector<glm::dvec3> O(n), D(n);
+             for (std::size_t i = 0; i < n; ++i)
+               for (int c = 0; c < 3; ++c) {
+                 O[i][c] = o.data()[3 * i + c];
+                 D[i][c] = d.data()[3 * i + c];
+               }
+             std::vector<std::optional<RayHit>> hits(n);
+             {
+               py::gil_scoped_release nogil;
+               b.raycastBatch(O.data(), D.data(), n, src, hits.data());
+             }
+             auto shape = shapeOf(o);
+             shape.pop_back();
+             auto dist = newArray(shape), point = newArray(shape, 3), normal = newArray(shape, 3);
+             py::array_t<bool> hit(shape);
+             double *dd = dist.mutable_data(), *pp = point.mutable_data(), *nn = normal.mutable_data();
+             bool* hh = hit.mutable_data();
+             for (std::size_t i = 0; i < n; ++i) {
+               hh[i] = hits[i].has_value();
+               dd[i] = hits[i] ? hits[i]->distance : std::nan("");
+               for (int c = 0; c < 3; ++c) {
+                 pp[3 * i + c] = hits[i] ? hits[i]->surface.position[c] : std::nan("");
+                 nn[3 * i + c] = hits[i] ? hits[i]->surface.normal[c] : std::nan("");
+               }
+             }
+             py::dict r;
+             r["hit"] = hit;
+             r["distance"] = dist;
+             r["point"] = point;
+             r["normal"] = normal;
+             return r;
+           },
+           py::arg("origins"), py::arg("directions"), py::arg("source") = py::none(),
+           "Ray hits from body-frame origins (..., 3) along directions (..., 3): a hit mask, the distance "
+           "along the unit direction (NaN on a miss), the hit point and normal.")
+      .def("geodetic_to_body",
+           [](const Body& b, const py::object& latIn, const py::object& lonIn, const py::object& hIn) {
+             const F64 lat = realArray(latIn, "lat"), lon = realArray(lonIn, "lon"), h = realArray(hIn, "height");
+             if (shapeOf(lat) != shapeOf(lon) || shapeOf(lat) != shapeOf(h))
+               throw py::value_error("lat, lon and height must have the same shape");
+             auto out = newArray(shapeOf(lat), 3);
+             double* p = out.mutable_data();
+             for (py::ssize_t i = 0; i < lat.size(); ++i) {
+               requireRange("latitude", lat.data()[i], -90.0, 90.0);
+               const glm::dvec3 q = b.geodeticToBody(lat.data()[i], lon.data()[i], h.data()[i]);
+               for (int c = 0; c < 3; ++c) p[3 * i + c] = q[c];
+             }
+             return out;
+           },
+           py::arg("lat"), py::arg("lon"), py::arg("height"), "Body-frame points (..., 3) in metres.")
+      .def("body_to_geodetic",
+           [](const Body& b, const py::object& pIn) {
+             const F64 p = realArray(pIn, "points");
+             if (p.ndim() < 1 || p.shape(p.ndim() - 1) != 3) throw py::value_error("points: expected shape (..., 3)");
+             auto shape = shapeOf(p);
+             shape.pop_back();
+             auto lat = newArray(shape), lon = newArray(shape), h = newArray(shape);
+             for (py::ssize_t i = 0; i < p.size() / 3; ++i) {
+               const glm::dvec3 q(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);
+               b.bodyToGeodetic(q, lat.mutable_data()[i], lon.mutable_data()[i], h.mutable_data()[i]);
+             }
+             return py::make_tuple(lat, lon, h);
+           },
+           py::arg("points"), "(lat, lon, height) arrays from body-frame points (..., 3).")
+      .def("enu_frame",
+           [](const Body& b, const py::object& latIn, const py::object& lonIn) {
+             const F64 lat = realArray(latIn, "lat"), lon = realArray(lonIn, "lon");
+             if (shapeOf(lat) != shapeOf(lon)) throw py::value_error("lat and lon must have the same shape");
+             auto shape = shapeOf(lat);
+             shape.push_back(3);
+             shape.push_back(3);
+             py::array_t<double> out(shape);
+             double* p = out.mutable_data();
+             for (py::ssize_t i = 0; i < lat.size(); ++i) {
+               requireRange("latitude", lat.data()[i], -90.0, 90.0);
+               const glm::dmat3 e = b.enuFrame(lat.data()[i], lon.data()[i]);
+               for (int row = 0; row < 3; ++row)      // rows: east, north, up
+                 for (int c = 0; c < 3; ++c) p[9 * i + 3 * row + c] = e[row][c];
+             }
+             return out;
+           },
+           py::arg("lat"), py::arg("lon"), "(..., 3, 3): rows east, north, up (body frame) at each point.")
+      .def("tile",
+           [](const Body& b, int face, int level, std::uint32_t x, std::uint32_t y) {
+             const TileKey key = TileKey::make(face, level, x, y);
+             std::shared_ptr<const HermiteTile> t;
+             {
+               py::gil_scoped_release nogil;
+               t = b.tile(key);
+             }
+             const py::ssize_t s = t->stride();
+             py::array_t<float> texels({s, s, py::ssize_t(4)});
+             std::memcpy(texels.mutable_data(), t->texels.data(), t->texels.size() * sizeof(t->texels[0]));
+             py::dict d;
+             d["texels"] = texels;
+             d["key"] = key.toString();
+             d["N"] = t->N;
+             d["padding"] = t->pad;
+             d["height_ref"] = t->heightRef;
+             d["min_height"] = t->minHeight;
+             d["max_height"] = t->maxHeight;
+             d["max_slope"] = t->maxSlopeRad;
+             return d;
+           },
+           py::arg("face"), py::arg("level"), py::arg("x"), py::arg("y"),
+           "The Hermite tile (face, level, x, y): texels (N + 2p, N + 2p, 4) float32 of (H, S, T, X) "
+           "with rows along t, H relative to height_ref (metres), and its metadata.");
+}
