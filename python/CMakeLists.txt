@@ -6,6 +6,10 @@ set_target_properties(regolith_python PROPERTIES OUTPUT_NAME regolith
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   INSTALL_RPATH "$ORIGIN/../..")
 target_link_libraries(regolith_python PRIVATE regolith::terrain regolith_warnings)
+if(TARGET regolith::engine)
+  target_link_libraries(regolith_python PRIVATE regolith::engine)
+  target_compile_definitions(regolith_python PRIVATE REGOLITH_PY_ENGINE=1)
+endif()
 install(TARGETS regolith_python LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/python3/dist-packages)
 
 if(REGOLITH_BUILD_TESTS)
@@ -19,6 +23,7 @@ if(REGOLITH_BUILD_TESTS)
              COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR}
                      REGOLITH_PYTHON_ORACLE=$<TARGET_FILE:python_oracle>
                      REGOLITH_SOURCE_DIR=${PROJECT_SOURCE_DIR}
+                     REGOLITH_WORLDGEN=$<$<TARGET_EXISTS:worldgen>:$<TARGET_FILE:worldgen>>
                      ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
     set_tests_properties(python.module PROPERTIES LABELS python TIMEOUT 300)
   else()

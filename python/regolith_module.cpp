@@ -10,13 +10,19 @@
 #include <string>
 #include <vector>
 
+#include <glm/geometric.hpp>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
 #include "regolith/terrain/body.hpp"
 #include "regolith/terrain/error.hpp"
+#include "regolith/terrain/streaming.hpp"
 #include "regolith/terrain/world.hpp"
+#ifdef REGOLITH_PY_ENGINE
+#include "regolith/engine/context.hpp"
+#include "regolith/engine/renderer.hpp"
+#endif
 
 namespace py = pybind11;
 using namespace regolith;
@@ -118,6 +124,109 @@ py::array_t<double> newArray(std::vector<py::ssize_t> shape, py::ssize_t last = 
   if (last) shape.push_back(last);
   return py::array_t<double>(shape);
 }
+
+#ifdef REGOLITH_PY_ENGINE
+// One image through the Vulkan raymarcher, set up as `worldgen render` sets it up (the streaming
+// quadtree, waited for; the same defaults), so the same camera gives the same pixels.
+py::dict render(const Body& body, const py::object& camera, std::pair<int, int> size, const std::string& method,
+                const std::string& look, const std::vector<std::string>& outputs, int maxTiles) {
+  using namespace regolith::engine;
+  const auto [W, H] = size;
+  if (W < 16 || H < 16 || W > 8192 || H > 8192 || std::int64_t(W) * H > 4096LL * 4096)
+    throw py::value_error("size: (width, height) each in [16, 8192], at most 4096 x 4096 pixels");
+  if (maxTiles < 6 || maxTiles > 20000) throw py::value_error("max_tiles: in [6, 20000]");
+  bool rgb = false, depth = false, normal = false, latlon = false;
+  for (const auto& o : outputs) {
+    if (o == "rgb") rgb = true;
+    else if (o == "depth") depth = true;
+    else if (o == "normal") normal = true;
+    else if (o == "latlon") latlon = true;
+    else throw py::value_error("outputs: \"" + o + "\" is not one of rgb, depth, normal, latlon");
+  }
+  const auto& c0 = body.desc().camera;
+  std::vector<double> v{c0.latDeg, c0.lonDeg, c0.altitudeMeters, c0.headingDeg, c0.pitchDeg};
+  if (!camera.is_none()) {
+    const auto given = camera.cast<std::vector<double>>();
+    if (given.size() != 3 && given.size() != 5)
+      throw py::value_error("camera: (lat, lon, alt) or (lat, lon, alt, heading, pitch), degrees and metres");
+    for (std::size_t i = 0; i < given.size(); ++i) v[i] = given[i];
+  }
+  {
+    const Camera c = cameraFromGeodetic(body, v[0], v[1], v[2], v[3], v[4]);
+    const double below = body.surfaceAt(c.position, Source::direct()).radiusMeters - glm::length(c.position);
+    if (below > 0 &&
+        PyErr_WarnEx(PyExc_UserWarning,
+                     ("render: the camera is " + std::to_string(below) + " m below the surface").c_str(), 1) != 0)
+      throw py::error_already_set();
+  }
+  RenderSettings s;
+  s.width = W;
+  s.height = H;
+  s.method = renderMethodFromString(method);
+  s.look = lookFromString(look);
+  s.aux = depth || normal || latlon;
+  py::dict out;
+  RenderImage img;
+  Camera cam;
+  std::string device;
+  {
+    py::gil_scoped_release nogil;
+    cam = cameraFromGeodetic(body, v[0], v[1], v[2], v[3], v[4]);
+    const Context ctx;
+    device = ctx.deviceName();
+    Renderer r(ctx, body, s);
+    StreamSettings ss;
+    ss.lod.maxTiles = std::size_t(maxTiles);
+    const auto& t = body.desc().tiles;
+    const std::size_t tileBytes = std::size_t(t.N + 2 * t.pad) * (t.N + 2 * t.pad) * 16;
+    ss.cpuBudgetBytes = std::max(ss.cpuBudgetBytes, tileBytes * (ss.lod.maxTiles + 64));
+    ss.wait = true;
+    TileStreamer streamer(body, ss);
+    GpuStreamSettings g;
+    g.atlasLayers = std::uint32_t(maxTiles);
+    g.uploadsPerFrame = maxTiles;
+    g.fadeFrames = 0;
+    r.setStreamer(streamer, g);
+    (void)r.render(cam);  // tile production and warm-up
+    img = r.render(cam);
+  }
+  if (rgb) {
+    py::array_t<std::uint8_t> a({py::ssize_t(H), py::ssize_t(W), py::ssize_t(3)});
+    std::uint8_t* p = a.mutable_data();
+    for (std::size_t i = 0; i < img.rgba.size(); ++i)
+      for (int c = 0; c < 3; ++c) p[3 * i + c] = std::uint8_t((img.rgba[i] >> (8 * c)) & 0xffu);
+    out["rgb"] = a;
+  }
+  if (depth || normal || latlon) {
+    auto d = newArray({H, W});
+    auto n = newArray({H, W}, 3);
+    auto ll = newArray({H, W}, 2);
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const std::size_t i = std::size_t(y) * W + x;
+        const glm::vec4 a = img.aux[i];
+        const bool hit = a.w >= 0;
+        d.mutable_data()[i] = hit ? double(a.w) : std::nan("");
+        for (int c = 0; c < 3; ++c) n.mutable_data()[3 * i + c] = hit ? double(a[c]) : std::nan("");
+        double la = std::nan(""), lo = std::nan(""), hh;
+        if (hit) body.bodyToGeodetic(cam.position + double(a.w) * pixelRay(cam, W, H, x, y), la, lo, hh);
+        ll.mutable_data()[2 * i] = la;
+        ll.mutable_data()[2 * i + 1] = lo;
+      }
+    if (depth) out["depth"] = d;
+    if (normal) out["normal"] = n;
+    if (latlon) out["latlon"] = ll;
+  }
+  py::dict cd;
+  cd["position"] = std::vector<double>{cam.position.x, cam.position.y, cam.position.z};
+  cd["forward"] = std::vector<double>{cam.forward.x, cam.forward.y, cam.forward.z};
+  cd["up"] = std::vector<double>{cam.up.x, cam.up.y, cam.up.z};
+  cd["fov_y_deg"] = cam.fovYDeg;
+  out["camera"] = cd;
+  out["device"] = device;
+  return out;
+}
+#endif
 
 }  // namespace
 
@@ -323,4 +432,15 @@ PYBIND11_MODULE(regolith, m) {
            py::arg("face"), py::arg("level"), py::arg("x"), py::arg("y"),
            "The Hermite tile (face, level, x, y): texels (N + 2p, N + 2p, 4) float32 of (H, S, T, X) "
            "with rows along t, H relative to height_ref (metres), and its metadata.");
+
+#ifdef REGOLITH_PY_ENGINE
+  m.def("render", &render, py::arg("body"), py::arg("camera") = py::none(),
+        py::arg("size") = std::pair<int, int>(640, 360), py::arg("method") = "hermite", py::arg("look") = "full",
+        py::arg("outputs") = std::vector<std::string>{"rgb"}, py::arg("max_tiles") = 1536,
+        "An image from the Vulkan raymarcher (lavapipe without a GPU), as `worldgen render` makes it. "
+        "camera: (lat, lon, alt[, heading, pitch]) in degrees and metres (default: the world's). "
+        "outputs: rgb (H, W, 3) uint8; depth (H, W) metres along the ray (NaN: sky); normal (H, W, 3); "
+        "latlon (H, W, 2) geodetic degrees of the hit. Also camera (position, forward, up, fov_y_deg) "
+        "and device.");
+#endif
 }

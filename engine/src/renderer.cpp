@@ -106,6 +106,14 @@ Camera cameraFromGeodetic(const terrain::Body& body, double lat, double lon, dou
   return c;
 }
 
+glm::dvec3 pixelRay(const Camera& c, int W, int H, int x, int y) {
+  const glm::dvec3 fw = glm::normalize(c.forward), right = glm::normalize(glm::cross(fw, c.up));
+  const glm::dvec3 up = glm::cross(right, fw);
+  const double ty = std::tan(0.5 * c.fovYDeg * std::numbers::pi / 180.0), tx = ty * W / H;
+  const double nx = (x + 0.5) / W * 2 - 1, ny = (y + 0.5) / H * 2 - 1;
+  return glm::normalize(glm::dvec3(glm::vec3(fw + nx * tx * right - ny * ty * up)));
+}
+
 std::vector<TileKey> uniformTiles(int level) {
   requireRange("tile level", level, 0, 10);  // 6 * 4^10 tiles is already far beyond any atlas
   std::vector<TileKey> v;

@@ -118,3 +118,88 @@ def test_frames_and_coordinates_round_trip():
     e = b.enu_frame(lat, lon)
     assert e.shape == (2, 3, 3)
     np.testing.assert_allclose(np.einsum("nij,nkj->nik", e, e), np.broadcast_to(np.eye(3), (2, 3, 3)), atol=1e-12)
+
+
+def read_png_rgb8(path):
+    """A minimal PNG reader for 8-bit RGB, non-interlaced (what worldgen render writes)."""
+    import struct
+    import zlib
+    data = open(path, "rb").read()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, idat, w = 8, b"", 0
+    while pos < len(data):
+        n, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        body = data[pos + 8:pos + 8 + n]
+        if kind == b"IHDR":
+            w, h, depth, color, _, _, interlace = struct.unpack(">IIBBBBB", body)
+            assert (depth, color, interlace) == (8, 2, 0)
+        elif kind == b"IDAT":
+            idat += body
+        pos += 12 + n
+    raw = zlib.decompress(idat)
+    stride = 3 * w
+    out = np.zeros((h, stride), dtype=np.int32)
+    prev = np.zeros(stride, dtype=np.int32)
+    for y in range(h):
+        f = raw[y * (stride + 1)]
+        line = np.frombuffer(raw, dtype=np.uint8, count=stride, offset=y * (stride + 1) + 1).astype(np.int32)
+        cur = np.zeros(stride, dtype=np.int32)
+        for x in range(stride):
+            a = cur[x - 3] if x >= 3 else 0
+            b, c = prev[x], (prev[x - 3] if x >= 3 else 0)
+            if f == 0:
+                p = 0
+            elif f == 1:
+                p = a
+            elif f == 2:
+                p = b
+            elif f == 3:
+                p = (a + b) // 2
+            else:
+                pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
+                p = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+            cur[x] = (line[x] + p) & 255
+        out[y], prev = cur, cur
+    return out.reshape(h, w, 3).astype(np.uint8)
+
+
+needs_render = pytest.mark.skipif(not hasattr(regolith, "render") or not os.environ.get("REGOLITH_WORLDGEN"),
+                                  reason="built without the engine")
+
+
+@needs_render
+def test_render_matches_worldgen_render_and_its_ground_truth():
+    world = os.path.join(SRC, "worlds", "moon.toml")
+    b = regolith.Body(regolith.load_world(world))
+    cam = (10.0, 20.0, 9000.0, 45.0, -20.0)  # the ground is at 3.2 km here
+    r = regolith.render(b, camera=cam, size=(96, 54), outputs=("rgb", "depth", "normal", "latlon"))
+    assert r["rgb"].shape == (54, 96, 3) and r["rgb"].dtype == np.uint8
+    assert r["depth"].shape == (54, 96) and r["normal"].shape == (54, 96, 3) and r["latlon"].shape == (54, 96, 2)
+    with tempfile.TemporaryDirectory() as d:
+        png = os.path.join(d, "w.png")
+        subprocess.run([os.environ["REGOLITH_WORLDGEN"], "render", world, "--camera", ",".join(map(str, cam)),
+                        "--size", "96x54", "--frames", "1", "-o", png], check=True, capture_output=True)
+        # The same camera, settings and code: the same pixels.
+        np.testing.assert_array_equal(r["rgb"], read_png_rgb8(png))
+    hit = np.isfinite(r["depth"])
+    assert hit.mean() > 0.5, "the view looks at the ground"
+    assert (r["depth"][hit] > 1000.0).all(), "the camera is above the ground, 5.8 km over it"
+    assert (np.abs(np.linalg.norm(r["normal"][hit], axis=-1) - 1) < 1e-3).all()
+    # The ground-truth channels agree with each other: the lat/lon of each hit is the geodetic
+    # position of camera + depth x the pixel's ray (the raymarcher's ray, formed as the shader
+    # forms it).
+    ys, xs = np.nonzero(hit)
+    pick = np.linspace(0, len(ys) - 1, 60).astype(int)
+    c = r["camera"]
+    pos, fw, up = (np.array(c[k]) for k in ("position", "forward", "up"))
+    right = np.cross(fw, up)
+    right /= np.linalg.norm(right)
+    up2 = np.cross(right, fw)
+    ty = np.tan(np.radians(c["fov_y_deg"]) / 2)
+    tx = ty * 96 / 54
+    nx, ny = (xs[pick] + 0.5) / 96 * 2 - 1, (ys[pick] + 0.5) / 54 * 2 - 1
+    dirs = (fw + nx[:, None] * tx * right - ny[:, None] * ty * up2).astype(np.float32).astype(np.float64)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    pts = pos + r["depth"][ys[pick], xs[pick]][:, None] * dirs
+    la, lo, _ = b.body_to_geodetic(pts)
+    np.testing.assert_allclose(r["latlon"][ys[pick], xs[pick]], np.column_stack([la, lo]), atol=1e-9)

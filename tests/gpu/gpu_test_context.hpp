@@ -28,14 +28,7 @@ inline const regolith::engine::Context& ctx() {
   return *c;
 }
 
-// The shader's ray through pixel (x, y).
-inline glm::dvec3 pixelRay(const regolith::engine::Camera& c, int W, int H, int x, int y) {
-  const glm::dvec3 fw = glm::normalize(c.forward), right = glm::normalize(glm::cross(fw, c.up));
-  const glm::dvec3 up = glm::cross(right, fw);
-  const double ty = std::tan(0.5 * c.fovYDeg * std::numbers::pi / 180.0), tx = ty * W / H;
-  const double nx = (x + 0.5) / W * 2 - 1, ny = (y + 0.5) / H * 2 - 1;
-  return glm::normalize(glm::dvec3(glm::vec3(fw + nx * tx * right - ny * ty * up)));
-}
+using regolith::engine::pixelRay;  // the shader's ray through pixel (x, y)
 
 // Pixels whose ray meets the body's minimum-radius sphere must show terrain (or sea): the
 // surface lies outside that sphere, so such a ray hits it first. Sky there is a hole.

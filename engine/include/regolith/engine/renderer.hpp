@@ -35,6 +35,9 @@ struct Camera {
 Camera cameraFromGeodetic(const terrain::Body& body, double latDeg, double lonDeg,
                           double altitudeMeters, double headingDeg, double pitchDeg,
                           double fovYDeg = 60.0);
+// The raymarcher's ray through the centre of pixel (x, y) of a W x H image (row 0 at the top), as
+// the shader forms it (the float direction, widened): for per-pixel ground truth on the CPU.
+glm::dvec3 pixelRay(const Camera& camera, int width, int height, int x, int y);
 
 // How the GPU marches (raymarch.glsl): camera-relative fp32 with per-face camera constants (any
 // device; the default), or the point in double (needs shaderFloat64; the precision comparison).
