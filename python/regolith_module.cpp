@@ -45,6 +45,14 @@ F64 realArray(const py::handle& obj, const char* name) {
 
 std::vector<py::ssize_t> shapeOf(const py::array& a) { return {a.shape(), a.shape() + a.ndim()}; }
 
+// An array of 3-vectors, (..., 3): the shape without its last axis.
+std::vector<py::ssize_t> vectorsShape(const py::array& a, const char* name) {
+  if (a.ndim() < 1 || a.shape(a.ndim() - 1) != 3) throw py::value_error(std::string(name) + ": expected shape (..., 3)");
+  auto s = shapeOf(a);
+  s.pop_back();
+  return s;
+}
+
 // The folder of this module's shared object (for the shipped worlds beside an install).
 std::filesystem::path moduleDir() {
   Dl_info info{};
@@ -321,7 +329,7 @@ PYBIND11_MODULE(regolith, m) {
       .def("raycast",
            [](const Body& b, const py::object& oIn, const py::object& dIn, const py::object& source) {
              const F64 o = realArray(oIn, "origins"), d = realArray(dIn, "directions");
-             if (o.ndim() < 1 || o.shape(o.ndim() - 1) != 3) throw py::value_error("origins: expected shape (..., 3)");
+             const auto shape = vectorsShape(o, "origins");
              if (shapeOf(o) != shapeOf(d)) throw py::value_error("origins and directions must have the same shape");
              const Source src = sourceOf(source);
              const std::size_t n = std::size_t(o.size() / 3);
@@ -336,8 +344,6 @@ PYBIND11_MODULE(regolith, m) {
                py::gil_scoped_release nogil;
                b.raycastBatch(O.data(), D.data(), n, src, hits.data());
              }
-             auto shape = shapeOf(o);
-             shape.pop_back();
              auto dist = newArray(shape), point = newArray(shape, 3), normal = newArray(shape, 3);
              py::array_t<bool> hit(shape);
              double *dd = dist.mutable_data(), *pp = point.mutable_data(), *nn = normal.mutable_data();
@@ -378,9 +384,7 @@ PYBIND11_MODULE(regolith, m) {
       .def("body_to_geodetic",
            [](const Body& b, const py::object& pIn) {
              const F64 p = realArray(pIn, "points");
-             if (p.ndim() < 1 || p.shape(p.ndim() - 1) != 3) throw py::value_error("points: expected shape (..., 3)");
-             auto shape = shapeOf(p);
-             shape.pop_back();
+             const auto shape = vectorsShape(p, "points");
              auto lat = newArray(shape), lon = newArray(shape), h = newArray(shape);
              for (py::ssize_t i = 0; i < p.size() / 3; ++i) {
                const glm::dvec3 q(p.data()[3 * i], p.data()[3 * i + 1], p.data()[3 * i + 2]);

@@ -183,9 +183,10 @@ struct Body::Impl {
                    double rRef) const {
     return withScratch([&](TileBakeScratch& sc) { return terrain::bakeTile<float>(f, key, s, rRef, sc); });
   }
-  // The cached tile, or nullptr (never bakes or reads).
-  std::shared_ptr<const HermiteTile> cached(std::uint64_t id) const {
+  // The cached tile, or nullptr (never bakes or reads); hasStore: whether a store is attached.
+  std::shared_ptr<const HermiteTile> cached(std::uint64_t id, bool& hasStore) const {
     std::lock_guard<std::mutex> lk(mu);
+    hasStore = store != nullptr;
     auto it = cache.find(id);
     return it == cache.end() ? nullptr : it->second.tile;
   }
@@ -344,12 +345,8 @@ double Body::radiusAt(const glm::dvec3& w, const Source& src, glm::dvec3* gradS,
   const TileKey key = tileContaining(pr, w, L);
   const glm::dvec2 st = key.tileCoord(projectOntoFace(pr, key.face, w));
   SurfaceSample s;
-  std::shared_ptr<const HermiteTile> t = impl_->cached(key.pack());
-  bool hasStore;
-  {
-    std::lock_guard<std::mutex> lk(impl_->mu);
-    hasStore = impl_->store != nullptr;
-  }
+  bool hasStore = false;
+  std::shared_ptr<const HermiteTile> t = impl_->cached(key.pack(), hasStore);
   if (!t && cellOk && src.method == SampleMethod::Hermite && !hasStore) {
     // A tile nobody has asked for: bake only the query's cell (docs/architecture.md).
     s = sampleSurfaceCell(bakeCell(key, st), st, rRef_);
@@ -559,8 +556,9 @@ void Body::surfaceBatch(const glm::dvec3* dirs, std::size_t n, const Source& src
     return;
   }
   // Queries grouped by tile: a tile holding more queries than its bake costs in cells is baked
-  // whole (and cached); the others bake their cells (Body::bakeCell). Either way the same nodes
-  // and the same blend.
+  // whole first (into the cache, where surfaceAt finds it); the others bake their cells
+  // (Body::bakeCell). Either way the same nodes and the same blend, so the answers are the same
+  // bits whichever way a query goes (and if the cache's budget evicts a tile again).
   const int L = src.level >= 0 ? src.level : queryLevel_;
   requireRange("tile level", L, 0, kMaxTileLevel);
   const Projection pr = desc_.tiles.projection;
@@ -577,22 +575,8 @@ void Body::surfaceBatch(const glm::dvec3* dirs, std::size_t n, const Source& src
   std::vector<std::uint64_t> whole;
   for (const auto& [k, c] : count)
     if (double(c) * cellCost > tileCost) whole.push_back(k);
-  std::sort(whole.begin(), whole.end());
-  std::vector<std::shared_ptr<const HermiteTile>> baked(whole.size());
-  tbb::parallel_for(std::size_t(0), whole.size(),
-                    [&](std::size_t i) { baked[i] = tile(TileKey::unpack(whole[i])); });
-  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) {
-    const auto it = std::lower_bound(whole.begin(), whole.end(), keys[i]);
-    if (it == whole.end() || *it != keys[i]) {
-      out[i] = surfaceAt(dirs[i], src);
-      return;
-    }
-    const HermiteTile& t = *baked[std::size_t(it - whole.begin())];
-    const glm::dvec3 w = dirs[i] / glm::length(dirs[i]);  // as surfaceAt
-    const glm::dvec2 st = t.key.tileCoord(projectOntoFace(pr, t.key.face, w));
-    const SurfaceSample sm = sampleSurface(t, src.method, st, rRef_);
-    out[i] = finish(w, rRef_ + sm.height, sm.gradS, L);
-  });
+  tbb::parallel_for(std::size_t(0), whole.size(), [&](std::size_t i) { (void)tile(TileKey::unpack(whole[i])); });
+  tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { out[i] = surfaceAt(dirs[i], src); });
 }
 
 void Body::raycastBatch(const glm::dvec3* o, const glm::dvec3* d, std::size_t n, const Source& src,
