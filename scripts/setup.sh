@@ -14,6 +14,8 @@ PACKAGES=(
   # images, volumes, stores
   libopenimageio-dev openimageio-tools libopenvdb-dev libboost-iostreams-dev
   libsqlite3-dev sqlite3 libzstd-dev
+  # distributed bakes (worldgen bake --mpi)
+  openmpi-bin libopenmpi-dev
   # spherical-harmonic shapes: NIfTI coefficient volumes; DIPY's shipped ODFs (the glyph world and
   # the SH oracle read its data files in place)
   libnifti2-dev python3-dipy

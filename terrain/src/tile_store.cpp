@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <future>
 #include <fstream>
 #include <iterator>
 #include <map>
@@ -14,6 +15,7 @@
 #include <sstream>
 
 #include <sqlite3.h>
+#include <tbb/parallel_for.h>
 #include <toml++/toml.h>
 #include <zstd.h>
 
@@ -690,14 +692,58 @@ std::optional<HermiteTile> TileStore::get(const TileKey& key) const {
   return unpack(*raw);  // outside the lock
 }
 
+TileStore::CheckedRow TileStore::check(RawTile raw) const {
+  (void)unpack(raw);  // frame, checksum, layout
+  return CheckedRow(std::move(raw), meta_.worldHash);
+}
+
+TileStore::CheckedRow TileStore::pack(const HermiteTile& t) const {
+  if (t.N != meta_.N || t.pad != meta_.pad || t.projection != meta_.projection || t.twist != meta_.twist)
+    throw Error("tile store " + path_ + ": tile " + t.key.toString() +
+                " has another layout than the store (N=" + std::to_string(t.N) + ", store N=" +
+                std::to_string(meta_.N) + ")");
+  const auto bytes = encode(t);
+  std::vector<std::uint8_t> shuffled(bytes.size());
+  shuffle(bytes.data(), shuffled.data(), bytes.size(), true);
+  RawTile r;
+  r.key = t.key.pack();
+  r.rawSize = static_cast<std::uint32_t>(bytes.size());
+  const std::uint64_t content = xxh64(bytes.data(), bytes.size(), checksumSeed(r.key));
+  r.blob.resize(ZSTD_compressBound(shuffled.size()));
+  const std::size_t n = ZSTD_compress(r.blob.data(), r.blob.size(), shuffled.data(), shuffled.size(), kZstdLevel);
+  if (ZSTD_isError(n)) throw Error(std::string("zstd: ") + ZSTD_getErrorName(n));
+  r.blob.resize(n);
+  r.checksum = xxh64(r.blob.data(), r.blob.size(), content);
+  return CheckedRow(std::move(r), meta_.worldHash);
+}
+
 void TileStore::putRaw(const std::vector<RawTile>& tiles) {
+  std::vector<CheckedRow> rows;
+  rows.reserve(tiles.size());
+  for (const auto& r : tiles) rows.push_back(check(r));  // never write a bad blob
+  put(rows);
+}
+
+void TileStore::put(const std::vector<HermiteTile>& tiles) {
+  std::vector<CheckedRow> rows;
+  rows.reserve(tiles.size());
+  for (const auto& t : tiles) rows.push_back(pack(t));
+  put(rows);
+}
+
+void TileStore::put(const std::vector<CheckedRow>& rows) {
   if (impl_->readOnly) throw Error("tile store " + path_ + ": opened read-only");
-  for (const auto& r : tiles) (void)unpack(r);  // never write a bad blob
+  for (const auto& row : rows)
+    if (row.worldHash_ != meta_.worldHash)
+      throw Error("tile store " + path_ + ": tile " + TileKey::unpack(row.raw_.key).toString() +
+                  " was checksummed for world hash " + hashHex(row.worldHash_) + ", this store's is " +
+                  hashHex(meta_.worldHash));
   std::lock_guard<std::mutex> lk(impl_->mu);
   int rc = sqlite3_exec(impl_->db, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr);
   if (rc != SQLITE_OK) impl_->fail("starting a transaction", rc);
   sqlite3_stmt* s = impl_->ins.s;
-  for (const auto& r : tiles) {
+  for (const auto& row : rows) {
+    const RawTile& r = row.raw_;
     const TileKey k = TileKey::unpack(r.key);
     sqlite3_reset(s);
     sqlite3_bind_int64(s, 1, static_cast<sqlite3_int64>(r.key));
@@ -711,7 +757,7 @@ void TileStore::putRaw(const std::vector<RawTile>& tiles) {
     rc = sqlite3_step(s);
     sqlite3_reset(s);
     if (rc != SQLITE_DONE) {
-      impl_->failAndRollBack("writing " + std::to_string(tiles.size()) + " tiles (tile " + k.toString() +
+      impl_->failAndRollBack("writing " + std::to_string(rows.size()) + " tiles (tile " + k.toString() +
                       ") failed, the batch was rolled back and the store keeps what was committed "
                       "before",
                   rc);
@@ -719,36 +765,34 @@ void TileStore::putRaw(const std::vector<RawTile>& tiles) {
   }
   rc = sqlite3_exec(impl_->db, "COMMIT", nullptr, nullptr, nullptr);
   if (rc != SQLITE_OK) {
-    impl_->failAndRollBack("committing " + std::to_string(tiles.size()) +
+    impl_->failAndRollBack("committing " + std::to_string(rows.size()) +
                     " tiles failed, the batch was rolled back and the store keeps what was "
                     "committed before",
                 rc);
   }
 }
 
-void TileStore::put(const std::vector<HermiteTile>& tiles) {
-  std::vector<RawTile> raw;
-  raw.reserve(tiles.size());
-  for (const auto& t : tiles) {
-    if (t.N != meta_.N || t.pad != meta_.pad || t.projection != meta_.projection || t.twist != meta_.twist)
-      throw Error("tile store " + path_ + ": tile " + t.key.toString() +
-                  " has another layout than the store (N=" + std::to_string(t.N) + ", store N=" +
-                  std::to_string(meta_.N) + ")");
-    const auto bytes = encode(t);
-    std::vector<std::uint8_t> shuffled(bytes.size());
-    shuffle(bytes.data(), shuffled.data(), bytes.size(), true);
+std::vector<TileStore::RawTile> TileStore::rawAfter(std::optional<std::uint64_t> after,
+                                                    std::size_t limit) const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  Stmt s;
+  impl_->prepare(s, after ? "SELECT key, raw_size, checksum, data FROM tiles WHERE key > ?1 ORDER BY key LIMIT ?2"
+                          : "SELECT key, raw_size, checksum, data FROM tiles ORDER BY key LIMIT ?2");
+  if (after) sqlite3_bind_int64(s.s, 1, static_cast<sqlite3_int64>(*after));
+  sqlite3_bind_int64(s.s, 2, static_cast<sqlite3_int64>(std::min<std::size_t>(limit, INT64_MAX)));
+  std::vector<RawTile> out;
+  int rc;
+  while ((rc = sqlite3_step(s.s)) == SQLITE_ROW) {
     RawTile r;
-    r.key = t.key.pack();
-    r.rawSize = static_cast<std::uint32_t>(bytes.size());
-    const std::uint64_t content = xxh64(bytes.data(), bytes.size(), checksumSeed(r.key));
-    r.blob.resize(ZSTD_compressBound(shuffled.size()));
-    const std::size_t n = ZSTD_compress(r.blob.data(), r.blob.size(), shuffled.data(), shuffled.size(), kZstdLevel);
-    if (ZSTD_isError(n)) throw Error(std::string("zstd: ") + ZSTD_getErrorName(n));
-    r.blob.resize(n);
-    r.checksum = xxh64(r.blob.data(), r.blob.size(), content);
-    raw.push_back(std::move(r));
+    r.key = static_cast<std::uint64_t>(sqlite3_column_int64(s.s, 0));
+    r.rawSize = static_cast<std::uint32_t>(sqlite3_column_int64(s.s, 1));
+    r.checksum = static_cast<std::uint64_t>(sqlite3_column_int64(s.s, 2));
+    const auto* p = static_cast<const std::uint8_t*>(sqlite3_column_blob(s.s, 3));
+    r.blob.assign(p, p + sqlite3_column_bytes(s.s, 3));
+    out.push_back(std::move(r));
   }
-  putRaw(raw);
+  if (rc != SQLITE_DONE) impl_->fail("reading tiles", rc);
+  return out;
 }
 
 void TileStore::compact() {
@@ -761,23 +805,42 @@ void TileStore::compact() {
 TileStore::CheckResult TileStore::verify() const {
   CheckResult res;
   res.perLevel.assign(std::size_t(meta_.maxLevel) + 1, 0);
-  for (const std::uint64_t k : keys()) {
-    ++res.checked;
-    TileKey key;
-    try {
-      key = TileKey::unpack(k);
-    } catch (const Error& e) {
-      res.badRows.push_back("tile store " + path_ + ": row key " + hashHex(k) + " is not a tile key (" + e.what() + ")");
-      continue;
-    }
-    if (key.level <= meta_.maxLevel) ++res.perLevel[std::size_t(key.level)];
-    try {
-      auto raw = getRaw(key);
-      if (raw) (void)unpack(*raw);
-    } catch (const TileCorruptError& e) {
-      res.bad.emplace_back(key, e.what());
+  std::optional<std::uint64_t> last;
+  for (;;) {
+    const std::vector<RawTile> rows = rawAfter(last, 1024);
+    if (rows.empty()) break;
+    last = rows.back().key;
+    // Checked on every core, reported in row order.
+    std::vector<std::string> why(rows.size());
+    std::vector<char> badKey(rows.size(), 0);
+    tbb::parallel_for(std::size_t(0), rows.size(), [&](std::size_t i) {
+      try {
+        (void)TileKey::unpack(rows[i].key);
+      } catch (const Error& e) {
+        badKey[i] = 1;
+        why[i] = "tile store " + path_ + ": row key " + hashHex(rows[i].key) + " is not a tile key (" + e.what() + ")";
+        return;
+      }
+      try {
+        (void)unpack(rows[i]);
+      } catch (const TileCorruptError& e) {
+        why[i] = e.what();
+      }
+    });
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      ++res.checked;
+      if (badKey[i]) {
+        res.badRows.push_back(why[i]);
+        continue;
+      }
+      const TileKey key = TileKey::unpack(rows[i].key);
+      if (key.level <= meta_.maxLevel) ++res.perLevel[std::size_t(key.level)];
+      if (!why[i].empty()) res.bad.emplace_back(key, why[i]);
     }
   }
+  // Reported in the key order of keys() (ascending as unsigned), as before.
+  std::sort(res.bad.begin(), res.bad.end(),
+            [](const auto& a, const auto& b) { return a.first.pack() < b.first.pack(); });
   return res;
 }
 
@@ -787,31 +850,45 @@ std::size_t TileStore::mergeFrom(const TileStore& other, std::size_t batch) {
     throw Error("merge: " + other.path() + " has world hash " + hashHex(o.worldHash) + " (format " +
                 std::to_string(o.formatVersion) + "), " + path_ + " has " + hashHex(meta_.worldHash) +
                 " (format " + std::to_string(meta_.formatVersion) + "): shards of different worlds");
+  batch = std::max<std::size_t>(batch, 1);
+  const std::vector<std::uint64_t> mine = keys();  // ascending as unsigned
   std::size_t copied = 0;
-  std::vector<RawTile> pending;
-  for (const std::uint64_t k : other.keys()) {
-    const TileKey key = TileKey::unpack(k);
-    auto raw = other.getRaw(key);
-    if (!raw) continue;
-    (void)other.unpack(*raw);  // a damaged input row is reported as the input's
-    if (auto mine = getRaw(key)) {
+  std::optional<std::uint64_t> last;
+  // The write of one batch (one transaction) overlaps the read and the check of the next.
+  std::future<void> writing;
+  for (;;) {
+    std::vector<RawTile> rows = other.rawAfter(last, batch);
+    if (rows.empty()) break;
+    last = rows.back().key;
+    std::vector<std::optional<CheckedRow>> checked(rows.size());
+    std::vector<char> present(rows.size(), 0);
+    // A damaged input row is reported as the input's (other.check names other's file).
+    tbb::parallel_for(std::size_t(0), rows.size(), [&](std::size_t i) {
+      (void)TileKey::unpack(rows[i].key);  // a row that is no tile key throws, naming the key
+      if (std::binary_search(mine.begin(), mine.end(), rows[i].key)) {
+        (void)other.unpack(rows[i]);
+        present[i] = 1;
+      } else {
+        checked[i] = other.check(std::move(rows[i]));
+      }
+    });
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      if (!present[i]) continue;
+      const TileKey key = TileKey::unpack(rows[i].key);
+      auto here = getRaw(key);
       // Equal checksums mean equal blobs; otherwise (another zstd version) compare the content.
-      if (mine->checksum != raw->checksum && !identicalTiles(unpack(*mine), unpack(*raw)))
-        throw Error("merge: tile " + key.toString() + " differs between " + path_ + " and " +
-                    other.path());
-      continue;
+      if (here && here->checksum != rows[i].checksum && !identicalTiles(unpack(*here), other.unpack(rows[i])))
+        throw Error("merge: tile " + key.toString() + " differs between " + path_ + " and " + other.path());
     }
-    pending.push_back(std::move(*raw));
-    if (pending.size() >= batch) {
-      putRaw(pending);
-      copied += pending.size();
-      pending.clear();
-    }
+    std::vector<CheckedRow> out;
+    for (auto& c : checked)
+      if (c) out.push_back(std::move(*c));
+    if (writing.valid()) writing.get();  // rethrows a failed write
+    copied += out.size();
+    if (!out.empty())
+      writing = std::async(std::launch::async, [this, rowsOut = std::move(out)] { put(rowsOut); });
   }
-  if (!pending.empty()) {
-    putRaw(pending);
-    copied += pending.size();
-  }
+  if (writing.valid()) writing.get();
   if (o.maxLevel > meta_.maxLevel) {
     meta_.maxLevel = o.maxLevel;
     writeMeta();

@@ -16,6 +16,16 @@ if(REGOLITH_SQLITE3_CLI)
   add_test(NAME tools.bake_kill_resume
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_bake.sh $<TARGET_FILE:worldgen> 7)
   set_tests_properties(tools.bake_kill_resume PROPERTIES LABELS tools TIMEOUT 300)
+  # bake --mpi under mpirun (3 ranks, two of them killed in turn), and job-array shards.
+  get_property(_has_mpi GLOBAL PROPERTY REGOLITH_HAS_MPI)
+  if(_has_mpi AND MPIEXEC_EXECUTABLE)
+    add_test(NAME tools.bake_mpi
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_bake_mpi.sh $<TARGET_FILE:worldgen> ${MPIEXEC_EXECUTABLE})
+    # Three ranks on two cores: run alone, so its ranks do not compete with another test.
+    set_tests_properties(tools.bake_mpi PROPERTIES LABELS tools TIMEOUT 300 RUN_SERIAL TRUE)
+  else()
+    message(STATUS "worldgen has no MPI: tools.bake_mpi is not registered (apt-get install openmpi-bin libopenmpi-dev)")
+  endif()
 else()
   message(STATUS "sqlite3 CLI not found: tools.bake_kill_resume is not registered (apt-get install sqlite3)")
 endif()

@@ -4,13 +4,16 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <csignal>
 #include <cstdlib>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <future>
+#include <optional>
 #include <sstream>
 #include <unordered_set>
 
@@ -79,24 +82,6 @@ bool tileTouches(const Body& body, const TileKey& k, const Region& r) {
   return false;
 }
 
-void bar(std::FILE* f, bool tty, std::size_t done, std::size_t total, double secs, bool final) {
-  const double rate = secs > 0 ? done / secs : 0.0;
-  const double eta = rate > 0 ? (total - done) / rate : 0.0;
-  const double pct = total ? 100.0 * done / total : 100.0;
-  const int e = static_cast<int>(eta + 0.5);
-  if (tty) {
-    constexpr int W = 30;
-    const int fill = total ? static_cast<int>(W * double(done) / total) : W;
-    std::string b(fill, '#');
-    b.resize(W, '.');
-    std::fprintf(f, "\r[%s] %zu/%zu %5.1f%% %8.1f tiles/s ETA %d:%02d:%02d%s", b.c_str(), done,
-                 total, pct, rate, e / 3600, e / 60 % 60, e % 60, final ? "\n" : "");
-  } else {
-    std::fprintf(f, "bake: %zu/%zu tiles (%.1f%%), %.1f tiles/s, ETA %d s\n", done, total, pct, rate, e);
-  }
-  std::fflush(f);
-}
-
 }  // namespace
 
 std::vector<TileKey> selectKeys(const Body& body, int maxLevel, const std::string& faces,
@@ -140,17 +125,164 @@ std::vector<TileKey> selectKeys(const Body& body, int maxLevel, const std::strin
   return out;
 }
 
+BakeLoopStats bakeLoop(const Body& body, TileStore& store, const BakeLoopOptions& o,
+                       const std::function<std::vector<TileKey>(std::size_t want)>& next,
+                       const std::function<void(std::size_t committed)>& onCommitted) {
+  const int threads = o.threads > 0 ? o.threads : tbb::this_task_arena::max_concurrency();
+  tbb::task_arena arena(threads);
+  std::size_t batch = o.batch > 0 ? static_cast<std::size_t>(o.batch) : std::size_t(4 * threads);
+  BakeLoopStats st;
+  std::size_t baked = 0;  // handed to a commit
+  const auto tb = Clock::now();
+  // The commit of one batch (its own thread: one transaction, fsync) overlaps the bake of the next.
+  std::future<double> commit;
+  std::size_t inFlight = 0;
+  auto finishCommit = [&] {
+    if (!commit.valid()) return 0.0;
+    const auto tw = Clock::now();
+    const double cs = commit.get();  // rethrows a failed write
+    st.waitSecs += secondsSince(tw);
+    st.committed += inFlight;
+    inFlight = 0;
+    if (onCommitted) onCommitted(st.committed);
+    return cs;
+  };
+  for (;;) {
+    const std::vector<TileKey> keys = next(batch);
+    if (keys.empty()) break;
+    const std::size_t n = keys.size();
+    std::vector<std::optional<TileStore::CheckedRow>> rows(n);
+    const auto t1 = Clock::now();
+    // Baked, encoded, compressed and checksummed on every thread; the commit only writes.
+    arena.execute([&] {
+      tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { rows[i] = store.pack(body.bakeTile(keys[i])); });
+    });
+    const double bs = secondsSince(t1);
+    st.bakeSecs += bs;
+    baked += n;
+    const double cs = finishCommit();
+    inFlight = n;
+    std::vector<TileStore::CheckedRow> out;
+    out.reserve(n);
+    for (auto& r : rows) out.push_back(std::move(*r));
+    commit = std::async(std::launch::async, [&store, t = std::move(out)] {
+      const auto t2 = Clock::now();
+      store.put(t);  // one transaction
+      return secondsSince(t2);
+    });
+    // Fault injection for the bake tests: die by SIGKILL once this many tiles of this run have
+    // been handed to a commit (which is then in flight: the kill lands mid-transaction).
+    if (o.killAfter > 0 && baked >= o.killAfter) std::raise(SIGKILL);
+    // Aim for about a quarter second per batch: fewer fsyncs, still little lost to a kill.
+    if (o.batch <= 0 && std::max(bs, cs) < 0.25 && batch < 4096) batch *= 2;
+  }
+  finishCommit();
+  st.threads = threads;
+  st.secs = secondsSince(tb);
+  return st;
+}
+
+std::size_t testKillAfter(int rank) {
+  const char* k = std::getenv("REGOLITH_BAKE_TEST_KILL_AFTER");
+  if (!k) return 0;
+  if (const char* r = std::getenv("REGOLITH_BAKE_TEST_KILL_RANK"); r && std::atoi(r) != rank) return 0;
+  return std::strtoull(k, nullptr, 10);
+}
+
+void progressLine(std::FILE* f, bool tty, std::size_t done, std::size_t total, double secs, bool final,
+                  const std::string& extra) {
+  const double rate = secs > 0 ? done / secs : 0.0;
+  const double eta = rate > 0 ? (total - done) / rate : 0.0;
+  const double pct = total ? 100.0 * done / total : 100.0;
+  const int e = static_cast<int>(eta + 0.5);
+  if (tty) {
+    constexpr int W = 30;
+    const int fill = total ? static_cast<int>(W * double(done) / total) : W;
+    std::string b(fill, '#');
+    b.resize(W, '.');
+    std::fprintf(f, "\r[%s] %zu/%zu %5.1f%% %8.1f tiles/s ETA %d:%02d:%02d%s%s", b.c_str(), done,
+                 total, pct, rate, e / 3600, e / 60 % 60, e % 60, extra.c_str(), final ? "\n" : "");
+  } else {
+    std::fprintf(f, "bake: %zu/%zu tiles (%.1f%%), %.1f tiles/s, ETA %d s%s\n", done, total, pct, rate, e,
+                 extra.c_str());
+  }
+  std::fflush(f);
+}
+
+std::optional<std::pair<int, int>> shardFromEnvironment(const std::function<const char*(const char*)>& env,
+                                                        int countArg) {
+  auto num = [&](const char* name) -> std::optional<long long> {
+    const char* v = env(name);
+    if (!v || !*v) return std::nullopt;
+    char* end = nullptr;
+    errno = 0;
+    const long long x = std::strtoll(v, &end, 10);
+    if (errno || *end || x < 0 || x > (1 << 30))
+      throw Error(std::string("--shard-from-env: ") + name + "='" + v + "' is not a task index");
+    return x;
+  };
+  auto make = [&](long long i, long long n, const std::string& from) -> std::pair<int, int> {
+    if (n < 1 || i < 0 || i >= n)
+      throw Error("--shard-from-env: " + from + " gives shard " + std::to_string(i) + " of " + std::to_string(n) +
+                  ", not one of 0.." + std::to_string(n - 1));
+    return {int(i), int(n)};
+  };
+  // Slurm: task IDs run from MIN in steps of STEP (--array=1-64:1); COUNT is the number of tasks.
+  if (auto id = num("SLURM_ARRAY_TASK_ID")) {
+    const long long mn = num("SLURM_ARRAY_TASK_MIN").value_or(0), step = num("SLURM_ARRAY_TASK_STEP").value_or(1);
+    auto count = num("SLURM_ARRAY_TASK_COUNT");
+    if (countArg > 0) count = countArg;
+    if (!count) throw Error("--shard-from-env: SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not");
+    if (step < 1 || *id < mn || (*id - mn) % step)
+      throw Error("--shard-from-env: SLURM_ARRAY_TASK_ID " + std::to_string(*id) + " is not MIN + k STEP (" +
+                  std::to_string(mn) + ", " + std::to_string(step) + "): use a plain range, --array=0-N");
+    return make((*id - mn) / step, *count, "Slurm (SLURM_ARRAY_TASK_ID, _MIN, _STEP, _COUNT)");
+  }
+  // Grid Engine: SGE_TASK_ID in SGE_TASK_FIRST..SGE_TASK_LAST, step SGE_TASK_STEPSIZE (1-based).
+  if (auto id = num("SGE_TASK_ID")) {
+    const long long first = num("SGE_TASK_FIRST").value_or(1), step = num("SGE_TASK_STEPSIZE").value_or(1);
+    auto last = num("SGE_TASK_LAST");
+    if (!last && countArg <= 0) throw Error("--shard-from-env: SGE_TASK_ID is set but SGE_TASK_LAST is not");
+    if (step < 1 || *id < first || (*id - first) % step)
+      throw Error("--shard-from-env: SGE_TASK_ID is not SGE_TASK_FIRST + k SGE_TASK_STEPSIZE");
+    const long long n = countArg > 0 ? countArg : (*last - first) / step + 1;
+    return make((*id - first) / step, n, "Grid Engine (SGE_TASK_ID, _FIRST, _LAST, _STEPSIZE)");
+  }
+  // PBS Pro (PBS_ARRAY_INDEX) and Torque (PBS_ARRAYID) export the index only: the count comes from
+  // --shard-count, and the index is taken as 0-based (qsub -J 0-N).
+  for (const char* name : {"PBS_ARRAY_INDEX", "PBS_ARRAYID"})
+    if (auto id = num(name)) {
+      if (countArg <= 0)
+        throw Error(std::string("--shard-from-env: ") + name +
+                    " is set, but PBS does not export the array's size: add --shard-count N (qsub -J 0-" +
+                    "<N-1>)");
+      return make(*id, countArg, std::string("PBS (") + name + ", --shard-count)");
+    }
+  return std::nullopt;
+}
+
 int runBake(const Body& body, const BakeArgs& a) {
   if (a.output.empty()) throw Error("bake: -o STORE is required");
   const auto t0 = Clock::now();
+  std::string shard = a.shard;
+  if (a.shardFromEnv) {
+    if (!shard.empty()) throw Error("bake: --shard and --shard-from-env exclude each other");
+    const auto s = shardFromEnvironment([](const char* n) { return std::getenv(n); }, a.shardCount);
+    if (!s)
+      throw Error("--shard-from-env: no job-array variables (SLURM_ARRAY_TASK_ID, SGE_TASK_ID, PBS_ARRAY_INDEX "
+                  "or PBS_ARRAYID) are set: run it as an array task, or give --shard i/n");
+    shard = std::to_string(s->first) + "/" + std::to_string(s->second);
+  } else if (a.shardCount > 0) {
+    throw Error("bake: --shard-count goes with --shard-from-env");
+  }
   std::vector<TileKey> keys = selectKeys(body, a.maxLevel, a.faces, a.region);
   const std::size_t selected = keys.size();
-  if (!a.shard.empty()) {
+  if (!shard.empty()) {
     int i = -1, n = -1;
     char slash = 0;
-    std::istringstream ss(a.shard);
+    std::istringstream ss(shard);
     if (!(ss >> i >> slash >> n) || slash != '/' || !ss.eof() || n < 1 || i < 0 || i >= n)
-      throw Error("--shard expects i/n with 0 <= i < n, got '" + a.shard + "'");
+      throw Error("--shard expects i/n with 0 <= i < n, got '" + shard + "'");
     std::vector<TileKey> mine;
     for (std::size_t k = 0; k < keys.size(); ++k)
       if (k % static_cast<std::size_t>(n) == static_cast<std::size_t>(i)) mine.push_back(keys[k]);
@@ -168,64 +300,37 @@ int runBake(const Body& body, const BakeArgs& a) {
   const std::size_t skipped = keys.size() - pending.size();
   std::printf("bake: %s -> %s: %zu tiles selected (levels 0..%d)%s, %zu already in the store, %zu to bake\n",
               body.desc().name.c_str(), a.output.c_str(), selected, a.maxLevel,
-              a.shard.empty() ? "" : (", shard " + a.shard + ": " + std::to_string(keys.size())).c_str(),
+              shard.empty() ? "" : (", shard " + shard + ": " + std::to_string(keys.size())).c_str(),
               skipped, pending.size());
   std::printf("bake: world hash %s\n", hashHex(meta.worldHash).c_str());
   std::fflush(stdout);
 
-  const int threads = a.threads > 0 ? a.threads : tbb::this_task_arena::max_concurrency();
-  tbb::task_arena arena(threads);
   const bool tty = isatty(fileno(stderr)) == 1;
-  std::size_t batch = a.batch > 0 ? static_cast<std::size_t>(a.batch) : std::size_t(4 * threads);
-  std::size_t killAfter = 0;
-  if (const char* k = std::getenv("REGOLITH_BAKE_TEST_KILL_AFTER")) killAfter = std::strtoull(k, nullptr, 10);
-  std::size_t baked = 0, done = 0;  // baked: handed to a commit; done: committed
-  double bakeSecs = 0, waitSecs = 0;
   const auto tb = Clock::now();
   auto lastReport = Clock::now();
-  // The commit of one batch (its own thread: one transaction, fsync) overlaps the bake of the next.
-  std::future<double> commit;
-  std::size_t inFlight = 0;
-  auto finishCommit = [&] {
-    if (!commit.valid()) return 0.0;
-    const auto tw = Clock::now();
-    const double cs = commit.get();  // rethrows a failed write
-    waitSecs += secondsSince(tw);
-    done += inFlight;
-    inFlight = 0;
-    return cs;
-  };
-  while (baked < pending.size()) {
-    const std::size_t n = std::min(batch, pending.size() - baked);
-    std::vector<HermiteTile> tiles(n);
-    const auto t1 = Clock::now();
-    arena.execute([&] {
-      tbb::parallel_for(std::size_t(0), n, [&](std::size_t i) { tiles[i] = body.bakeTile(pending[baked + i]); });
-    });
-    const double bs = secondsSince(t1);
-    bakeSecs += bs;
-    baked += n;
-    const double cs = finishCommit();
-    inFlight = n;
-    commit = std::async(std::launch::async, [&store, t = std::move(tiles)] {
-      const auto t2 = Clock::now();
-      store.put(t);  // one transaction
-      return secondsSince(t2);
-    });
-    // Fault injection for tests/tools/test_bake.sh: die by SIGKILL once this many tiles of this
-    // run have been handed to a commit (which is then in flight: the kill lands mid-transaction).
-    if (killAfter > 0 && baked >= killAfter) std::raise(SIGKILL);
-    // Aim for about a quarter second per batch: fewer fsyncs, still little lost to a kill.
-    if (a.batch <= 0 && std::max(bs, cs) < 0.25 && batch < 4096) batch *= 2;
-    const double since = std::chrono::duration<double>(Clock::now() - lastReport).count();
-    if (!a.quiet && since >= (tty ? 0.2 : 2.0)) {
-      bar(stderr, tty, done, pending.size(), secondsSince(tb), false);
-      lastReport = Clock::now();
-    }
-  }
-  finishCommit();
-  if (!a.quiet && !pending.empty()) bar(stderr, tty, done, pending.size(), secondsSince(tb), true);
-  const double secs = secondsSince(tb);
+  std::size_t handed = 0;
+  BakeLoopOptions o;
+  o.threads = a.threads;
+  o.batch = a.batch;
+  o.killAfter = testKillAfter(0);
+  const BakeLoopStats st = bakeLoop(
+      body, store, o,
+      [&](std::size_t want) {
+        const std::size_t n = std::min(want, pending.size() - handed);
+        std::vector<TileKey> out(pending.begin() + std::ptrdiff_t(handed), pending.begin() + std::ptrdiff_t(handed + n));
+        handed += n;
+        return out;
+      },
+      [&](std::size_t done) {
+        const double since = secondsSince(lastReport);
+        if (!a.quiet && since >= (tty ? 0.2 : 2.0)) {
+          progressLine(stderr, tty, done, pending.size(), secondsSince(tb), false, "");
+          lastReport = Clock::now();
+        }
+      });
+  const std::size_t done = st.committed;
+  if (!a.quiet && !pending.empty()) progressLine(stderr, tty, done, pending.size(), secondsSince(tb), true, "");
+  const double secs = st.secs;
   // Tiles arrive out of key order, which leaves B-tree pages part empty; a finished bake is
   // rewritten compactly (shards and resumed bakes too: VACUUM is one transaction).
   double vacuumSecs = 0;
@@ -243,7 +348,7 @@ int runBake(const Body& body, const BakeArgs& a) {
   const std::size_t stored = store.count();
   std::printf("bake: baked %zu tiles in %.2f s on %d threads: %.1f tiles/s (baking %.2f s, waiting for "
               "commits %.2f s)\n",
-              done, secs, threads, secs > 0 ? done / secs : 0.0, bakeSecs, waitSecs);
+              done, secs, st.threads, secs > 0 ? done / secs : 0.0, st.bakeSecs, st.waitSecs);
   std::printf("bake: store %s: %zu tiles, %llu bytes, %.0f bytes per tile (raw %zu bytes per tile)\n",
               a.output.c_str(), stored, static_cast<unsigned long long>(fileBytes),
               stored ? double(fileBytes) / stored : 0.0,

@@ -311,7 +311,15 @@ int main(int argc, char** argv) {
   auto* bakeFaces = bake->add_option("--faces", ba.faces, "comma-separated cube faces 0..5 (default all)");
   bake->add_option("--region", ba.region, "lat0,lon0,lat1,lon1 in degrees (lon0 > lon1 crosses the date line)")
       ->excludes(bakeFaces);
-  bake->add_option("--shard", ba.shard, "i/n: bake the i-th of n deterministic slices of the keys");
+  auto* shardOpt = bake->add_option("--shard", ba.shard, "i/n: bake the i-th of n deterministic slices of the keys");
+  auto* shardEnv = bake->add_flag("--shard-from-env", ba.shardFromEnv,
+                                  "i/n from the job array: Slurm, Grid Engine, or PBS with --shard-count")
+                       ->excludes(shardOpt);
+  bake->add_option("--shard-count", ba.shardCount, "with --shard-from-env: the array's size (PBS exports none)")
+      ->needs(shardEnv)->check(CLI::Range(1, 1 << 30));
+  bake->add_flag("--mpi", ba.mpi, "under mpirun: rank 0 hands out keys, ranks bake shards, rank 0 merges them")
+      ->excludes(shardOpt)->excludes(shardEnv);
+  bake->add_flag("--keep-shards", ba.keepShards, "with --mpi: keep the per-rank shard stores after the merge");
   bake->add_option("--threads", ba.threads, "bake threads (default: all cores)")->check(CLI::Range(1, 1024));
   bake->add_option("--batch", ba.batch, "tiles per transaction (default: adaptive)")->check(CLI::Range(1, 100000));
   bake->add_option("-o,--output", ba.output, "tile store (SQLite file); an existing one is resumed")->required();
@@ -412,7 +420,13 @@ int main(int argc, char** argv) {
     const auto t0 = Clock::now();
     Body body(w);
     const double buildMs = msSince(t0);
-    if (*bake) return tools::runBake(body, ba);
+    if (*bake) {
+      if (ba.mpi) return tools::runBakeMpi(body, ba);
+      if (const int ranks = tools::mpiLauncherRanks(); ranks > 1)
+        throw Error("bake: started by an MPI launcher as one of " + std::to_string(ranks) +
+                    " ranks, but without --mpi: every rank would bake the whole selection; add --mpi");
+      return tools::runBake(body, ba);
+    }
     if (*verify) return tools::runVerify(&body, va);
     if (!storePath.empty())
       body.attachStore(std::make_shared<const TileStore>(storePath, StoreMode::ReadOnly));

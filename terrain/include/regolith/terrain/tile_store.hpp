@@ -108,6 +108,29 @@ class TileStore {
   std::optional<RawTile> getRaw(const TileKey& key) const;
   void putRaw(const std::vector<RawTile>& tiles);  // one transaction; blobs are verified first
 
+  // Up to `limit` rows in the store's row order (ascending signed key), after the row with key
+  // `after` (from the first row when absent): a sequential scan for merges and verification.
+  std::vector<RawTile> rawAfter(std::optional<std::uint64_t> after, std::size_t limit) const;
+
+  // A row ready to be written as it is: made by pack() (a fresh tile, encoded, compressed and
+  // checksummed) or by check() (a raw row whose frame, checksum and layout were verified). It
+  // carries the world hash it was checksummed for, and put() refuses it for a store of another
+  // world. pack() and check() are const and thread-safe, so bakes compress and merges verify on
+  // every core while the one SQLite connection only writes.
+  class CheckedRow {
+   public:
+    const RawTile& raw() const { return raw_; }
+
+   private:
+    friend class TileStore;
+    CheckedRow(RawTile r, std::uint64_t worldHash) : raw_(std::move(r)), worldHash_(worldHash) {}
+    RawTile raw_;
+    std::uint64_t worldHash_;
+  };
+  CheckedRow pack(const HermiteTile& t) const;  // throws Error for a tile of another layout
+  CheckedRow check(RawTile raw) const;          // throws TileCorruptError naming this store
+  void put(const std::vector<CheckedRow>& rows);  // one transaction
+
   // Checks every tile (checksum, decompression, layout); returns the corrupted keys with reasons.
   struct CheckResult {
     std::size_t checked = 0;
@@ -119,7 +142,9 @@ class TileStore {
 
   // Copies the tiles of `other` (same world hash and format required) that this store lacks,
   // verifying each blob; returns the number copied. Tiles present in both must be identical.
-  std::size_t mergeFrom(const TileStore& other, std::size_t batch = 256);
+  // One sequential scan of `other`; the rows of a batch are verified in parallel (oneTBB) while
+  // the previous batch is written, one transaction per batch.
+  std::size_t mergeFrom(const TileStore& other, std::size_t batch = 1024);
 
   // Rewrites the file compactly (SQLite VACUUM; transactional, so a kill leaves the old file).
   void compact();

@@ -1,0 +1,350 @@
+// worldgen bake --mpi (docs/bake.md, "Bakes on a cluster"): rank 0 hands out batches of tile keys
+// on request (tile cost varies more than 10x between sea and mountains, so a static split leaves
+// ranks idle), every rank bakes into its own crash-safe shard store next to the output, and rank
+// 0 merges the shards into the output, verifies it and removes them.
+//
+// Resuming: rank 0 lists what the output and every shard file next to it already hold (shards of
+// an earlier run with another rank count included) and hands out only the rest; the merge copies
+// whatever the output lacks. Tiles are deterministic, so a resumed bake's output holds the same
+// rows, byte for byte, as a bake run straight through (tests/tools/test_bake_mpi.sh).
+#include "bake_cmd.hpp"
+
+#include <cstdlib>
+
+#include "regolith/terrain/error.hpp"
+
+#if REGOLITH_HAS_MPI
+#include <mpi.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <exception>
+#include <filesystem>
+#include <mutex>
+#include <thread>
+#include <unordered_set>
+#endif
+
+namespace regolith::tools {
+
+using namespace regolith::terrain;
+
+int mpiLauncherRanks() {
+  // Open MPI's and the PMI launchers' (MPICH, Intel MPI, srun --mpi=pmi2) size variables.
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"})
+    if (const char* v = std::getenv(name)) {
+      const int n = std::atoi(v);
+      if (n > 0) return n;
+    }
+  return 1;
+}
+
+#if !REGOLITH_HAS_MPI
+
+int runBakeMpi(const Body&, const BakeArgs&) {
+  throw Error("bake --mpi: this worldgen was built without MPI. Install Open MPI (apt-get install "
+              "openmpi-bin libopenmpi-dev) and configure with -DREGOLITH_WITH_MPI=ON; or split the "
+              "bake with --shard i/n or --shard-from-env and `worldgen merge` (docs/bake.md)");
+}
+
+#else
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+constexpr int kTagRequest = 1;  // worker -> 0: u64 {tiles committed so far, keys wanted}
+constexpr int kTagWork = 2;     // 0 -> worker: u64 packed keys; none: no more work
+
+// Waits for every rank without spinning (a blocking MPI barrier busy-polls, which would take a
+// core from rank 0's merge on a shared node).
+void quietBarrier() {
+  MPI_Request r;
+  MPI_Ibarrier(MPI_COMM_WORLD, &r);
+  for (int done = 0;;) {
+    MPI_Test(&r, &done, MPI_STATUS_IGNORE);
+    if (done) return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+}
+
+std::string shardPath(const std::string& output, int rank) { return output + ".shard-" + std::to_string(rank); }
+
+// Every shard file next to `output` (OUTPUT.shard-<digits>; not their SQLite journals), in rank order.
+std::vector<std::string> shardFiles(const std::string& output) {
+  namespace fs = std::filesystem;
+  const fs::path out(output);
+  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
+  const std::string prefix = out.filename().string() + ".shard-";
+  std::vector<std::pair<long, std::string>> found;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(prefix, 0) != 0 || name.size() == prefix.size() || name.size() > prefix.size() + 6) continue;
+    const std::string digits = name.substr(prefix.size());
+    if (!std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; })) continue;
+    found.emplace_back(std::stol(digits), (dir / name).string());
+  }
+  std::sort(found.begin(), found.end());
+  std::vector<std::string> paths;
+  for (auto& f : found) paths.push_back(std::move(f.second));
+  return paths;
+}
+
+// The keys still to bake, handed out in guided batches: what a rank asks for, but no more than a
+// share of what is left, so the last batches are small and ranks finish together.
+class WorkPool {
+ public:
+  WorkPool(std::vector<TileKey> pending, int ranks) : pending_(std::move(pending)), ranks_(ranks) {}
+  std::vector<TileKey> take(std::size_t want) {
+    std::lock_guard<std::mutex> lk(mu_);
+    const std::size_t left = pending_.size() - next_;
+    const std::size_t share = std::max<std::size_t>(1, (left + 2 * ranks_ - 1) / (2 * ranks_));
+    const std::size_t n = std::min({want, share, left});
+    std::vector<TileKey> out(pending_.begin() + std::ptrdiff_t(next_), pending_.begin() + std::ptrdiff_t(next_ + n));
+    next_ += n;
+    return out;
+  }
+  std::size_t total() const { return pending_.size(); }
+
+ private:
+  std::mutex mu_;
+  std::vector<TileKey> pending_;
+  std::size_t next_ = 0;
+  std::size_t ranks_;
+};
+
+int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
+  const auto t0 = Clock::now();
+  const TileStoreMeta outMeta = TileStoreMeta::forBody(body, a.maxLevel, a.creator);
+  const TileStoreMeta shardMeta = TileStoreMeta::forBody(body, a.maxLevel, a.creator + " --mpi (shard)");
+  BakeLoopOptions o;
+  o.threads = a.threads;
+  o.batch = a.batch;
+  o.killAfter = testKillAfter(rank);
+
+  // 1. Every rank opens (creates, or recovers after a kill) its own shard.
+  auto mine = std::make_unique<TileStore>(shardPath(a.output, rank), StoreMode::Resume, &shardMeta);
+  quietBarrier();
+
+  // 2. Rank 0 lists the selection and what the output and every shard already hold.
+  std::vector<TileKey> selected;
+  std::unique_ptr<WorkPool> pool;
+  std::size_t skipped = 0;
+  if (rank == 0) {
+    selected = selectKeys(body, a.maxLevel, a.faces, a.region);
+    std::unordered_set<std::uint64_t> present;
+    std::vector<std::string> sources = shardFiles(a.output);
+    if (std::filesystem::exists(a.output)) sources.insert(sources.begin(), a.output);
+    for (const auto& path : sources) {
+      TileStore s(path, StoreMode::ReadOnly, &outMeta);  // a store of another world is refused
+      for (const std::uint64_t k : s.keys()) present.insert(k);
+    }
+    std::vector<TileKey> pending;
+    for (const TileKey& k : selected)
+      if (!present.count(k.pack())) pending.push_back(k);
+    skipped = selected.size() - pending.size();
+    std::printf("bake: %s -> %s: %zu tiles selected (levels 0..%d), %zu already in the store or its shards, "
+                "%zu to bake on %d MPI ranks\n",
+                body.desc().name.c_str(), a.output.c_str(), selected.size(), a.maxLevel, skipped, pending.size(),
+                ranks);
+    std::printf("bake: world hash %s\n", hashHex(outMeta.worldHash).c_str());
+    std::fflush(stdout);
+    pool = std::make_unique<WorkPool>(std::move(pending), ranks);
+  }
+
+  // 3. The bake: rank 0 serves requests on its main thread and bakes on a second one.
+  BakeLoopStats st;
+  if (rank == 0) {
+    std::vector<std::size_t> committed(std::size_t(ranks), 0);
+    std::atomic<std::size_t> localCommitted{0};
+    std::atomic<bool> localDone{false};
+    std::exception_ptr localError;
+    std::thread local([&] {
+      try {
+        st = bakeLoop(body, *mine, o, [&](std::size_t want) { return pool->take(want); },
+                      [&](std::size_t c) { localCommitted = c; });
+      } catch (...) {
+        localError = std::current_exception();
+      }
+      localDone = true;
+    });
+    const bool tty = isatty(fileno(stderr)) == 1;
+    const auto tb = Clock::now();
+    auto lastReport = Clock::now();
+    int finished = 0;  // remote ranks told there is no more work
+    auto report = [&](bool final) {
+      committed[0] = localCommitted;
+      std::size_t sum = 0, lo = SIZE_MAX, hi = 0;
+      for (const std::size_t c : committed) {
+        sum += c;
+        lo = std::min(lo, c);
+        hi = std::max(hi, c);
+      }
+      const std::string extra = "; tiles per rank " + std::to_string(lo) + ".." + std::to_string(hi);
+      progressLine(stderr, tty, sum, pool->total(), secondsSince(tb), final, extra);
+    };
+    while (!(localDone && finished == ranks - 1)) {
+      int flag = 0;
+      MPI_Status status;
+      MPI_Iprobe(MPI_ANY_SOURCE, kTagRequest, MPI_COMM_WORLD, &flag, &status);
+      if (flag) {
+        std::uint64_t req[2];
+        MPI_Recv(req, 2, MPI_UINT64_T, status.MPI_SOURCE, kTagRequest, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+        committed[std::size_t(status.MPI_SOURCE)] = std::size_t(req[0]);
+        const std::vector<TileKey> keys = pool->take(std::size_t(req[1]));
+        std::vector<std::uint64_t> packed(keys.size());
+        for (std::size_t i = 0; i < keys.size(); ++i) packed[i] = keys[i].pack();
+        MPI_Send(packed.data(), int(packed.size()), MPI_UINT64_T, status.MPI_SOURCE, kTagWork, MPI_COMM_WORLD);
+        if (packed.empty()) ++finished;
+      } else {
+        std::this_thread::sleep_for(std::chrono::microseconds(200));
+      }
+      if (!a.quiet && secondsSince(lastReport) >= (tty ? 0.2 : 2.0)) {
+        report(false);
+        lastReport = Clock::now();
+      }
+    }
+    local.join();
+    if (localError) std::rethrow_exception(localError);
+  } else {
+    std::size_t myCommitted = 0;
+    st = bakeLoop(
+        body, *mine, o,
+        [&](std::size_t want) {
+          const std::uint64_t req[2] = {myCommitted, want};
+          MPI_Send(req, 2, MPI_UINT64_T, 0, kTagRequest, MPI_COMM_WORLD);
+          MPI_Status status;
+          MPI_Probe(0, kTagWork, MPI_COMM_WORLD, &status);
+          int n = 0;
+          MPI_Get_count(&status, MPI_UINT64_T, &n);
+          std::vector<std::uint64_t> packed(std::size_t(std::max(n, 0)));
+          MPI_Recv(packed.data(), n, MPI_UINT64_T, 0, kTagWork, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+          std::vector<TileKey> keys;
+          keys.reserve(packed.size());
+          for (const std::uint64_t k : packed) keys.push_back(TileKey::unpack(k));
+          return keys;
+        },
+        [&](std::size_t c) { myCommitted = c; });
+  }
+  mine.reset();  // closes the shard: rank 0 merges it next
+
+  // 4. Rank 0 gathers each rank's figures: tiles, time in the loop, time baking, time waiting.
+  const double mineFig[4] = {double(st.committed), st.secs, st.bakeSecs, st.waitSecs};
+  std::vector<double> all(std::size_t(4 * ranks));
+  MPI_Gather(mineFig, 4, MPI_DOUBLE, all.data(), 4, MPI_DOUBLE, 0, MPI_COMM_WORLD);
+  int rc = 0;
+  if (rank == 0) {
+    double tiles = 0, longest = 0, shortest = 1e300;
+    for (int r = 0; r < ranks; ++r) {
+      tiles += all[std::size_t(4 * r)];
+      longest = std::max(longest, all[std::size_t(4 * r + 1)]);
+      shortest = std::min(shortest, all[std::size_t(4 * r + 1)]);
+    }
+    if (!a.quiet && pool->total() > 0) {
+      std::fprintf(stderr, "\n");
+      std::fflush(stderr);
+    }
+    std::printf("bake: baked %.0f tiles in %.2f s on %d ranks x %d threads: %.1f tiles/s\n", tiles, longest, ranks,
+                st.threads, longest > 0 ? tiles / longest : 0.0);
+    for (int r = 0; r < ranks; ++r) {
+      const double* f = &all[std::size_t(4 * r)];
+      std::printf("bake: rank %d: %.0f tiles (%.1f%%), %.2f s in the loop (baking %.2f s, waiting for commits "
+                  "%.2f s), %.1f tiles/s\n",
+                  r, f[0], tiles > 0 ? 100.0 * f[0] / tiles : 0.0, f[1], f[2], f[3], f[1] > 0 ? f[0] / f[1] : 0.0);
+    }
+    std::printf("bake: balance: the first rank finished %.2f s before the last (%.1f%% of the bake)\n",
+                longest - shortest, longest > 0 ? 100.0 * (longest - shortest) / longest : 0.0);
+    std::fflush(stdout);
+
+    // 5. Merge every shard into the output, verify it, and only then remove the shards.
+    const auto tm = Clock::now();
+    TileStore out(a.output, StoreMode::Resume, &outMeta);
+    std::size_t copied = 0, scanned = 0;
+    const std::vector<std::string> shards = shardFiles(a.output);
+    for (const auto& path : shards) {
+      TileStore s(path, StoreMode::ReadOnly, &shardMeta);
+      scanned += s.count();
+      copied += out.mergeFrom(s);
+    }
+    const double mergeSecs = secondsSince(tm);
+    std::printf("bake: merged %zu shard stores (%zu tiles, %zu new) into %s in %.2f s: %.0f tiles/s\n", shards.size(),
+                scanned, copied, a.output.c_str(), mergeSecs, mergeSecs > 0 ? scanned / mergeSecs : 0.0);
+    const auto tv = Clock::now();
+    const auto res = out.verify();
+    std::size_t missing = 0;
+    {
+      const auto have = out.keys();
+      for (const TileKey& k : selected)
+        if (!std::binary_search(have.begin(), have.end(), k.pack())) ++missing;
+    }
+    const double verifySecs = secondsSince(tv);
+    for (const auto& [k, why] : res.bad) std::printf("CORRUPT %s: %s\n", k.toString().c_str(), why.c_str());
+    for (const auto& why : res.badRows) std::printf("CORRUPT row: %s\n", why.c_str());
+    std::printf("bake: verified %zu tiles of %s in %.2f s: %zu corrupted, %zu of the selection missing\n", res.checked,
+                a.output.c_str(), verifySecs, res.bad.size() + res.badRows.size(), missing);
+    if (!res.bad.empty() || !res.badRows.empty() || missing) {
+      std::fprintf(stderr, "bake: error: %s did not verify; the shard stores are kept (rerun the same command)\n",
+                   a.output.c_str());
+      rc = 1;
+    } else {
+      double vacuumSecs = 0;
+      if (copied > 0) {
+        const auto tc = Clock::now();
+        try {
+          out.compact();
+        } catch (const Error& e) {
+          std::fprintf(stderr, "bake: warning: every tile is merged, but compaction failed: %s\n", e.what());
+        }
+        vacuumSecs = secondsSince(tc);
+      }
+      if (!a.keepShards)
+        for (const auto& path : shards) {
+          std::error_code ec;
+          std::filesystem::remove(path, ec);
+          if (ec) std::fprintf(stderr, "bake: warning: could not remove %s: %s\n", path.c_str(), ec.message().c_str());
+        }
+      std::error_code ec;
+      const auto bytes = std::filesystem::file_size(a.output, ec);
+      std::printf("bake: store %s: %zu tiles, %llu bytes%s\n", a.output.c_str(), out.count(),
+                  static_cast<unsigned long long>(bytes), a.keepShards ? ", shard stores kept" : ", shard stores removed");
+      std::printf("bake: total %.2f s (merge %.2f s, verify %.2f s, compaction %.2f s)\n", secondsSince(t0), mergeSecs,
+                  verifySecs, vacuumSecs);
+    }
+  }
+  quietBarrier();  // the other ranks wait, without spinning, for the merge
+  return rc;
+}
+
+}  // namespace
+
+int runBakeMpi(const Body& body, const BakeArgs& a) {
+  if (a.output.empty()) throw Error("bake: -o STORE is required");
+  if (!a.shard.empty() || a.shardFromEnv) throw Error("bake: --mpi shares the keys itself; leave out --shard");
+  (void)selectKeys(body, 0, a.faces, a.region);  // a malformed selection fails on every rank, before MPI
+  int provided = 0;
+  MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
+  int rank = 0, ranks = 1;
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &ranks);
+  int rc = 0;
+  try {
+    rc = bakeMpi(body, a, rank, ranks);
+  } catch (const std::exception& e) {
+    // One rank's failure ends the job (the other ranks would wait for it forever); a rerun of the
+    // same command resumes from the shards.
+    std::fprintf(stderr, "worldgen: error: bake --mpi, rank %d of %d: %s\n", rank, ranks, e.what());
+    std::fflush(stderr);
+    MPI_Abort(MPI_COMM_WORLD, 2);
+  }
+  MPI_Finalize();
+  return rc;
+}
+
+#endif
+
+}  // namespace regolith::tools
