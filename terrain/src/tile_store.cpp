@@ -269,7 +269,18 @@ std::vector<std::uint8_t> TileStore::encode(const HermiteTile& t) {
   return b;
 }
 
+namespace {
+// A tile record's header and size checked and read; its texels too when `texels` (a merge or a
+// verify checks records without keeping their texels).
+HermiteTile decodeRecord(const std::uint8_t* data, std::size_t n, const TileKey& key, bool texels);
+}  // namespace
+
 HermiteTile TileStore::decode(const std::uint8_t* data, std::size_t n, const TileKey& key) {
+  return decodeRecord(data, n, key, true);
+}
+
+namespace {
+HermiteTile decodeRecord(const std::uint8_t* data, std::size_t n, const TileKey& key, bool texels) {
   auto bad = [&](const std::string& why) {
     return TileCorruptError("tile " + key.toString() + ": " + why, key);
   };
@@ -294,11 +305,13 @@ HermiteTile TileStore::decode(const std::uint8_t* data, std::size_t n, const Til
   const auto count = take<std::uint32_t>(p);
   const std::size_t s = std::size_t(t.N + 2 * t.pad);
   if (count != s * s || n != kHeaderBytes + std::size_t(count) * 16) throw bad("bad texel count");
+  if (!texels) return t;
   t.texels.resize(count);
   for (auto& v : t.texels)
     for (int c = 0; c < 4; ++c) v[c] = take<float>(p);
   return t;
 }
+}  // namespace
 
 bool identicalTiles(const HermiteTile& a, const HermiteTile& b) {
   return TileStore::encode(a) == TileStore::encode(b);
@@ -648,7 +661,7 @@ std::uint64_t TileStore::checksumSeed(std::uint64_t key) const {
   return xxh64(words, sizeof words, 0);
 }
 
-HermiteTile TileStore::unpack(const RawTile& raw) const {
+HermiteTile TileStore::unpack(const RawTile& raw, bool texels) const {
   const TileKey key = TileKey::unpack(raw.key);
   auto bad = [&](const std::string& why) {
     return TileCorruptError("tile store " + path_ + ": tile " + key.toString() +
@@ -665,7 +678,10 @@ HermiteTile TileStore::unpack(const RawTile& raw) const {
   const unsigned long long frame = ZSTD_getFrameContentSize(raw.blob.data(), raw.blob.size());
   if (frame == ZSTD_CONTENTSIZE_ERROR || frame == ZSTD_CONTENTSIZE_UNKNOWN || frame != raw.rawSize)
     throw bad("the compressed blob is damaged");
-  std::vector<std::uint8_t> shuffled(raw.rawSize), bytes(raw.rawSize);
+  // Scratch per thread: merges and verifies check every row without allocating for it.
+  thread_local std::vector<std::uint8_t> shuffled, bytes;
+  shuffled.resize(raw.rawSize);
+  bytes.resize(raw.rawSize);
   const std::size_t got = ZSTD_decompress(shuffled.data(), shuffled.size(), raw.blob.data(), raw.blob.size());
   if (ZSTD_isError(got) || got != raw.rawSize)
     throw bad(std::string("decompression failed: ") + (ZSTD_isError(got) ? ZSTD_getErrorName(got) : "short"));
@@ -676,7 +692,7 @@ HermiteTile TileStore::unpack(const RawTile& raw) const {
     throw bad("checksum mismatch: stored " + hashHex(raw.checksum) + ", computed " + hashHex(sum));
   HermiteTile t;
   try {
-    t = decode(bytes.data(), bytes.size(), key);
+    t = decodeRecord(bytes.data(), bytes.size(), key, texels);
   } catch (const TileCorruptError& e) {
     throw bad(e.what());
   }
@@ -693,7 +709,7 @@ std::optional<HermiteTile> TileStore::get(const TileKey& key) const {
 }
 
 TileStore::CheckedRow TileStore::check(RawTile raw) const {
-  (void)unpack(raw);  // frame, checksum, layout
+  (void)unpack(raw, false);  // frame, checksum, layout
   return CheckedRow(std::move(raw), meta_.worldHash);
 }
 
@@ -802,6 +818,20 @@ void TileStore::compact() {
   if (rc != SQLITE_OK) impl_->fail("compacting (VACUUM) failed; the store is unchanged", rc);
 }
 
+double TileStore::slack() const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  auto one = [&](const char* sql) {
+    Stmt s;
+    impl_->prepare(s, sql);
+    const int rc = sqlite3_step(s.s);
+    if (rc != SQLITE_ROW) impl_->fail(std::string("reading ") + sql, rc);
+    return sqlite3_column_double(s.s, 0);
+  };
+  const double file = one("PRAGMA page_count") * one("PRAGMA page_size");
+  const double used = one("SELECT COALESCE(SUM(length(data)), 0) FROM tiles");
+  return file > 0 ? std::max(0.0, 1.0 - used / file) : 0.0;
+}
+
 TileStore::CheckResult TileStore::verify() const {
   CheckResult res;
   res.perLevel.assign(std::size_t(meta_.maxLevel) + 1, 0);
@@ -822,7 +852,7 @@ TileStore::CheckResult TileStore::verify() const {
         return;
       }
       try {
-        (void)unpack(rows[i]);
+        (void)unpack(rows[i], false);
       } catch (const TileCorruptError& e) {
         why[i] = e.what();
       }
@@ -845,55 +875,112 @@ TileStore::CheckResult TileStore::verify() const {
 }
 
 std::size_t TileStore::mergeFrom(const TileStore& other, std::size_t batch) {
-  const TileStoreMeta& o = other.meta();
-  if (o.formatVersion != meta_.formatVersion || o.worldHash != meta_.worldHash)
-    throw Error("merge: " + other.path() + " has world hash " + hashHex(o.worldHash) + " (format " +
-                std::to_string(o.formatVersion) + "), " + path_ + " has " + hashHex(meta_.worldHash) +
-                " (format " + std::to_string(meta_.formatVersion) + "): shards of different worlds");
+  return mergeFrom(std::vector<const TileStore*>{&other}, batch).front();
+}
+
+std::vector<std::size_t> TileStore::mergeFrom(const std::vector<const TileStore*>& inputs, std::size_t batch) {
+  for (const TileStore* in : inputs) {
+    const TileStoreMeta& o = in->meta();
+    if (o.formatVersion != meta_.formatVersion || o.worldHash != meta_.worldHash)
+      throw Error("merge: " + in->path() + " has world hash " + hashHex(o.worldHash) + " (format " +
+                  std::to_string(o.formatVersion) + "), " + path_ + " has " + hashHex(meta_.worldHash) +
+                  " (format " + std::to_string(meta_.formatVersion) + "): shards of different worlds");
+  }
   batch = std::max<std::size_t>(batch, 1);
   const std::vector<std::uint64_t> mine = keys();  // ascending as unsigned
-  std::size_t copied = 0;
-  std::optional<std::uint64_t> last;
+  std::vector<std::size_t> copiedPer(inputs.size(), 0);
+  int maxLevel = meta_.maxLevel;
+  for (const TileStore* in : inputs) maxLevel = std::max(maxLevel, in->meta().maxLevel);
+
+  // The inputs are read together in key order (a k-way merge of sequential scans), so the rows
+  // arrive at this store in key order for any number of inputs, however their keys interleave.
+  struct Cursor {
+    const TileStore* store;
+    std::vector<RawTile> rows;
+    std::size_t pos = 0;
+    std::optional<std::uint64_t> last;
+    bool done = false;
+  };
+  const std::size_t perInput = std::max<std::size_t>(4, batch / std::max<std::size_t>(inputs.size(), 1));
+  std::vector<Cursor> cur;
+  for (const TileStore* in : inputs) cur.push_back(Cursor{in, {}, 0, std::nullopt, false});
+  auto head = [&](Cursor& c) -> RawTile* {
+    if (c.pos == c.rows.size() && !c.done) {
+      c.rows = c.store->rawAfter(c.last, perInput);
+      c.pos = 0;
+      if (c.rows.empty()) c.done = true;
+      else c.last = c.rows.back().key;
+    }
+    return c.pos < c.rows.size() ? &c.rows[c.pos] : nullptr;
+  };
+  std::optional<std::uint64_t> lastEmitted;  // the last key of the previous batch
   // The write of one batch (one transaction) overlaps the read and the check of the next.
   std::future<void> writing;
   for (;;) {
-    std::vector<RawTile> rows = other.rawAfter(last, batch);
+    std::vector<RawTile> rows;
+    std::vector<std::size_t> from;
+    while (rows.size() < batch) {
+      std::size_t best = cur.size();
+      for (std::size_t i = 0; i < cur.size(); ++i) {
+        const RawTile* h = head(cur[i]);
+        if (h && (best == cur.size() ||
+                  std::int64_t(h->key) < std::int64_t(cur[best].rows[cur[best].pos].key)))  // the stores' order
+          best = i;
+      }
+      if (best == cur.size()) break;
+      rows.push_back(std::move(cur[best].rows[cur[best].pos++]));
+      from.push_back(best);
+    }
     if (rows.empty()) break;
-    last = rows.back().key;
-    std::vector<std::optional<CheckedRow>> checked(rows.size());
+    // Present: already here, or the same key as the row before it (two inputs holding one tile).
     std::vector<char> present(rows.size(), 0);
-    // A damaged input row is reported as the input's (other.check names other's file).
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const bool dup = i > 0 ? rows[i].key == rows[i - 1].key : (lastEmitted && rows[i].key == *lastEmitted);
+      present[i] = dup || std::binary_search(mine.begin(), mine.end(), rows[i].key);
+    }
+    lastEmitted = rows.back().key;
+    std::vector<std::optional<CheckedRow>> checked(rows.size());
+    // Checked on every core; a damaged input row is reported as its input's (check names the file).
     tbb::parallel_for(std::size_t(0), rows.size(), [&](std::size_t i) {
       (void)TileKey::unpack(rows[i].key);  // a row that is no tile key throws, naming the key
-      if (std::binary_search(mine.begin(), mine.end(), rows[i].key)) {
-        (void)other.unpack(rows[i]);
-        present[i] = 1;
-      } else {
-        checked[i] = other.check(std::move(rows[i]));
-      }
+      const TileStore& other = *cur[from[i]].store;
+      if (present[i]) (void)other.unpack(rows[i], false);
+      else checked[i] = other.check(rows[i]);
     });
+    if (writing.valid()) writing.get();  // rethrows a failed write; what it held is readable now
     for (std::size_t i = 0; i < rows.size(); ++i) {
       if (!present[i]) continue;
       const TileKey key = TileKey::unpack(rows[i].key);
-      auto here = getRaw(key);
+      const TileStore& other = *cur[from[i]].store;
+      // The copy it must equal: the row before it in this batch, or the one in this store.
+      std::optional<RawTile> here;
+      const TileStore* hereStore = this;
+      if (i > 0 && rows[i - 1].key == rows[i].key) {
+        here = rows[i - 1];
+        hereStore = cur[from[i - 1]].store;
+      } else {
+        here = getRaw(key);
+      }
       // Equal checksums mean equal blobs; otherwise (another zstd version) compare the content.
-      if (here && here->checksum != rows[i].checksum && !identicalTiles(unpack(*here), other.unpack(rows[i])))
-        throw Error("merge: tile " + key.toString() + " differs between " + path_ + " and " + other.path());
+      if (here && here->checksum != rows[i].checksum &&
+          !identicalTiles(hereStore->unpack(*here), other.unpack(rows[i])))
+        throw Error("merge: tile " + key.toString() + " differs between " +
+                    (hereStore == this ? path_ : hereStore->path()) + " and " + other.path());
     }
     std::vector<CheckedRow> out;
-    for (auto& c : checked)
-      if (c) out.push_back(std::move(*c));
-    if (writing.valid()) writing.get();  // rethrows a failed write
-    copied += out.size();
-    if (!out.empty())
-      writing = std::async(std::launch::async, [this, rowsOut = std::move(out)] { put(rowsOut); });
+    for (std::size_t i = 0; i < rows.size(); ++i)
+      if (checked[i]) {
+        ++copiedPer[from[i]];
+        out.push_back(std::move(*checked[i]));
+      }
+    if (!out.empty()) writing = std::async(std::launch::async, [this, rowsOut = std::move(out)] { put(rowsOut); });
   }
   if (writing.valid()) writing.get();
-  if (o.maxLevel > meta_.maxLevel) {
-    meta_.maxLevel = o.maxLevel;
+  if (maxLevel > meta_.maxLevel) {
+    meta_.maxLevel = maxLevel;
     writeMeta();
   }
-  return copied;
+  return copiedPer;
 }
 
 }  // namespace regolith::terrain

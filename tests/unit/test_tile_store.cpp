@@ -445,6 +445,52 @@ TEST(TileStore, ShardsMergedEqualOneStore) {
   EXPECT_THROW(out.mergeFrom(o), Error);
 }
 
+// Several inputs at once (a k-way merge in key order): overlapping inputs give each tile once,
+// the per-input counts add up, and two inputs that disagree on a tile are refused by name.
+TEST(TileStore, OverlappingInputsMergeInOnePass) {
+  TempDir d;
+  auto body = makeBody(d, "w.toml", worldText(1));
+  const auto keys = keysToLevel(2);
+  const auto tiles = bakeAll(*body, keys);
+  const auto meta = TileStoreMeta::forBody(*body, 2, "test");
+  {
+    TileStore one(d.file("one.db"), StoreMode::Create, &meta);
+    one.put(tiles);
+    // a: the first two thirds, b: the last two thirds (the middle third is in both).
+    TileStore a(d.file("a.db"), StoreMode::Create, &meta), b(d.file("b.db"), StoreMode::Create, &meta);
+    a.put(std::vector<HermiteTile>(tiles.begin(), tiles.begin() + std::ptrdiff_t(2 * tiles.size() / 3)));
+    b.put(std::vector<HermiteTile>(tiles.begin() + std::ptrdiff_t(tiles.size() / 3), tiles.end()));
+  }
+  TileStore a(d.file("a.db"), StoreMode::ReadOnly), b(d.file("b.db"), StoreMode::ReadOnly);
+  {
+    TileStore out(d.file("merged.db"), StoreMode::Create, &meta);
+    const auto per = out.mergeFrom({&a, &b}, 7);  // batches smaller than either input
+    ASSERT_EQ(per.size(), 2u);
+    EXPECT_EQ(per[0], a.count());
+    EXPECT_EQ(per[0] + per[1], tiles.size());
+    EXPECT_EQ(out.mergeFrom({&b, &a}), (std::vector<std::size_t>{0, 0}));  // idempotent
+  }
+  TileStore one(d.file("one.db"), StoreMode::ReadOnly), merged(d.file("merged.db"), StoreMode::ReadOnly);
+  ASSERT_EQ(one.keys(), merged.keys());
+  for (std::uint64_t k : one.keys()) EXPECT_EQ(one.getRaw(TileKey::unpack(k))->blob, merged.getRaw(TileKey::unpack(k))->blob);
+  // A tile that differs between two inputs (another bake of its key) is refused, naming both.
+  HermiteTile changed = tiles[tiles.size() / 2];
+  changed.texels[0][0] += 1.0f;
+  {
+    TileStore c(d.file("c.db"), StoreMode::Create, &meta);
+    c.put({changed});
+  }
+  TileStore c(d.file("c.db"), StoreMode::ReadOnly);
+  TileStore fresh(d.file("fresh.db"), StoreMode::Create, &meta);
+  try {
+    fresh.mergeFrom({&a, &c});
+    FAIL() << "differing inputs merged";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("differs between"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("c.db"), std::string::npos) << e.what();
+  }
+}
+
 TEST(TileStore, ConcurrentReadersGetIdenticalTiles) {
   TempDir d;
   auto body = makeBody(d, "w.toml", worldText(1));

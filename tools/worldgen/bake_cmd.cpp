@@ -182,6 +182,18 @@ BakeLoopStats bakeLoop(const Body& body, TileStore& store, const BakeLoopOptions
   return st;
 }
 
+double compactIfWorthIt(TileStore& store, const char* tool) {
+  const double slack = store.slack();
+  if (slack < kCompactSlack) return 0.0;
+  const auto tv = Clock::now();
+  try {
+    store.compact();  // needs free space about the store's size
+  } catch (const Error& e) {
+    std::fprintf(stderr, "%s: warning: every tile is committed, but compaction failed: %s\n", tool, e.what());
+  }
+  return secondsSince(tv);
+}
+
 std::size_t testKillAfter(int rank) {
   const char* k = std::getenv("REGOLITH_BAKE_TEST_KILL_AFTER");
   if (!k) return 0;
@@ -331,18 +343,7 @@ int runBake(const Body& body, const BakeArgs& a) {
   const std::size_t done = st.committed;
   if (!a.quiet && !pending.empty()) progressLine(stderr, tty, done, pending.size(), secondsSince(tb), true, "");
   const double secs = st.secs;
-  // Tiles arrive out of key order, which leaves B-tree pages part empty; a finished bake is
-  // rewritten compactly (shards and resumed bakes too: VACUUM is one transaction).
-  double vacuumSecs = 0;
-  if (done > 0) {
-    const auto tv = Clock::now();
-    try {
-      store.compact();  // needs free space about the store's size
-    } catch (const Error& e) {
-      std::fprintf(stderr, "bake: warning: every tile is committed, but compaction failed: %s\n", e.what());
-    }
-    vacuumSecs = secondsSince(tv);
-  }
+  const double vacuumSecs = done > 0 ? compactIfWorthIt(store, "bake") : 0.0;
   std::error_code ec;
   const auto fileBytes = std::filesystem::file_size(a.output, ec);
   const std::size_t stored = store.count();
@@ -375,19 +376,27 @@ std::string coverage(const std::vector<std::size_t>& perLevel, int maxLevel, boo
 
 int runMerge(const MergeArgs& a) {
   if (a.inputs.empty()) throw Error("merge: no input stores");
-  std::unique_ptr<TileStore> out;
-  std::size_t copied = 0;
-  for (const auto& in : a.inputs) {
-    TileStore src(in, StoreMode::ReadOnly);
-    if (!out) {
-      TileStoreMeta m = src.meta();
-      m.creator = "worldgen merge";
-      out = std::make_unique<TileStore>(a.output, StoreMode::Resume, &m);
-    }
-    const std::size_t c = out->mergeFrom(src);
-    std::printf("merge: %s: %zu tiles, %zu new\n", in.c_str(), src.count(), c);
-    copied += c;
+  std::vector<std::unique_ptr<TileStore>> inputs;
+  std::vector<const TileStore*> in;
+  for (const auto& path : a.inputs) {
+    inputs.push_back(std::make_unique<TileStore>(path, StoreMode::ReadOnly));
+    in.push_back(inputs.back().get());
   }
+  TileStoreMeta m = inputs.front()->meta();
+  m.creator = "worldgen merge";
+  auto out = std::make_unique<TileStore>(a.output, StoreMode::Resume, &m);
+  const auto t0 = Clock::now();
+  const std::vector<std::size_t> per = out->mergeFrom(in);
+  const double secs = secondsSince(t0);
+  std::size_t copied = 0, scanned = 0;
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    const std::size_t n = in[i]->count();
+    std::printf("merge: %s: %zu tiles, %zu new\n", in[i]->path().c_str(), n, per[i]);
+    copied += per[i];
+    scanned += n;
+  }
+  std::printf("merge: %zu tiles of %zu stores read, checked and merged in %.2f s: %.0f tiles/s\n", scanned, in.size(),
+              secs, secs > 0 ? double(scanned) / secs : 0.0);
   std::printf("merge: %s now holds %zu tiles (%zu copied)\n", a.output.c_str(), out->count(), copied);
   // A merge of shards that leaves levels short is most often a missing shard: say so.
   std::vector<std::size_t> perLevel(std::size_t(out->meta().maxLevel) + 1, 0);

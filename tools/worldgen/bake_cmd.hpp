@@ -54,6 +54,15 @@ BakeLoopStats bakeLoop(const terrain::Body& body, terrain::TileStore& store, con
                        const std::function<std::vector<terrain::TileKey>(std::size_t want)>& next,
                        const std::function<void(std::size_t committed)>& onCommitted);
 
+// Tiles that arrive out of key order leave B-tree pages part empty. A store whose slack
+// (TileStore::slack) is at least this fraction is rewritten compactly (VACUUM, one transaction)
+// at the end of a bake or an MPI merge; below it VACUUM would cost seconds per GB to win little
+// (docs/bake.md: 0.1 % for N = 65 tiles, whose bytes live in full overflow pages).
+inline constexpr double kCompactSlack = 0.10;
+// Compacts `store` when its slack is at least kCompactSlack; returns the seconds spent. A failed
+// compaction is a warning (every tile is committed).
+double compactIfWorthIt(terrain::TileStore& store, const char* tool);
+
 // Fault injection for tests/tools: REGOLITH_BAKE_TEST_KILL_AFTER=K makes the bake SIGKILL itself
 // once K tiles are handed to a commit; REGOLITH_BAKE_TEST_KILL_RANK=r limits that to MPI rank r.
 std::size_t testKillAfter(int rank);

@@ -266,10 +266,15 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
     TileStore out(a.output, StoreMode::Resume, &outMeta);
     std::size_t copied = 0, scanned = 0;
     const std::vector<std::string> shards = shardFiles(a.output);
-    for (const auto& path : shards) {
-      TileStore s(path, StoreMode::ReadOnly, &shardMeta);
-      scanned += s.count();
-      copied += out.mergeFrom(s);
+    {
+      std::vector<std::unique_ptr<TileStore>> open;
+      std::vector<const TileStore*> in;
+      for (const auto& path : shards) {
+        open.push_back(std::make_unique<TileStore>(path, StoreMode::ReadOnly, &shardMeta));
+        in.push_back(open.back().get());
+        scanned += open.back()->count();
+      }
+      for (const std::size_t c : out.mergeFrom(in)) copied += c;
     }
     const double mergeSecs = secondsSince(tm);
     std::printf("bake: merged %zu shard stores (%zu tiles, %zu new) into %s in %.2f s: %.0f tiles/s\n", shards.size(),
@@ -292,16 +297,7 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
                    a.output.c_str());
       rc = 1;
     } else {
-      double vacuumSecs = 0;
-      if (copied > 0) {
-        const auto tc = Clock::now();
-        try {
-          out.compact();
-        } catch (const Error& e) {
-          std::fprintf(stderr, "bake: warning: every tile is merged, but compaction failed: %s\n", e.what());
-        }
-        vacuumSecs = secondsSince(tc);
-      }
+      const double vacuumSecs = copied > 0 ? compactIfWorthIt(out, "bake") : 0.0;
       if (!a.keepShards)
         for (const auto& path : shards) {
           std::error_code ec;

@@ -145,9 +145,16 @@ class TileStore {
   // One sequential scan of `other`; the rows of a batch are verified in parallel (oneTBB) while
   // the previous batch is written, one transaction per batch.
   std::size_t mergeFrom(const TileStore& other, std::size_t batch = 1024);
+  // The same for several inputs in turn, listing this store's keys once (a merge of P shards
+  // costs the same per tile for any P); returns the number copied from each input.
+  std::vector<std::size_t> mergeFrom(const std::vector<const TileStore*>& inputs, std::size_t batch = 1024);
 
   // Rewrites the file compactly (SQLite VACUUM; transactional, so a kill leaves the old file).
   void compact();
+  // The fraction of the file that holds no tile bytes (part-empty pages, free pages, B-tree and
+  // row overhead): what compact() could win back, at most. Reads no tile data (the blob lengths
+  // come from the row headers).
+  double slack() const;
 
   // Serialisation used by the store (exposed for tests): uncompressed tile bytes.
   static std::vector<std::uint8_t> encode(const HermiteTile& t);
@@ -158,7 +165,7 @@ class TileStore {
   std::string path_;
   TileStoreMeta meta_;
   std::unique_ptr<Impl> impl_;
-  HermiteTile unpack(const RawTile& raw) const;
+  HermiteTile unpack(const RawTile& raw, bool texels = true) const;  // texels: decode them too
   void writeMeta(bool begin = true);  // begin: in its own transaction
   // The checksum seed of a row: its key and the store's world hash, so a row is valid only in
   // the place, and the store, it was written for.
