@@ -15,6 +15,7 @@
 
 #if REGOLITH_HAS_MPI
 #include <mpi.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -153,6 +154,14 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
                 body.desc().name.c_str(), a.output.c_str(), selected.size(), a.maxLevel, skipped, pending.size(),
                 ranks);
     std::printf("bake: world hash %s\n", hashHex(outMeta.worldHash).c_str());
+    // Open MPI binds each rank to one core when there are at most two: rank 0's bake threads, its
+    // commits and the merge's row checks then share that core.
+    cpu_set_t set;
+    const long online = sysconf(_SC_NPROCESSORS_ONLN);
+    if (sched_getaffinity(0, sizeof set, &set) == 0 && CPU_COUNT(&set) < online)
+      std::printf("bake: note: rank 0 may use %d of this node's %ld CPUs; `mpirun --bind-to none` (or "
+                  "--map-by ppr:1:node:PE=T with --threads T) lets its threads and the merge use more\n",
+                  CPU_COUNT(&set), online);
     std::fflush(stdout);
     pool = std::make_unique<WorkPool>(std::move(pending), ranks);
   }
