@@ -42,10 +42,10 @@ if(REGOLITH_WITH_OPENVDB)
   set(CMAKE_MODULE_PATH "${_saved_module_path}")
 endif()
 
-if(REGOLITH_BUILD_TOOLS OR REGOLITH_BUILD_GPU_TESTS)
+if(REGOLITH_BUILD_TOOLS OR REGOLITH_BUILD_GPU_TESTS OR REGOLITH_BUILD_PYTHON)
   find_package(CLI11 CONFIG REQUIRED)
 endif()
-if(REGOLITH_BUILD_TOOLS OR REGOLITH_BUILD_GPU_TESTS)
+if(REGOLITH_BUILD_TOOLS OR REGOLITH_BUILD_GPU_TESTS OR REGOLITH_BUILD_PYTHON)
   find_package(glfw3 3.3 CONFIG REQUIRED)  # target `glfw`; windows live in tools/ and tests only
   find_package(OpenImageIO CONFIG REQUIRED)
   # Debian bug: the target lists /usr/include/opencv4, which does not exist.

@@ -33,8 +33,11 @@ foreach(_tool worldgen flythrough)
     install(TARGETS ${_tool} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   endif()
 endforeach()
-if(TARGET worldgen)
+if(TARGET worldgen OR TARGET regolith_python)
   install(DIRECTORY worlds/ DESTINATION ${CMAKE_INSTALL_DATADIR}/regolith/worlds)
+endif()
+if(TARGET regolith_python)
+  install(PROGRAMS examples/landing_dataset.py DESTINATION ${CMAKE_INSTALL_DATADIR}/regolith/examples)
 endif()
 
 configure_package_config_file(cmake/regolithConfig.cmake.in

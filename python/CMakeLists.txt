@@ -5,7 +5,7 @@ pybind11_add_module(regolith_python MODULE regolith_module.cpp)
 set_target_properties(regolith_python PROPERTIES OUTPUT_NAME regolith
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   INSTALL_RPATH "$ORIGIN/../..")
-target_link_libraries(regolith_python PRIVATE regolith::terrain regolith_warnings)
+target_link_libraries(regolith_python PRIVATE regolith::terrain regolith_tools_common regolith_warnings)
 if(TARGET regolith::engine)
   target_link_libraries(regolith_python PRIVATE regolith::engine)
   target_compile_definitions(regolith_python PRIVATE REGOLITH_PY_ENGINE=1)
@@ -16,6 +16,9 @@ if(REGOLITH_BUILD_TESTS)
   # The C++ side of the bit-for-bit comparison: the same queries through the C++ API, written raw.
   add_executable(python_oracle tests/oracle.cpp)
   target_link_libraries(python_oracle PRIVATE regolith::terrain regolith_warnings)
+  # python/bench/bench_batch.py: the same batch of queries in C++ (prints; never asserts).
+  add_executable(bench_batch_surface bench/batch_surface.cpp)
+  target_link_libraries(bench_batch_surface PRIVATE regolith::terrain regolith_warnings)
   execute_process(COMMAND ${Python3_EXECUTABLE} -c "import pytest, numpy" RESULT_VARIABLE _no_pytest
                   OUTPUT_QUIET ERROR_QUIET)
   if(_no_pytest EQUAL 0)

@@ -4,7 +4,10 @@
 // the same C++ calls as the library, so results equal the C++ results bit for bit.
 #include <dlfcn.h>
 
+#include <cmath>
 #include <cstdlib>
+#include <memory>
+#include <numbers>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -19,6 +22,7 @@
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/streaming.hpp"
 #include "regolith/terrain/world.hpp"
+#include "regolith/tools/images.hpp"
 #ifdef REGOLITH_PY_ENGINE
 #include "regolith/engine/context.hpp"
 #include "regolith/engine/renderer.hpp"
@@ -133,107 +137,209 @@ py::array_t<double> newArray(std::vector<py::ssize_t> shape, py::ssize_t last = 
   return py::array_t<double>(shape);
 }
 
+// Images through the tools' writer (atomic, read back before the rename).
+void writeArrayImage(const std::string& path, const py::array& image, const std::vector<std::string>& channels) {
+  if (image.ndim() != 2 && image.ndim() != 3) throw py::value_error("image: expected shape (H, W) or (H, W, C)");
+  const int H = int(image.shape(0)), W = int(image.shape(1)), C = image.ndim() == 3 ? int(image.shape(2)) : 1;
+  if (H < 1 || W < 1 || C < 1 || C > 64 || std::int64_t(H) * W > (1LL << 28))
+    throw py::value_error("image: at most 2^28 pixels and 64 channels");
+  const char k = image.dtype().kind();
+  OIIO::TypeDesc type = OIIO::TypeDesc::FLOAT;
+  py::array data;
+  if (k == 'u' && image.itemsize() == 1) {
+    type = OIIO::TypeDesc::UINT8;
+    data = py::array_t<std::uint8_t, py::array::c_style | py::array::forcecast>::ensure(image);
+  } else if (k == 'u' && image.itemsize() == 2) {
+    type = OIIO::TypeDesc::UINT16;
+    data = py::array_t<std::uint16_t, py::array::c_style | py::array::forcecast>::ensure(image);
+  } else if (k == 'f' || k == 'i' || k == 'u') {
+    data = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(image);
+  } else {
+    throw py::value_error("image: expected uint8, uint16 or real numbers, got dtype " + std::string(py::str(image.dtype())));
+  }
+  OIIO::ImageSpec spec(W, H, C, type);
+  if (!channels.empty()) {
+    if (int(channels.size()) != C) throw py::value_error("channels: one name per channel");
+    spec.channelnames = channels;
+  }
+  const void* p = data.data();
+  py::gil_scoped_release nogil;
+  tools::writeImage(path, spec, p, type);
+}
+
+py::tuple readArrayImage(const std::string& path) {
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) throw Error(path + ": cannot read the image: " + OIIO::geterror());
+  const OIIO::ImageSpec spec = in->spec();
+  const OIIO::TypeDesc t = spec.format == OIIO::TypeDesc::UINT8 || spec.format == OIIO::TypeDesc::UINT16
+                               ? spec.format : OIIO::TypeDesc(OIIO::TypeDesc::FLOAT);
+  const std::vector<py::ssize_t> shape{spec.height, spec.width, spec.nchannels};
+  py::array a = t == OIIO::TypeDesc::UINT8 ? py::array(py::array_t<std::uint8_t>(shape))
+                : t == OIIO::TypeDesc::UINT16 ? py::array(py::array_t<std::uint16_t>(shape))
+                                              : py::array(py::array_t<float>(shape));
+  if (!in->read_image(0, 0, 0, spec.nchannels, t, a.mutable_data()))
+    throw Error(path + ": cannot read the image: " + in->geterror());
+  return py::make_tuple(a, spec.channelnames);
+}
+
 #ifdef REGOLITH_PY_ENGINE
-// One image through the Vulkan raymarcher, set up as `worldgen render` sets it up (the streaming
-// quadtree, waited for; the same defaults), so the same camera gives the same pixels.
-py::dict render(const Body& body, const py::object& camera, std::pair<int, int> size, const std::string& method,
-                const std::string& look, const std::vector<std::string>& outputs, int maxTiles) {
-  using namespace regolith::engine;
-  const auto [W, H] = size;
-  if (W < 16 || H < 16 || W > 8192 || H > 8192 || std::int64_t(W) * H > 4096LL * 4096)
-    throw py::value_error("size: (width, height) each in [16, 8192], at most 4096 x 4096 pixels");
-  if (maxTiles < 6 || maxTiles > 20000) throw py::value_error("max_tiles: in [6, 20000]");
-  bool rgb = false, depth = false, normal = false, latlon = false;
-  for (const auto& o : outputs) {
-    if (o == "rgb") rgb = true;
-    else if (o == "depth") depth = true;
-    else if (o == "normal") normal = true;
-    else if (o == "latlon") latlon = true;
-    else throw py::value_error("outputs: \"" + o + "\" is not one of rgb, depth, normal, latlon");
-  }
-  const auto& c0 = body.desc().camera;
-  std::vector<double> v{c0.latDeg, c0.lonDeg, c0.altitudeMeters, c0.headingDeg, c0.pitchDeg};
-  if (!camera.is_none()) {
-    const auto given = camera.cast<std::vector<double>>();
-    if (given.size() != 3 && given.size() != 5)
-      throw py::value_error("camera: (lat, lon, alt) or (lat, lon, alt, heading, pitch), degrees and metres");
-    for (std::size_t i = 0; i < given.size(); ++i) v[i] = given[i];
-  }
-  {
-    const Camera c = cameraFromGeodetic(body, v[0], v[1], v[2], v[3], v[4]);
-    const double below = body.surfaceAt(c.position, Source::direct()).radiusMeters - glm::length(c.position);
-    if (below > 0 &&
-        PyErr_WarnEx(PyExc_UserWarning,
-                     ("render: the camera is " + std::to_string(below) + " m below the surface").c_str(), 1) != 0)
-      throw py::error_already_set();
-  }
-  RenderSettings s;
-  s.width = W;
-  s.height = H;
-  s.method = renderMethodFromString(method);
-  s.look = lookFromString(look);
-  s.aux = depth || normal || latlon;
-  py::dict out;
-  RenderImage img;
-  Camera cam;
-  std::string device;
-  {
+// The Vulkan raymarcher kept across frames (context, pipelines, streaming quadtree, GPU tile
+// atlas), set up as `worldgen render` sets it up, so a frame's camera gives `worldgen render`'s
+// pixels; a dataset of many frames pays for the set-up once.
+class PyRenderer {
+ public:
+  PyRenderer(py::object bodyObj, std::pair<int, int> size, const std::string& method, const std::string& look,
+             const std::vector<std::string>& outputs, int maxTiles, double fovYDeg, const py::object& level)
+      : bodyObj_(std::move(bodyObj)), body_(bodyObj_.cast<const Body&>()), W_(size.first), H_(size.second),
+        fov_(fovYDeg) {
+    using namespace regolith::engine;
+    if (W_ < 16 || H_ < 16 || W_ > 8192 || H_ > 8192 || std::int64_t(W_) * H_ > 4096LL * 4096)
+      throw py::value_error("size: (width, height) each in [16, 8192], at most 4096 x 4096 pixels");
+    if (maxTiles < 6 || maxTiles > 20000) throw py::value_error("max_tiles: in [6, 20000]");
+    if (!(fovYDeg >= 1.0 && fovYDeg <= 170.0)) throw py::value_error("fov_y_deg: in [1, 170] degrees");
+    for (const auto& o : outputs) {
+      if (o == "rgb") rgb_ = true;
+      else if (o == "depth") depth_ = true;
+      else if (o == "normal") normal_ = true;
+      else if (o == "latlon") latlon_ = true;
+      else throw py::value_error("outputs: \"" + o + "\" is not one of rgb, depth, normal, latlon");
+    }
+    int uniform = -1;  // a uniform tile level (as `worldgen render --level`), else streamed tiles
+    if (!level.is_none()) {
+      uniform = level.cast<int>();
+      if (uniform < 0 || uniform > 10) throw py::value_error("level: a uniform tile level in [0, 10], or None to stream");
+      if (6.0 * std::ldexp(1.0, 2 * uniform) > maxTiles)
+        throw py::value_error("level: level " + std::to_string(uniform) + " is " +
+                              std::to_string(std::llround(6.0 * std::ldexp(1.0, 2 * uniform))) +
+                              " tiles, more than max_tiles " + std::to_string(maxTiles));
+    }
+    RenderSettings s;
+    s.width = W_;
+    s.height = H_;
+    s.method = renderMethodFromString(method);
+    s.look = lookFromString(look);
+    s.aux = depth_ || normal_ || latlon_;
     py::gil_scoped_release nogil;
-    cam = cameraFromGeodetic(body, v[0], v[1], v[2], v[3], v[4]);
-    const Context ctx;
-    device = ctx.deviceName();
-    Renderer r(ctx, body, s);
+    ctx_ = std::make_unique<Context>();
+    if (uniform >= 0) {
+      renderer_ = std::make_unique<Renderer>(*ctx_, body_, s);
+      renderer_->setTiles(uniformTiles(uniform));
+      return;
+    }
     StreamSettings ss;
     ss.lod.maxTiles = std::size_t(maxTiles);
-    const auto& t = body.desc().tiles;
+    const auto& t = body_.desc().tiles;
     const std::size_t tileBytes = std::size_t(t.N + 2 * t.pad) * (t.N + 2 * t.pad) * 16;
     ss.cpuBudgetBytes = std::max(ss.cpuBudgetBytes, tileBytes * (ss.lod.maxTiles + 64));
     ss.wait = true;
-    TileStreamer streamer(body, ss);
+    streamer_ = std::make_unique<TileStreamer>(body_, ss);
+    renderer_ = std::make_unique<Renderer>(*ctx_, body_, s);
     GpuStreamSettings g;
     g.atlasLayers = std::uint32_t(maxTiles);
     g.uploadsPerFrame = maxTiles;
     g.fadeFrames = 0;
-    r.setStreamer(streamer, g);
-    (void)r.render(cam);  // tile production and warm-up
-    img = r.render(cam);
+    renderer_->setStreamer(*streamer_, g);
   }
-  if (rgb) {
-    py::array_t<std::uint8_t> a({py::ssize_t(H), py::ssize_t(W), py::ssize_t(3)});
-    std::uint8_t* p = a.mutable_data();
-    for (std::size_t i = 0; i < img.rgba.size(); ++i)
-      for (int c = 0; c < 3; ++c) p[3 * i + c] = std::uint8_t((img.rgba[i] >> (8 * c)) & 0xffu);
-    out["rgb"] = a;
+
+  std::string device() const { return ctx_->deviceName(); }
+  std::vector<double> sun() const {
+    const glm::dvec3 d = renderer_->sun();
+    return {d.x, d.y, d.z};
   }
-  if (depth || normal || latlon) {
-    auto d = newArray({H, W});
-    auto n = newArray({H, W}, 3);
-    auto ll = newArray({H, W}, 2);
-    for (int y = 0; y < H; ++y)
-      for (int x = 0; x < W; ++x) {
-        const std::size_t i = std::size_t(y) * W + x;
-        const glm::vec4 a = img.aux[i];
-        const bool hit = a.w >= 0;
-        d.mutable_data()[i] = hit ? double(a.w) : std::nan("");
-        for (int c = 0; c < 3; ++c) n.mutable_data()[3 * i + c] = hit ? double(a[c]) : std::nan("");
-        double la = std::nan(""), lo = std::nan(""), hh;
-        if (hit) body.bodyToGeodetic(cam.position + double(a.w) * pixelRay(cam, W, H, x, y), la, lo, hh);
-        ll.mutable_data()[2 * i] = la;
-        ll.mutable_data()[2 * i + 1] = lo;
-      }
-    if (depth) out["depth"] = d;
-    if (normal) out["normal"] = n;
-    if (latlon) out["latlon"] = ll;
+  void setSun(const py::object& v) {
+    const F64 a = realArray(v, "sun");
+    if (a.size() != 3) throw py::value_error("sun: a body-frame direction (x, y, z) towards the sun");
+    const glm::dvec3 d(a.data()[0], a.data()[1], a.data()[2]);
+    if (!std::isfinite(d.x) || !std::isfinite(d.y) || !std::isfinite(d.z) || glm::length(d) == 0)
+      throw py::value_error("sun: a finite, non-zero direction");
+    renderer_->setSun(d);
   }
-  py::dict cd;
-  cd["position"] = std::vector<double>{cam.position.x, cam.position.y, cam.position.z};
-  cd["forward"] = std::vector<double>{cam.forward.x, cam.forward.y, cam.forward.z};
-  cd["up"] = std::vector<double>{cam.up.x, cam.up.y, cam.up.z};
-  cd["fov_y_deg"] = cam.fovYDeg;
-  out["camera"] = cd;
-  out["device"] = device;
-  return out;
-}
+  std::pair<int, int> size() const { return {W_, H_}; }
+
+  py::dict render(const py::object& camera) {
+    using namespace regolith::engine;
+    const auto& c0 = body_.desc().camera;
+    std::vector<double> v{c0.latDeg, c0.lonDeg, c0.altitudeMeters, c0.headingDeg, c0.pitchDeg};
+    if (!camera.is_none()) {
+      const auto given = camera.cast<std::vector<double>>();
+      if (given.size() != 3 && given.size() != 5)
+        throw py::value_error("camera: (lat, lon, alt) or (lat, lon, alt, heading, pitch), degrees and metres");
+      for (std::size_t i = 0; i < given.size(); ++i) v[i] = given[i];
+    }
+    const Camera cam = cameraFromGeodetic(body_, v[0], v[1], v[2], v[3], v[4], fov_);
+    const double below = body_.surfaceAt(cam.position, Source::direct()).radiusMeters - glm::length(cam.position);
+    if (below > 0 &&
+        PyErr_WarnEx(PyExc_UserWarning,
+                     ("render: the camera is " + std::to_string(below) + " m below the surface").c_str(), 1) != 0)
+      throw py::error_already_set();
+    RenderImage img;
+    {
+      py::gil_scoped_release nogil;
+      (void)renderer_->render(cam);  // the camera's tiles produced and uploaded (as worldgen render)
+      img = renderer_->render(cam);
+    }
+    py::dict out;
+    if (rgb_) {
+      py::array_t<std::uint8_t> a({py::ssize_t(H_), py::ssize_t(W_), py::ssize_t(3)});
+      std::uint8_t* p = a.mutable_data();
+      for (std::size_t i = 0; i < img.rgba.size(); ++i)
+        for (int c = 0; c < 3; ++c) p[3 * i + c] = std::uint8_t((img.rgba[i] >> (8 * c)) & 0xffu);
+      out["rgb"] = a;
+    }
+    if (depth_ || normal_ || latlon_) {
+      auto d = newArray({H_, W_});
+      auto n = newArray({H_, W_}, 3);
+      auto ll = newArray({H_, W_}, 2);
+      for (int y = 0; y < H_; ++y)
+        for (int x = 0; x < W_; ++x) {
+          const std::size_t i = std::size_t(y) * W_ + x;
+          const glm::vec4 a = img.aux[i];
+          const bool hit = a.w >= 0;
+          d.mutable_data()[i] = hit ? double(a.w) : std::nan("");
+          for (int c = 0; c < 3; ++c) n.mutable_data()[3 * i + c] = hit ? double(a[c]) : std::nan("");
+          double la = std::nan(""), lo = std::nan(""), hh;
+          if (hit) body_.bodyToGeodetic(cam.position + double(a.w) * pixelRay(cam, W_, H_, x, y), la, lo, hh);
+          ll.mutable_data()[2 * i] = la;
+          ll.mutable_data()[2 * i + 1] = lo;
+        }
+      if (depth_) out["depth"] = d;
+      if (normal_) out["normal"] = n;
+      if (latlon_) out["latlon"] = ll;
+    }
+    out["camera"] = cameraDict(cam, v);
+    out["device"] = device();
+    return out;
+  }
+
+ private:
+  // The pose as the shader forms its rays (pixelRay): a pinhole with the optical axis `forward`,
+  // pixel centres at integer + 0.5, in OpenCV's axes (x right, y down, z forward).
+  py::dict cameraDict(const engine::Camera& cam, const std::vector<double>& geo) const {
+    const glm::dvec3 fw = glm::normalize(cam.forward), right = glm::normalize(glm::cross(fw, cam.up));
+    const glm::dvec3 up = glm::cross(right, fw), down = -up;
+    const double ty = std::tan(0.5 * cam.fovYDeg * std::numbers::pi / 180.0);
+    const double f = 0.5 * H_ / ty;  // = 0.5 W / tx: square pixels
+    py::dict cd;
+    cd["position"] = std::vector<double>{cam.position.x, cam.position.y, cam.position.z};
+    cd["forward"] = std::vector<double>{fw.x, fw.y, fw.z};
+    cd["up"] = std::vector<double>{cam.up.x, cam.up.y, cam.up.z};
+    cd["fov_y_deg"] = cam.fovYDeg;
+    cd["geodetic"] = geo;  // lat, lon, altitude, heading, pitch
+    cd["K"] = std::vector<std::vector<double>>{{f, 0, 0.5 * W_}, {0, f, 0.5 * H_}, {0, 0, 1}};
+    cd["R_body_from_camera"] = std::vector<std::vector<double>>{
+        {right.x, down.x, fw.x}, {right.y, down.y, fw.y}, {right.z, down.z, fw.z}};
+    return cd;
+  }
+
+  py::object bodyObj_;  // keeps the Body alive as long as the renderer
+  const Body& body_;
+  int W_, H_;
+  double fov_;
+  bool rgb_ = false, depth_ = false, normal_ = false, latlon_ = false;
+  std::unique_ptr<engine::Context> ctx_;
+  std::unique_ptr<TileStreamer> streamer_;
+  std::unique_ptr<engine::Renderer> renderer_;  // destroyed first: it holds the context's objects
+};
 #endif
 
 }  // namespace
@@ -438,13 +544,45 @@ PYBIND11_MODULE(regolith, m) {
            "with rows along t, H relative to height_ref (metres), and its metadata.");
 
 #ifdef REGOLITH_PY_ENGINE
-  m.def("render", &render, py::arg("body"), py::arg("camera") = py::none(),
-        py::arg("size") = std::pair<int, int>(640, 360), py::arg("method") = "hermite", py::arg("look") = "full",
-        py::arg("outputs") = std::vector<std::string>{"rgb"}, py::arg("max_tiles") = 1536,
-        "An image from the Vulkan raymarcher (lavapipe without a GPU), as `worldgen render` makes it. "
-        "camera: (lat, lon, alt[, heading, pitch]) in degrees and metres (default: the world's). "
-        "outputs: rgb (H, W, 3) uint8; depth (H, W) metres along the ray (NaN: sky); normal (H, W, 3); "
-        "latlon (H, W, 2) geodetic degrees of the hit. Also camera (position, forward, up, fov_y_deg) "
-        "and device.");
+  py::class_<PyRenderer>(m, "Renderer",
+                         "The Vulkan raymarcher (lavapipe without a GPU) kept across frames: render(camera) "
+                         "gives what regolith.render gives, without setting the device up again.")
+      .def(py::init<py::object, std::pair<int, int>, const std::string&, const std::string&,
+                    const std::vector<std::string>&, int, double, const py::object&>(),
+           py::arg("body"), py::arg("size") = std::pair<int, int>(640, 360), py::arg("method") = "hermite",
+           py::arg("look") = "full", py::arg("outputs") = std::vector<std::string>{"rgb"},
+           py::arg("max_tiles") = 1536, py::arg("fov_y_deg") = 60.0, py::arg("level") = py::none())
+      .def("render", &PyRenderer::render, py::arg("camera") = py::none(),
+           "One frame. camera: (lat, lon, alt[, heading, pitch]) in degrees and metres (default: the "
+           "world's). Returns the outputs asked for: rgb (H, W, 3) uint8; depth (H, W) metres along the "
+           "ray (NaN: sky); normal (H, W, 3); latlon (H, W, 2) geodetic degrees of the hit; and camera "
+           "(position, forward, up, fov_y_deg, geodetic, K, R_body_from_camera) and device.")
+      .def_property("sun", &PyRenderer::sun, &PyRenderer::setSun,
+                    "the body-frame unit direction towards the sun (the world's by default); set any non-zero (x, y, z)")
+      .def_property_readonly("device", &PyRenderer::device)
+      .def_property_readonly("size", &PyRenderer::size);
+  m.def(
+      "render",
+      [](py::object body, const py::object& camera, std::pair<int, int> size, const std::string& method,
+         const std::string& look, const std::vector<std::string>& outputs, int maxTiles, double fov,
+         const py::object& level) {
+        PyRenderer r(std::move(body), size, method, look, outputs, maxTiles, fov, level);
+        return r.render(camera);
+      },
+      py::arg("body"), py::arg("camera") = py::none(), py::arg("size") = std::pair<int, int>(640, 360),
+      py::arg("method") = "hermite", py::arg("look") = "full", py::arg("outputs") = std::vector<std::string>{"rgb"},
+      py::arg("max_tiles") = 1536, py::arg("fov_y_deg") = 60.0, py::arg("level") = py::none(),
+      "One image from the Vulkan raymarcher, as `worldgen render` makes it: Renderer(body, ...).render(camera).");
 #endif
+  m.def(
+      "write_image",
+      [](const std::string& path, const py::array& image, const std::vector<std::string>& channels) {
+        writeArrayImage(path, image, channels);
+      },
+      py::arg("path"), py::arg("image"), py::arg("channels") = std::vector<std::string>{},
+      "Writes (H, W) or (H, W, C) as an image (the format from the extension: PNG, EXR, TIFF, ...): uint8 and "
+      "uint16 as they are, floats as float32 (EXR keeps NaN). channels: names (EXR), default R, G, B, A or Y. "
+      "Written under a temporary name, read back whole, then renamed.");
+  m.def("read_image", &readArrayImage, py::arg("path"),
+        "An image as (H, W, C): uint8 or uint16 as stored, anything else as float32; and its channel names.");
 }

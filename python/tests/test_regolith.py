@@ -203,3 +203,38 @@ def test_render_matches_worldgen_render_and_its_ground_truth():
     pts = pos + r["depth"][ys[pick], xs[pick]][:, None] * dirs
     la, lo, _ = b.body_to_geodetic(pts)
     np.testing.assert_allclose(r["latlon"][ys[pick], xs[pick]], np.column_stack([la, lo]), atol=1e-9)
+
+
+@needs_render
+def test_a_kept_renderer_gives_the_one_shot_pixels_and_the_pose():
+    """Renderer keeps the device, pipelines and streamed tiles across frames; each frame equals
+    what a fresh regolith.render gives for its camera, and the pose (K, R) forms the same rays."""
+    b = regolith.Body(regolith.load_world("moon"))
+    r = regolith.Renderer(b, size=(96, 54), outputs=("rgb", "depth"))
+    for cam in [(10.0, 20.0, 9000.0, 45.0, -20.0), (10.3, 20.2, 6000.0, 90.0, -45.0), (10.0, 20.0, 9000.0, 45.0, -20.0)]:
+        kept = r.render(cam)
+        fresh = regolith.render(b, camera=cam, size=(96, 54), outputs=("rgb", "depth"))
+        np.testing.assert_array_equal(kept["rgb"], fresh["rgb"])
+        np.testing.assert_array_equal(kept["depth"], fresh["depth"])  # NaN (sky) where the other has it
+        c = kept["camera"]
+        assert c["geodetic"] == list(cam)
+        K, R = np.array(c["K"]), np.array(c["R_body_from_camera"])
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        # The pinhole's ray through a pixel is the shader's (forward + nx tx right - ny ty up).
+        fw, up = np.array(c["forward"]), np.array(c["up"])
+        right = np.cross(fw, up) / np.linalg.norm(np.cross(fw, up))
+        ty = np.tan(np.radians(c["fov_y_deg"]) / 2)
+        for x, y in [(0, 0), (95, 53), (40, 17)]:
+            ray = R @ np.linalg.solve(K, [x + 0.5, y + 0.5, 1.0])
+            nx, ny = (x + 0.5) / 96 * 2 - 1, (y + 0.5) / 54 * 2 - 1
+            shader = fw + nx * ty * 96 / 54 * right - ny * ty * np.cross(right, fw)
+            np.testing.assert_allclose(ray / np.linalg.norm(ray), shader / np.linalg.norm(shader), atol=1e-12)
+    sun = np.array([1.0, 2.0, 2.0])
+    r.sun = sun
+    np.testing.assert_allclose(r.sun, sun / 3)
+    with pytest.raises(ValueError, match="sun"):
+        r.sun = (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="level"):
+        regolith.Renderer(b, level=5, max_tiles=1536)  # 6144 tiles
+    with pytest.raises(ValueError, match="fov_y_deg"):
+        regolith.Renderer(b, fov_y_deg=0.0)

@@ -34,6 +34,10 @@ if [ -x "$P/bin/flythrough" ]; then "$P/bin/flythrough" --help > fly_help.txt; f
 if [ -d "$P/lib/python3/dist-packages" ]; then
   PYTHONPATH="$P/lib/python3/dist-packages" /usr/bin/python3 -c "import regolith; w = regolith.load_world('earth'); \
 b = regolith.Body(w); print(w.description['body'], float(b.surface(27.988, 86.925)['height']))" > python.txt
+  if [ -f "$P/share/regolith/examples/landing_dataset.py" ] && [ -n "\$(ls "$P"/lib/libregolith_engine.so* 2>/dev/null)" ]; then
+    PYTHONPATH="$P/lib/python3/dist-packages" /usr/bin/python3 "$P/share/regolith/examples/landing_dataset.py" \
+      --out landing --frames 2 --size 64x36 > landing.txt
+  fi
 fi
 STEPS
 
@@ -67,6 +71,11 @@ grep -q '"height"' "$T/query.json" || fail "query printed no height"
 if [ -f "$T/python.txt" ]; then
   grep -q "^planet " "$T/python.txt" || fail "the installed Python module: $(cat "$T/python.txt")"
   echo "python module from the moved copy: $(cat "$T/python.txt")"
+fi
+if [ -f "$T/landing.txt" ]; then
+  [ -s "$T/landing/poses.json" ] && [ -s "$T/landing/rgb/000001.png" ] && [ -s "$T/landing/depth/000001.exr" ] ||
+    fail "the installed landing_dataset example: $(tail -2 "$T/landing.txt")"
+  echo "installed landing_dataset example: $(tail -1 "$T/landing.txt")"
 fi
 if [ -f "$T/render.txt" ]; then
   [ -s "$T/ref.png" ] || fail "the reference render wrote no image"

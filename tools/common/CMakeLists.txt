@@ -7,6 +7,8 @@ file(READ ${_default_world} REGOLITH_DEFAULT_WORLD_TEXT)
 configure_file(default_world.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/regolith/tools/default_world.hpp @ONLY)
 
 add_library(regolith_tools_common STATIC cli.cpp files.cpp images.cpp progress.cpp worlds.cpp)
+# Linked into the Python module (a shared object) too.
+set_target_properties(regolith_tools_common PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_include_directories(regolith_tools_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                                         ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(regolith_tools_common PUBLIC regolith::terrain CLI11::CLI11 OpenImageIO::OpenImageIO
