@@ -226,19 +226,10 @@ class PyRenderer {
       renderer_->setTiles(uniformTiles(uniform));
       return;
     }
-    StreamSettings ss;
-    ss.lod.maxTiles = std::size_t(maxTiles);
-    const auto& t = body_.desc().tiles;
-    const std::size_t tileBytes = std::size_t(t.N + 2 * t.pad) * (t.N + 2 * t.pad) * 16;
-    ss.cpuBudgetBytes = std::max(ss.cpuBudgetBytes, tileBytes * (ss.lod.maxTiles + 64));
-    ss.wait = true;
-    streamer_ = std::make_unique<TileStreamer>(body_, ss);
+    const StillStreaming still = stillStreaming(body_, std::size_t(maxTiles));
+    streamer_ = std::make_unique<TileStreamer>(body_, still.stream);
     renderer_ = std::make_unique<Renderer>(*ctx_, body_, s);
-    GpuStreamSettings g;
-    g.atlasLayers = std::uint32_t(maxTiles);
-    g.uploadsPerFrame = maxTiles;
-    g.fadeFrames = 0;
-    renderer_->setStreamer(*streamer_, g);
+    renderer_->setStreamer(*streamer_, still.gpu);
   }
 
   std::string device() const { return ctx_->deviceName(); }
@@ -566,13 +557,16 @@ PYBIND11_MODULE(regolith, m) {
       [](py::object body, const py::object& camera, std::pair<int, int> size, const std::string& method,
          const std::string& look, const std::vector<std::string>& outputs, int maxTiles, double fov,
          const py::object& level) {
+        // A World is made into its Body here (a Body is kept by the caller to reuse its tile cache).
+        if (py::isinstance<World>(body)) body = py::cast(std::make_unique<Body>(body.cast<const World&>().desc));
         PyRenderer r(std::move(body), size, method, look, outputs, maxTiles, fov, level);
         return r.render(camera);
       },
       py::arg("body"), py::arg("camera") = py::none(), py::arg("size") = std::pair<int, int>(640, 360),
       py::arg("method") = "hermite", py::arg("look") = "full", py::arg("outputs") = std::vector<std::string>{"rgb"},
       py::arg("max_tiles") = 1536, py::arg("fov_y_deg") = 60.0, py::arg("level") = py::none(),
-      "One image from the Vulkan raymarcher, as `worldgen render` makes it: Renderer(body, ...).render(camera).");
+      "One image from the Vulkan raymarcher, as `worldgen render` makes it: Renderer(body, ...).render(camera). "
+      "body: a Body, or a World (rendered through a new Body).");
 #endif
   m.def(
       "write_image",

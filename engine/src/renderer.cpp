@@ -114,6 +114,20 @@ glm::dvec3 pixelRay(const Camera& c, int W, int H, int x, int y) {
   return glm::normalize(glm::dvec3(glm::vec3(fw + nx * tx * right - ny * ty * up)));
 }
 
+StillStreaming stillStreaming(const terrain::Body& body, std::size_t maxTiles, double pixelsPerTexel) {
+  StillStreaming st;
+  st.stream.lod.pixelsPerTexel = pixelsPerTexel;
+  st.stream.lod.maxTiles = maxTiles;
+  const auto& t = body.desc().tiles;
+  const std::size_t tileBytes = std::size_t(t.N + 2 * t.pad) * std::size_t(t.N + 2 * t.pad) * 16;
+  st.stream.cpuBudgetBytes = std::max(st.stream.cpuBudgetBytes, tileBytes * (maxTiles + 64));
+  st.stream.wait = true;
+  st.gpu.atlasLayers = std::uint32_t(maxTiles);
+  st.gpu.uploadsPerFrame = int(maxTiles);
+  st.gpu.fadeFrames = 0;
+  return st;
+}
+
 std::vector<TileKey> uniformTiles(int level) {
   requireRange("tile level", level, 0, 10);  // 6 * 4^10 tiles is already far beyond any atlas
   std::vector<TileKey> v;

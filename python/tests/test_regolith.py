@@ -238,3 +238,6 @@ def test_a_kept_renderer_gives_the_one_shot_pixels_and_the_pose():
         regolith.Renderer(b, level=5, max_tiles=1536)  # 6144 tiles
     with pytest.raises(ValueError, match="fov_y_deg"):
         regolith.Renderer(b, fov_y_deg=0.0)
+    # A World renders as its Body does.
+    w = regolith.render(regolith.load_world("moon"), camera=(10.0, 20.0, 9000.0, 45.0, -20.0), size=(96, 54))
+    np.testing.assert_array_equal(w["rgb"], regolith.render(b, camera=(10.0, 20.0, 9000.0, 45.0, -20.0), size=(96, 54))["rgb"])

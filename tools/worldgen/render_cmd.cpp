@@ -105,25 +105,15 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
     keys = uniformTiles(a.level);
     r.setTiles(keys);
   } else {
-    terrain::StreamSettings ss;
-    ss.lod.pixelsPerTexel = a.pixelsPerTexel;
-    ss.lod.maxTiles = std::size_t(a.maxTiles);
-    const auto& t = body.desc().tiles;
-    const std::size_t tileBytes = std::size_t(t.N + 2 * t.pad) * (t.N + 2 * t.pad) * 16;
-    ss.cpuBudgetBytes = std::max(ss.cpuBudgetBytes, tileBytes * (ss.lod.maxTiles + 64));
-    ss.wait = true;
+    StillStreaming still = stillStreaming(body, std::size_t(a.maxTiles), a.pixelsPerTexel);
     // Tile production is most of a cold render: counted on stderr (a bar on a terminal).
     progress = std::make_unique<tools::Progress>("render", "tiles produced", 0);
-    ss.onProduced = [p = progress.get()](const terrain::TileKey& k, std::size_t) {
+    still.stream.onProduced = [p = progress.get()](const terrain::TileKey& k, std::size_t) {
       p->setNote("level " + std::to_string(k.level));
       p->add();
     };
-    streamer = std::make_unique<terrain::TileStreamer>(body, ss);
-    GpuStreamSettings g;
-    g.atlasLayers = std::uint32_t(a.maxTiles);
-    g.uploadsPerFrame = a.maxTiles;
-    g.fadeFrames = 0;
-    r.setStreamer(*streamer, g);
+    streamer = std::make_unique<terrain::TileStreamer>(body, still.stream);
+    r.setStreamer(*streamer, still.gpu);
   }
   RenderStats st;
   RenderImage img = r.render(cam, &st);  // first frame: tile production and JIT warm-up, not counted

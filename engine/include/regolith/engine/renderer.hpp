@@ -88,6 +88,15 @@ struct GpuStreamSettings {
   int fadeFrames = 8;                // frames a new tile takes to fade in (0: at once)
 };
 
+// Streaming for an offscreen still (worldgen render, the Python Renderer): every tile the camera
+// selects, waited for (the same camera gives the same tiles and the same image), uploaded in one
+// frame without fading, with a CPU cache that holds them all.
+struct StillStreaming {
+  terrain::StreamSettings stream;
+  GpuStreamSettings gpu;
+};
+StillStreaming stillStreaming(const terrain::Body& body, std::size_t maxTiles, double pixelsPerTexel = 1.0);
+
 struct GpuStreamStats {
   std::size_t gpuResident = 0;   // tiles in the page table this frame
   std::size_t uploaded = 0;      // this frame
