@@ -30,6 +30,12 @@ inline constexpr double kLatticePrecision = 1e-5;
 // SIMD (float offsets, FMA) against the double scalar reference, in units of the noise range:
 // One octave was measured at 2.2e-6 against the double reference; allow 8x for fBm sums and float gradients.
 inline constexpr double kSimdVsScalar = 2e-5;
+// Billow and ridged take |n| rounded at its crease, sqrt(n^2 + c^2) - c with c = 0.01 (layers:
+// kCrestEps). Its slope n / sqrt(n^2 + c^2) changes by up to 1 / c per unit of n, so at a crease an
+// octave's float value error (2.2e-6 of the noise range, above) reaches the gradient multiplied by
+// up to 1 / c = 100: 2.2e-4 of the gradient scale. (Measured at most 1.7e-5 on AVX2/AVX3 and 3.4e-5
+// on SSE4, whose kernels have no FMA.) Their values keep kSimdVsScalar.
+inline constexpr double kSimdVsScalarCreasedGrad = 2.2e-6 / 0.01;
 
 // Cube sphere and tiles (test_cube_sphere.cpp, test_tile_key.cpp).
 

@@ -887,6 +887,77 @@ HWY_NOINLINE void ErodedLoop(const detail::OctaveParams* oct, int octaves, float
   }
 }
 
+// The creased kinds (layers.hpp: makeBillow, makeRidged; docs/math.md 10) in float lanes after
+// the double lattice split, as BillowNode::eval and RidgedNode::eval do in double. With
+// r = sqrt(n^2 + c^2) (c = crest, the crease's rounding), |n|_c = r - c and d|n|_c/dn = n / r:
+//   billow: value += w (2 |n|_c - 1),  grad += 2 w (n / r) g;
+//   ridged: a = offset - |n|_c,  s = a^2 u,  value += w s,
+//           grad += w (2 a u (-(n / r) g) + a^2 du),  then with v = s ridgeGain the next weight
+//           u = v (2 - v), du = (2 - 2 v) ridgeGain ds below v = 1, else u = 1, du = 0.
+// g is the octave's gradient with respect to x (k times the lattice gradient).
+template <bool kRidged>
+HWY_NOINLINE void CreasedLoop(const detail::OctaveParams* oct, int octaves, NoiseBasis basis, float crest,
+                              float offset, float ridgeGain, const double* px, const double* py,
+                              const double* pz, std::size_t n, float* value, float* gx, float* gy,
+                              float* gz) {
+  const DF df;
+  const DU du;
+  const GradLut lut = LoadGradLut();
+  const VF c = hn::Set(df, crest), c2 = hn::Set(df, crest * crest), one = hn::Set(df, 1.0f),
+           two = hn::Set(df, 2.0f), off = hn::Set(df, offset), rg = hn::Set(df, ridgeGain);
+  TailBuffers tail;
+  for (std::size_t i = 0; i < n; i += kN) {
+    const ChunkIO io = ChunkAt<true>(i, px, py, pz, n, value, gx, gy, gz, tail);
+    PrefetchAhead(io, true);
+    const DP xs = LoadDP(io.x), ys = LoadDP(io.y), zs = LoadDP(io.z);
+    Out acc;
+    acc.v = acc.gx = acc.gy = acc.gz = hn::Zero(df);
+    VF u = one, dux = hn::Zero(df), duy = dux, duz = dux;  // ridged: the octave weight and its gradient
+    for (int o = 0; o < octaves; ++o) {
+      const detail::OctaveParams& op = oct[o];
+      DP qx, qy, qz;
+      OctavePoint(op, xs, ys, zs, qx, qy, qz);
+      const VU seed = hn::Set(du, op.seed);
+      const Out nv = basis == NoiseBasis::Perlin
+                         ? NoiseKernelF<NoiseBasis::Perlin, true>(lut, seed, NoiseSplit<NoiseBasis::Perlin>(qx, qy, qz))
+                         : NoiseKernelF<NoiseBasis::Simplex, true>(lut, seed, NoiseSplit<NoiseBasis::Simplex>(qx, qy, qz));
+      const VF r = hn::Sqrt(hn::MulAdd(nv.v, nv.v, c2));
+      const VF slope = hn::Div(nv.v, r);  // d|n|_c/dn
+      const VF absn = hn::Sub(r, c);
+      const VF k = hn::Set(df, op.kf), w = hn::Set(df, op.w);
+      if constexpr (!kRidged) {
+        acc.v = hn::MulAdd(w, hn::MulSub(two, absn, one), acc.v);
+        const VF gk = hn::Mul(hn::Mul(two, hn::Set(df, op.wk)), slope);
+        acc.gx = hn::MulAdd(gk, nv.gx, acc.gx);
+        acc.gy = hn::MulAdd(gk, nv.gy, acc.gy);
+        acc.gz = hn::MulAdd(gk, nv.gz, acc.gz);
+      } else {
+        const VF a = hn::Sub(off, absn);
+        const VF a2 = hn::Mul(a, a);
+        const VF sv = hn::Mul(a2, u);
+        // ds = 2 a u ga + a^2 du with ga = -slope k g.
+        const VF f = hn::Neg(hn::Mul(hn::Mul(two, hn::Mul(a, u)), hn::Mul(slope, k)));
+        const VF dsx = hn::MulAdd(f, nv.gx, hn::Mul(a2, dux));
+        const VF dsy = hn::MulAdd(f, nv.gy, hn::Mul(a2, duy));
+        const VF dsz = hn::MulAdd(f, nv.gz, hn::Mul(a2, duz));
+        acc.v = hn::MulAdd(w, sv, acc.v);
+        acc.gx = hn::MulAdd(w, dsx, acc.gx);
+        acc.gy = hn::MulAdd(w, dsy, acc.gy);
+        acc.gz = hn::MulAdd(w, dsz, acc.gz);
+        const VF v = hn::Mul(sv, rg);
+        const auto sat = hn::Ge(v, one);
+        u = hn::IfThenElse(sat, one, hn::Mul(v, hn::Sub(two, v)));
+        const VF dk = hn::IfThenZeroElse(sat, hn::Mul(hn::Sub(two, hn::Add(v, v)), rg));
+        dux = hn::Mul(dk, dsx);
+        duy = hn::Mul(dk, dsy);
+        duz = hn::Mul(dk, dsz);
+      }
+    }
+    StoreOut<true>(acc, io);
+    if (HWY_UNLIKELY(i + kN > n)) CopyTailOut<true>(i, n, value, gx, gy, gz, tail);
+  }
+}
+
 // ------------------------------------------------------------------ exported entry points
 void NoiseBatchImpl(NoiseBasis basis, std::uint32_t seed, const double* px, const double* py,
                     const double* pz, std::size_t n, float* value, float* gx, float* gy,
@@ -936,6 +1007,16 @@ void ErodedBatchImpl(NoiseBasis basis, const detail::OctaveParams* oct, int octa
   }
 }
 
+void CreasedBatchImpl(bool ridged, NoiseBasis basis, const detail::OctaveParams* oct, int octaves, float crest,
+                      float offset, float ridgeGain, const double* px, const double* py, const double* pz,
+                      std::size_t n, float* value, float* gx, float* gy, float* gz) {
+  if (ridged) {
+    CreasedLoop<true>(oct, octaves, basis, crest, offset, ridgeGain, px, py, pz, n, value, gx, gy, gz);
+  } else {
+    CreasedLoop<false>(oct, octaves, basis, crest, offset, ridgeGain, px, py, pz, n, value, gx, gy, gz);
+  }
+}
+
 std::int64_t CurrentTargetImpl() {
   return HWY_TARGET;
 }
@@ -951,6 +1032,7 @@ namespace regolith::terrain::simd {
 HWY_EXPORT(NoiseBatchImpl);
 HWY_EXPORT(FbmBatchImpl);
 HWY_EXPORT(ErodedBatchImpl);
+HWY_EXPORT(CreasedBatchImpl);
 HWY_EXPORT(CurrentTargetImpl);
 
 namespace {
@@ -1039,6 +1121,24 @@ void erodedBatch(const FbmSpec& spec, double erosion, const double* x, const dou
   const OctaveTable t(spec);
   HWY_DYNAMIC_DISPATCH(ErodedBatchImpl)(spec.basis, t.oct, t.octaves, static_cast<float>(erosion),
                                         x, y, z, n, value, gx, gy, gz);
+}
+
+void billowBatch(const FbmSpec& spec, double crest, const double* x, const double* y, const double* z,
+                 std::size_t n, float* value, float* gx, float* gy, float* gz) {
+  if (n == 0) return;
+  const OctaveTable t(spec);
+  HWY_DYNAMIC_DISPATCH(CreasedBatchImpl)(false, spec.basis, t.oct, t.octaves, static_cast<float>(crest), 0.0f,
+                                         0.0f, x, y, z, n, value, gx, gy, gz);
+}
+
+void ridgedBatch(const FbmSpec& spec, double crest, double offset, double ridgeGain, const double* x,
+                 const double* y, const double* z, std::size_t n, float* value, float* gx, float* gy,
+                 float* gz) {
+  if (n == 0) return;
+  const OctaveTable t(spec);
+  HWY_DYNAMIC_DISPATCH(CreasedBatchImpl)(true, spec.basis, t.oct, t.octaves, static_cast<float>(crest),
+                                         static_cast<float>(offset), static_cast<float>(ridgeGain), x, y, z,
+                                         n, value, gx, gy, gz);
 }
 
 }  // namespace regolith::terrain::simd

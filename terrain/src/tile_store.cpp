@@ -246,7 +246,7 @@ void shuffle(const std::uint8_t* in, std::uint8_t* out, std::size_t n, bool forw
     }
   }
 }
-constexpr int kZstdLevel = 9;
+constexpr int kZstdLevel = 3;
 }  // namespace
 
 std::vector<std::uint8_t> TileStore::encode(const HermiteTile& t) {

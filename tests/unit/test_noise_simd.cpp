@@ -239,6 +239,59 @@ TEST(NoiseSimd, ErodedMatchesScalarReference) {
   });
 }
 
+// The creased kinds (billow, ridged: |n| rounded at its crease, and for ridged the weight chain
+// between octaves) against BillowNode::eval and RidgedNode::eval in double, at the fBm scales and
+// on every target: the same measures as fBm, the value within fBm's tolerance and the gradient
+// within the creased kinds' (tolerances.hpp). Ridged is run with ridge gains that saturate the
+// weight (8) and that never do (0.5).
+TEST(NoiseSimd, CreasedKindsMatchScalarReference) {
+  ForEachTarget{}([](const simd::Target& t) {
+    const Points x = spherePoints(kPoints, 1.0, 13);
+    std::vector<glm::dvec3> xs(x.size());
+    for (std::size_t i = 0; i < x.size(); ++i) xs[i] = x[i];
+    for (double k : kScales)
+      for (rt::NoiseBasis b : kBases)
+        for (int kind = 0; kind < 3; ++kind) {
+          rt::NoiseParams np;
+          np.basis = b;
+          np.octaves = 8;
+          np.wavelengthMeters = 1.0 / fbmK0(k);
+          np.amplitudeMeters = 1.0;
+          np.seed = kSeed;
+          rt::NodePtr node;
+          const char* name = "billow8";
+          if (kind == 0) {
+            node = rt::makeBillow(rt::LayerContext{1.0}, np);
+          } else {
+            rt::RidgedParams rp;
+            rp.noise = np;
+            rp.ridgeGain = kind == 1 ? 8.0 : 0.5;
+            node = rt::makeRidged(rt::LayerContext{1.0}, rp);
+            name = kind == 1 ? "ridged8/g8" : "ridged8/g.5";
+          }
+          std::vector<rt::NoiseSample> ref(x.size());
+          for (std::size_t i = 0; i < x.size(); ++i) {
+            const rt::HeightSample h = node->eval(xs[i]);
+            ref[i] = {h.value, h.grad};
+          }
+          std::vector<rt::HeightSample> out(x.size());
+          node->evalBatch(xs.data(), xs.size(), out.data());
+          Batch got(x.size());
+          for (std::size_t i = 0; i < x.size(); ++i) {
+            got.v[i] = float(out[i].value);
+            got.gx[i] = float(out[i].grad.x);
+            got.gy[i] = float(out[i].grad.y);
+            got.gz[i] = float(out[i].grad.z);
+          }
+          const Errors e = compare(ref, got, true);
+          std::printf("[simd-vs-scalar] %-6s %-11s %-7s k0=%-9g value %.2e grad %.2e\n", t.name.c_str(), name,
+                      rt::toString(b), fbmK0(k), e.value, e.grad);
+          EXPECT_LT(e.value, tol::kSimdVsScalar) << name << " " << rt::toString(b) << " k0=" << fbmK0(k);
+          EXPECT_LT(e.grad, tol::kSimdVsScalarCreasedGrad) << name << " " << rt::toString(b) << " k0=" << fbmK0(k);
+        }
+  });
+}
+
 // Cells whose int64 index crosses a multiple of 2^32 (the low word wraps, the carry reaches the
 // high word) and large negative cells, up to kMaxLatticeCoordinate.
 TEST(NoiseSimd, HighWordsAndCarriesMatchScalar) {

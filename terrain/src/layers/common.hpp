@@ -145,6 +145,10 @@ struct Soa {
   void eroded(const FbmSpec& s, double erosion, std::size_t n) {
     simd::erodedBatch(s, erosion, x, y, z, n, v, gx, gy, gz);
   }
+  void billow(const FbmSpec& s, std::size_t n) { simd::billowBatch(s, kCrestEps, x, y, z, n, v, gx, gy, gz); }
+  void ridged(const FbmSpec& s, double offset, double ridgeGain, std::size_t n) {
+    simd::ridgedBatch(s, kCrestEps, offset, ridgeGain, x, y, z, n, v, gx, gy, gz);
+  }
   glm::dvec3 grad(std::size_t i) const { return {gx[i], gy[i], gz[i]}; }
   // out = a (value, gradient).
   void scaled(double a, std::size_t n, HeightSample* out) const {

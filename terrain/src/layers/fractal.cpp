@@ -62,6 +62,11 @@ class BillowNode final : public FractalNode<BillowNode, NoiseParams> {
     h.grad *= p_.amplitudeMeters;
     return h;
   }
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    Soa b(p, s);
+    b.billow(s_, p.n);
+    b.scaled(p_.amplitudeMeters, p.n, out);
+  }
   double maxAbsHeight() const override { return p_.amplitudeMeters * 1.2 * gainSum(s_); }
   double maxGradient() const override {
     return 2.0 * p_.amplitudeMeters * gradBound(s_.basis) * slopeSum(s_);
@@ -109,6 +114,11 @@ class RidgedNode final : public FractalNode<RidgedNode, RidgedParams> {
     h.value *= p_.noise.amplitudeMeters;
     h.grad *= p_.noise.amplitudeMeters;
     return h;
+  }
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    Soa b(p, s);
+    b.ridged(s_, p_.offset, p_.ridgeGain, p.n);
+    b.scaled(p_.noise.amplitudeMeters, p.n, out);
   }
   double maxAbsHeight() const override {
     const double m = p_.offset + kNoiseBound;

@@ -42,4 +42,13 @@ void fbmBatch(const FbmSpec& spec, const double* x, const double* y, const doubl
 void erodedBatch(const FbmSpec& spec, double erosion, const double* x, const double* y,
                  const double* z, std::size_t n, float* value, float* gx, float* gy, float* gz);
 
+// The creased kinds per layers.hpp (makeBillow, makeRidged) with unit amplitude, at points x: the
+// value and its gradient d/dx (docs/math.md section 10). `crest` rounds |n| at its crease
+// (sqrt(n^2 + crest^2) - crest). value, gx, gy and gz are all required.
+void billowBatch(const FbmSpec& spec, double crest, const double* x, const double* y, const double* z,
+                 std::size_t n, float* value, float* gx, float* gy, float* gz);
+void ridgedBatch(const FbmSpec& spec, double crest, double offset, double ridgeGain, const double* x,
+                 const double* y, const double* z, std::size_t n, float* value, float* gx, float* gy,
+                 float* gz);
+
 }  // namespace regolith::terrain::simd

@@ -42,7 +42,9 @@ std::string hashHex(std::uint64_t h);       // 16 lowercase hex digits
 
 // 2: checksums seeded with the world hash (a row spliced in from another store fails them), and
 // rows checked against the store's tile layout before anything is allocated for them.
-inline constexpr int kTileStoreFormatVersion = 2;
+// 3: billow and ridged layers bake through their SIMD kernels (float lanes), so tiles of worlds
+// that use them differ from version 2's in the last bits.
+inline constexpr int kTileStoreFormatVersion = 3;
 
 struct TileStoreMeta {
   int formatVersion = kTileStoreFormatVersion;
