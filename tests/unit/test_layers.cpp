@@ -181,6 +181,49 @@ class CountingNode final : public HeightNode {
 // The batch path evaluates the graph as a DAG: a layer that is also another layer's mask runs
 // once per batch, the masked layer runs only where the mask's weight is not 0, and the result is
 // bit-identical to eval() (which evaluates the graph as a tree).
+// The crater batch path computes each cell's crater once per batch and class (a table in the
+// batch scratch) and must give eval's result bit for bit: on a tile-like patch (cells shared by
+// many points, all cached), on points scattered over the sphere (more cells than the table
+// caches: the direct fallback), with the last class faded in (band limiting), and with one class.
+TEST(Layers, CraterBatchIsEvalBitForBit) {
+  const double R = 1.7374e6;
+  const LayerContext ctx{R};
+  CraterParams cp;
+  cp.maxRadiusMeters = 3e4;
+  cp.classes = 7;
+  cp.density = 0.7;
+  cp.seed = 21;
+  const NodePtr full = makeCraters(ctx, cp);
+  BandLimitMemo memo;
+  const NodePtr faded = full->withoutDetailBelow(3e-4, memo);
+  ASSERT_TRUE(faded && faded->spec().lastClassFade < 1.0) << "the cut fades its last class in";
+  CraterParams one = cp;
+  one.classes = 1;
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<glm::dvec3> patch, scattered;
+  const glm::dvec3 c = glm::normalize(glm::dvec3(0.3, -0.5, 0.8));
+  const glm::dvec3 e1 = glm::normalize(glm::cross(c, glm::dvec3(0, 0, 1))), e2 = glm::cross(c, e1);
+  for (int j = 0; j < 71; ++j)
+    for (int i = 0; i < 71; ++i) patch.push_back(glm::normalize(c + (0.02 * (i - 35) / 35) * e1 + (0.02 * (j - 35) / 35) * e2));
+  for (int i = 0; i < 6000; ++i) scattered.push_back(glm::normalize(glm::dvec3(u(rng), u(rng), u(rng))));
+  int nonzero = 0;
+  for (const NodePtr& node : {full, faded, makeCraters(ctx, one)})
+    for (const auto* pts : {&patch, &scattered}) {
+      std::vector<HeightSample> out(pts->size());
+      node->evalBatch(pts->data(), pts->size(), out.data());
+      for (std::size_t i = 0; i < pts->size(); ++i) {
+        const HeightSample r = node->eval((*pts)[i]);
+        ASSERT_EQ(out[i].value, r.value) << i;
+        ASSERT_EQ(out[i].grad.x, r.grad.x) << i;
+        ASSERT_EQ(out[i].grad.y, r.grad.y) << i;
+        ASSERT_EQ(out[i].grad.z, r.grad.z) << i;
+        nonzero += r.value != 0.0;
+      }
+    }
+  EXPECT_GT(nonzero, 5000) << "the points see craters";
+}
+
 TEST(Layers, BatchEvaluatesSharedNodesOnceAndSkipsMaskedOutPoints) {
   auto shared = std::make_shared<CountingNode>(-50.0);  // the mask's weight is 0 at about half
   auto masked = std::make_shared<CountingNode>(10.0);

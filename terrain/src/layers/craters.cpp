@@ -112,54 +112,140 @@ class CraterNode final : public HeightNode {
   // so every crater's ejecta (chord q_e rho <= 1/2 cell) reaches only points within half a cell
   // of its centre: the 2x2x2 block of cells nearest x holds every crater that can reach x, and
   // at most 8 craters of a class overlap anywhere.
-  void addClass(int j, const glm::dvec3& x, HeightSample& h) const {
+  // What class j's cells share: the radius range, the lattice scale and the seed.
+  struct ClassConsts {
+    double rmin, k, lo;
+    std::uint32_t seed;
+  };
+  ClassConsts classConsts(int j) const {
     const double rmax = p_.maxRadiusMeters / std::ldexp(1.0, j);
-    const double rmin = 0.5 * rmax;
-    const double k = R_ / (2.0 * p_.ejectaReach * rmax);  // lattice units per unit x
-    const std::uint32_t seed = octaveSeed(p_.seed ^ 0xC3A7E125u, j);
-    const glm::dvec3 p = k * x;
-    // First cell of the 2x2x2 block covering [p - 1/2, p + 1/2] on each axis.
-    const std::int64_t c0[3] = {static_cast<std::int64_t>(std::floor(p.x - 0.5)),
-                                static_cast<std::int64_t>(std::floor(p.y - 0.5)),
-                                static_cast<std::int64_t>(std::floor(p.z - 0.5))};
-    const double qe = p_.ejectaReach;
-    const double lo = std::pow(rmin / rmax, p_.powerLawSlope);
+    return {0.5 * rmax, R_ / (2.0 * p_.ejectaReach * rmax),  // lattice units per unit x
+            std::pow(0.5, p_.powerLawSlope),                  // (rmin / rmax)^b
+            octaveSeed(p_.seed ^ 0xC3A7E125u, j)};
+  }
+  // The crater of one lattice cell, if it has one: its centre pc (lattice units), rim radius r
+  // (metres) and rho (the rim radius as a chord, lattice units). A function of the cell alone, so
+  // a batch computes it once per cell (evalPoints) and gets what eval gets bit for bit.
+  struct Crater {
+    glm::dvec3 pc;
+    double r, rho;
+    bool present;
+  };
+  Crater craterAt(const ClassConsts& c, std::int64_t cx, std::int64_t cy, std::int64_t cz) const {
+    const std::uint32_t h0 = latticeHash(c.seed, cx, cy, cz);
+    if (unit(h0) >= p_.density) return {glm::dvec3(0.0), 0.0, 0.0, false};
+    const std::uint32_t h1 = latticeHash(h0, cx, cy, cz), h2 = latticeHash(h1, cx, cy, cz),
+                        h3 = latticeHash(h2, cx, cy, cz), h4 = latticeHash(h3, cx, cy, cz);
+    const glm::dvec3 pc{double(cx) + unit(h1), double(cy) + unit(h2), double(cz) + unit(h3)};
+    // Power law N(>r) ~ r^-b truncated to [rmin, rmax], by inverse CDF.
+    const double u = unit(h4);
+    const double r = c.rmin * std::pow(1.0 - u * (1.0 - c.lo), -1.0 / p_.powerLawSlope);
+    const double rho = c.k * 2.0 * std::sin(r / (2.0 * R_));  // rim radius as a chord
+    return {pc, r, rho, true};
+  }
+  // First cell of the 2x2x2 block covering [p - 1/2, p + 1/2] on each axis.
+  static void firstCell(const glm::dvec3& p, std::int64_t c0[3]) {
+    c0[0] = static_cast<std::int64_t>(std::floor(p.x - 0.5));
+    c0[1] = static_cast<std::int64_t>(std::floor(p.y - 0.5));
+    c0[2] = static_cast<std::int64_t>(std::floor(p.z - 0.5));
+  }
+  // One crater's height and gradient at lattice point p, added to h.
+  void addCrater(const Crater& cr, const ClassConsts& c, const glm::dvec3& p, HeightSample& h) const {
+    const double k = c.k, qe = p_.ejectaReach, rho = cr.rho, r = cr.r;
+    const glm::dvec3 d = p - cr.pc;
+    const double q2 = glm::dot(d, d) / (rho * rho);
+    if (q2 >= qe * qe) return;
+    const double D = p_.depthRatio * 2.0 * r, Hr = p_.rimRatio * 2.0 * r;
+    // C3 profile: the bowl Hr - (Hr + D) (1 - q^2)^4 and the ejecta Hr (1 - S7(t)) both
+    // have their first three derivatives zero at the rim (q = 1), and the ejecta at its
+    // outer edge, so the height has continuous derivatives up to the third everywhere
+    // (what a Hermite tile's order of convergence needs).
+    if (q2 <= 1.0) {
+      const double a = 1.0 - q2, a2 = a * a;
+      h.value += Hr - (Hr + D) * a2 * a2;
+      h.grad += (k * 8.0 * (Hr + D) * a2 * a / (rho * rho)) * d;
+    } else {
+      const double q = std::sqrt(q2);
+      const double t = (q - 1.0) / (qe - 1.0);
+      const double om = 1.0 - t;
+      h.value += Hr * (1.0 - smoothStep7(t));
+      const double dE = -140.0 * t * t * t * om * om * om;
+      h.grad += (k * Hr * dE / ((qe - 1.0) * rho * rho * q)) * d;
+    }
+  }
+
+  // Class j: rim radii in [rmax/2, rmax], rmax = maxRadius / 2^j; lattice cell = 2 reach rmax,
+  // so every crater's ejecta (chord q_e rho <= 1/2 cell) reaches only points within half a cell
+  // of its centre: the 2x2x2 block of cells nearest x holds every crater that can reach x, and
+  // at most 8 craters of a class overlap anywhere.
+  void addClass(int j, const glm::dvec3& x, HeightSample& h) const {
+    const ClassConsts c = classConsts(j);
+    const glm::dvec3 p = c.k * x;
+    std::int64_t c0[3];
+    firstCell(p, c0);
     for (int dz = 0; dz <= 1; ++dz)
       for (int dy = 0; dy <= 1; ++dy)
         for (int dx = 0; dx <= 1; ++dx) {
-          const std::int64_t cx = c0[0] + dx, cy = c0[1] + dy, cz = c0[2] + dz;
-          const std::uint32_t h0 = latticeHash(seed, cx, cy, cz);
-          if (unit(h0) >= p_.density) continue;
-          const std::uint32_t h1 = latticeHash(h0, cx, cy, cz), h2 = latticeHash(h1, cx, cy, cz),
-                              h3 = latticeHash(h2, cx, cy, cz), h4 = latticeHash(h3, cx, cy, cz);
-          const glm::dvec3 pc{double(cx) + unit(h1), double(cy) + unit(h2), double(cz) + unit(h3)};
-          // Power law N(>r) ~ r^-b truncated to [rmin, rmax], by inverse CDF.
-          const double u = unit(h4);
-          const double r = rmin * std::pow(1.0 - u * (1.0 - lo), -1.0 / p_.powerLawSlope);
-          const double rho = k * 2.0 * std::sin(r / (2.0 * R_));  // rim radius as a chord
-          const glm::dvec3 d = p - pc;
-          const double q2 = glm::dot(d, d) / (rho * rho);
-          if (q2 >= qe * qe) continue;
-          const double D = p_.depthRatio * 2.0 * r, Hr = p_.rimRatio * 2.0 * r;
-          // C3 profile: the bowl Hr - (Hr + D) (1 - q^2)^4 and the ejecta Hr (1 - S7(t)) both
-          // have their first three derivatives zero at the rim (q = 1), and the ejecta at its
-          // outer edge, so the height has continuous derivatives up to the third everywhere
-          // (what a Hermite tile's order of convergence needs).
-          if (q2 <= 1.0) {
-            const double a = 1.0 - q2, a2 = a * a;
-            h.value += Hr - (Hr + D) * a2 * a2;
-            h.grad += (k * 8.0 * (Hr + D) * a2 * a / (rho * rho)) * d;
-          } else {
-            const double q = std::sqrt(q2);
-            const double t = (q - 1.0) / (qe - 1.0);
-            const double om = 1.0 - t;
-            h.value += Hr * (1.0 - smoothStep7(t));
-            const double dE = -140.0 * t * t * t * om * om * om;
-            h.grad += (k * Hr * dE / ((qe - 1.0) * rho * rho * q)) * d;
-          }
+          const Crater cr = craterAt(c, c0[0] + dx, c0[1] + dy, c0[2] + dz);
+          if (cr.present) addCrater(cr, c, p, h);
         }
   }
 
+ public:
+  // The batch path: what eval does, with each cell's crater (two hashes to five, a pow and a sin)
+  // computed once per batch and class instead of once per point that sees the cell (every point
+  // sees 8 cells per class, and a tile's neighbouring points share them). An open-addressed table
+  // in the batch scratch; a table more than half full stops caching and computes directly, so
+  // the results equal eval's bit for bit either way.
+  void evalPoints(const PointSet& ps, HeightSample* out, BatchScratch& s) const override {
+    constexpr std::size_t kSlots = 4096;  // a power of two
+    struct Slot {
+      std::int64_t cx, cy, cz;
+      Crater cr;
+      bool used;
+    };
+    Slot* table = s.take<Slot>(kSlots);
+    HeightSample* last = s.take<HeightSample>(ps.n);
+    for (std::size_t i = 0; i < ps.n; ++i) out[i] = last[i] = HeightSample{};
+    for (int j = 0; j < p_.classes; ++j) {
+      const ClassConsts c = classConsts(j);
+      HeightSample* acc = j + 1 < p_.classes ? out : last;
+      for (std::size_t t = 0; t < kSlots; ++t) table[t].used = false;
+      std::size_t filled = 0;
+      auto lookup = [&](std::int64_t cx, std::int64_t cy, std::int64_t cz) -> Crater {
+        std::uint64_t hsh = std::uint64_t(cx) * 0x9E3779B97F4A7C15ull ^ std::uint64_t(cy) * 0xC2B2AE3D27D4EB4Full ^
+                            std::uint64_t(cz) * 0x165667B19E3779F9ull;
+        hsh ^= hsh >> 29;
+        for (std::size_t t = hsh & (kSlots - 1);; t = (t + 1) & (kSlots - 1)) {
+          Slot& sl = table[t];
+          if (!sl.used) {
+            if (2 * filled >= kSlots) return craterAt(c, cx, cy, cz);  // full enough: no caching
+            sl = {cx, cy, cz, craterAt(c, cx, cy, cz), true};
+            ++filled;
+            return sl.cr;
+          }
+          if (sl.cx == cx && sl.cy == cy && sl.cz == cz) return sl.cr;
+        }
+      };
+      for (std::size_t i = 0; i < ps.n; ++i) {
+        const glm::dvec3 p = c.k * ps.x[i];
+        std::int64_t c0[3];
+        firstCell(p, c0);
+        for (int dz = 0; dz <= 1; ++dz)
+          for (int dy = 0; dy <= 1; ++dy)
+            for (int dx = 0; dx <= 1; ++dx) {
+              const Crater cr = lookup(c0[0] + dx, c0[1] + dy, c0[2] + dz);
+              if (cr.present) addCrater(cr, c, p, acc[i]);
+            }
+      }
+    }
+    for (std::size_t i = 0; i < ps.n; ++i) {
+      out[i].value += fade_ * last[i].value;
+      out[i].grad += fade_ * last[i].grad;
+    }
+  }
+
+ private:
   CraterParams p_;
   double R_;
   double fade_ = 1.0;  // weight of the last class
