@@ -198,6 +198,25 @@ TEST(NoiseSimd, FbmMatchesScalarReference) {
   });
 }
 
+// A node's batch path (SIMD for the noise kinds) against its eval in double at points xs.
+Errors batchAgainstEval(const rt::HeightNode& node, const std::vector<glm::dvec3>& xs) {
+  std::vector<rt::NoiseSample> ref(xs.size());
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    const rt::HeightSample h = node.eval(xs[i]);
+    ref[i] = {h.value, h.grad};
+  }
+  std::vector<rt::HeightSample> out(xs.size());
+  node.evalBatch(xs.data(), xs.size(), out.data());
+  Batch got(xs.size());
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    got.v[i] = float(out[i].value);
+    got.gx[i] = float(out[i].grad.x);
+    got.gy[i] = float(out[i].grad.y);
+    got.gz[i] = float(out[i].grad.z);
+  }
+  return compare(ref, got, true);
+}
+
 // Eroded fBm (the Hessian kernels and the erosion sums) against ErodedNode::eval in double, at
 // the fBm scales, for no, moderate and strong erosion: the same measures and tolerance as fBm.
 TEST(NoiseSimd, ErodedMatchesScalarReference) {
@@ -216,21 +235,7 @@ TEST(NoiseSimd, ErodedMatchesScalarReference) {
           p.noise.seed = kSeed;
           p.erosion = erosion;
           const rt::NodePtr node = rt::makeEroded(rt::LayerContext{1.0}, p);
-          std::vector<rt::NoiseSample> ref(x.size());
-          for (std::size_t i = 0; i < x.size(); ++i) {
-            const rt::HeightSample h = node->eval(xs[i]);
-            ref[i] = {h.value, h.grad};
-          }
-          std::vector<rt::HeightSample> out(x.size());
-          node->evalBatch(xs.data(), xs.size(), out.data());
-          Batch got(x.size());
-          for (std::size_t i = 0; i < x.size(); ++i) {
-            got.v[i] = float(out[i].value);
-            got.gx[i] = float(out[i].grad.x);
-            got.gy[i] = float(out[i].grad.y);
-            got.gz[i] = float(out[i].grad.z);
-          }
-          const Errors e = compare(ref, got, true);
+          const Errors e = batchAgainstEval(*node, xs);
           std::printf("[simd-vs-scalar] %-6s eroded8 %-7s k0=%-9g e=%-4g value %.2e grad %.2e\n",
                       t.name.c_str(), rt::toString(b), fbmK0(k), erosion, e.value, e.grad);
           EXPECT_LT(e.value, tol::kSimdVsScalar) << rt::toString(b) << " k0=" << fbmK0(k);
@@ -269,21 +274,7 @@ TEST(NoiseSimd, CreasedKindsMatchScalarReference) {
             node = rt::makeRidged(rt::LayerContext{1.0}, rp);
             name = kind == 1 ? "ridged8/g8" : "ridged8/g.5";
           }
-          std::vector<rt::NoiseSample> ref(x.size());
-          for (std::size_t i = 0; i < x.size(); ++i) {
-            const rt::HeightSample h = node->eval(xs[i]);
-            ref[i] = {h.value, h.grad};
-          }
-          std::vector<rt::HeightSample> out(x.size());
-          node->evalBatch(xs.data(), xs.size(), out.data());
-          Batch got(x.size());
-          for (std::size_t i = 0; i < x.size(); ++i) {
-            got.v[i] = float(out[i].value);
-            got.gx[i] = float(out[i].grad.x);
-            got.gy[i] = float(out[i].grad.y);
-            got.gz[i] = float(out[i].grad.z);
-          }
-          const Errors e = compare(ref, got, true);
+          const Errors e = batchAgainstEval(*node, xs);
           std::printf("[simd-vs-scalar] %-6s %-11s %-7s k0=%-9g value %.2e grad %.2e\n", t.name.c_str(), name,
                       rt::toString(b), fbmK0(k), e.value, e.grad);
           EXPECT_LT(e.value, tol::kSimdVsScalar) << name << " " << rt::toString(b) << " k0=" << fbmK0(k);

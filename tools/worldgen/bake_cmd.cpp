@@ -31,9 +31,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double secondsSince(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
 
 std::vector<double> parseNumbers(const std::string& s, const char* what) {
   std::vector<double> v;
@@ -180,6 +177,13 @@ BakeLoopStats bakeLoop(const Body& body, TileStore& store, const BakeLoopOptions
   st.threads = threads;
   st.secs = secondsSince(tb);
   return st;
+}
+
+double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+void printCorrupt(const TileStore::CheckResult& res) {
+  for (const auto& [k, why] : res.bad) std::printf("CORRUPT %s: %s\n", k.toString().c_str(), why.c_str());
+  for (const auto& why : res.badRows) std::printf("CORRUPT row: %s\n", why.c_str());
 }
 
 double compactIfWorthIt(TileStore& store, const char* tool) {
@@ -431,8 +435,7 @@ int runVerify(const Body* body, const VerifyArgs& a) {
   const auto t0 = Clock::now();
   const auto res = store.verify();
   const double s = secondsSince(t0);
-  for (const auto& [k, why] : res.bad) std::printf("CORRUPT %s: %s\n", k.toString().c_str(), why.c_str());
-  for (const auto& why : res.badRows) std::printf("CORRUPT row: %s\n", why.c_str());
+  printCorrupt(res);
   std::printf("checked %zu tiles of %s in %.2f s: %zu corrupted\n", res.checked, a.store.c_str(), s,
               res.bad.size() + res.badRows.size());
   if (!res.bad.empty() || !res.badRows.empty()) rc = 1;

@@ -1,5 +1,6 @@
 #pragma once
 // worldgen bake / merge / verify: the tile store commands (docs/bake.md).
+#include <chrono>
 #include <cstdio>
 #include <functional>
 #include <optional>
@@ -62,6 +63,11 @@ inline constexpr double kCompactSlack = 0.10;
 // Compacts `store` when its slack is at least kCompactSlack; returns the seconds spent. A failed
 // compaction is a warning (every tile is committed).
 double compactIfWorthIt(terrain::TileStore& store, const char* tool);
+
+// Seconds since t0 on the steady clock (the bake's timings).
+double secondsSince(std::chrono::steady_clock::time_point t0);
+// One `CORRUPT <key>: <reason>` line (or `CORRUPT row: ...`) per bad row of a verification.
+void printCorrupt(const terrain::TileStore::CheckResult& res);
 
 // Fault injection for tests/tools: REGOLITH_BAKE_TEST_KILL_AFTER=K makes the bake SIGKILL itself
 // once K tiles are handed to a commit; REGOLITH_BAKE_TEST_KILL_RANK=r limits that to MPI rank r.

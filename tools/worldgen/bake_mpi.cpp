@@ -56,7 +56,6 @@ int runBakeMpi(const Body&, const BakeArgs&) {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double secondsSince(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 constexpr int kTagRequest = 1;  // worker -> 0: u64 {tiles committed so far, keys wanted}
 constexpr int kTagWork = 2;     // 0 -> worker: u64 packed keys; none: no more work
@@ -297,8 +296,7 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
         if (!std::binary_search(have.begin(), have.end(), k.pack())) ++missing;
     }
     const double verifySecs = secondsSince(tv);
-    for (const auto& [k, why] : res.bad) std::printf("CORRUPT %s: %s\n", k.toString().c_str(), why.c_str());
-    for (const auto& why : res.badRows) std::printf("CORRUPT row: %s\n", why.c_str());
+    printCorrupt(res);
     std::printf("bake: verified %zu tiles of %s in %.2f s: %zu corrupted, %zu of the selection missing\n", res.checked,
                 a.output.c_str(), verifySecs, res.bad.size() + res.badRows.size(), missing);
     if (!res.bad.empty() || !res.badRows.empty() || missing) {
