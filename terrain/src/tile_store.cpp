@@ -13,6 +13,9 @@
 #include <map>
 #include <mutex>
 #include <sstream>
+#include <string_view>
+
+#include <unistd.h>
 
 #include <sqlite3.h>
 #include <tbb/parallel_for.h>
@@ -441,6 +444,14 @@ TileStore::TileStore(const std::string& path, StoreMode mode, const TileStoreMet
   impl_->path = path;
   std::error_code ec;
   const bool exists = std::filesystem::exists(path, ec);
+  if (exists && std::filesystem::is_directory(path, ec)) {
+    if (mode == StoreMode::Create)
+      throw Error("tile store " + path + ": already exists (use resume, or remove it)");
+    if (mode != StoreMode::ReadOnly && !expect)
+      throw Error("tile store " + path + ": creating or resuming needs the world's metadata");
+    openSet(mode, expect);
+    return;
+  }
   if (mode == StoreMode::Create && exists)
     throw Error("tile store " + path + ": already exists (use resume, or remove it)");
   if (mode == StoreMode::ReadOnly && !exists) throw Error("tile store " + path + ": no such file");
@@ -567,6 +578,13 @@ TileStore::TileStore(const std::string& path, StoreMode mode, const TileStoreMet
 TileStore::~TileStore() = default;
 
 void TileStore::writeMeta(bool begin) {
+  if (isSet()) {
+    for (auto& part : parts_) {
+      part->meta_.maxLevel = std::max(part->meta_.maxLevel, meta_.maxLevel);
+      part->writeMeta(begin);
+    }
+    return;
+  }
   std::lock_guard<std::mutex> lk(impl_->mu);
   const std::pair<const char*, std::string> rows[] = {
       {"format_version", std::to_string(meta_.formatVersion)},
@@ -598,6 +616,7 @@ void TileStore::writeMeta(bool begin) {
 }
 
 bool TileStore::contains(const TileKey& key) const {
+  if (isSet()) return owner(key.pack()).contains(key);
   std::lock_guard<std::mutex> lk(impl_->mu);
   sqlite3_stmt* s = impl_->has.s;
   sqlite3_reset(s);
@@ -610,6 +629,7 @@ bool TileStore::contains(const TileKey& key) const {
 }
 
 std::size_t TileStore::count() const {
+  if (isSet()) return keys().size();
   std::lock_guard<std::mutex> lk(impl_->mu);
   Stmt s;
   impl_->prepare(s, "SELECT COUNT(*) FROM tiles");
@@ -619,6 +639,15 @@ std::size_t TileStore::count() const {
 }
 
 std::vector<std::uint64_t> TileStore::keys() const {
+  if (isSet()) {
+    // A part's rows outside its runs (copies of another part's tiles) are not the set's.
+    std::vector<std::uint64_t> out;
+    for (std::size_t p = 0; p < parts_.size(); ++p)
+      for (const std::uint64_t k : parts_[p]->keys())
+        if (runPart_[runOf(k)] == p) out.push_back(k);
+    std::sort(out.begin(), out.end());
+    return out;
+  }
   std::lock_guard<std::mutex> lk(impl_->mu);
   Stmt s;
   impl_->prepare(s, "SELECT key FROM tiles");
@@ -632,6 +661,7 @@ std::vector<std::uint64_t> TileStore::keys() const {
 }
 
 std::optional<TileStore::RawTile> TileStore::getRaw(const TileKey& key) const {
+  if (isSet()) return owner(key.pack()).getRaw(key);
   std::lock_guard<std::mutex> lk(impl_->mu);
   sqlite3_stmt* s = impl_->get.s;
   sqlite3_reset(s);
@@ -748,6 +778,14 @@ void TileStore::put(const std::vector<HermiteTile>& tiles) {
 }
 
 void TileStore::put(const std::vector<CheckedRow>& rows) {
+  if (isSet()) {
+    // Each row to the part that owns its key: one transaction per part.
+    std::vector<std::vector<CheckedRow>> per(parts_.size());
+    for (const auto& row : rows) per[runPart_[runOf(row.raw_.key)]].push_back(row);
+    for (std::size_t p = 0; p < parts_.size(); ++p)
+      if (!per[p].empty()) parts_[p]->put(per[p]);
+    return;
+  }
   if (impl_->readOnly) throw Error("tile store " + path_ + ": opened read-only");
   for (const auto& row : rows)
     if (row.worldHash_ != meta_.worldHash)
@@ -790,11 +828,34 @@ void TileStore::put(const std::vector<CheckedRow>& rows) {
 
 std::vector<TileStore::RawTile> TileStore::rawAfter(std::optional<std::uint64_t> after,
                                                     std::size_t limit) const {
+  if (!isSet()) return rawRange(after, std::nullopt, limit);
+  // The runs in key order, each read from its part up to the next run's start.
+  std::vector<RawTile> out;
+  if (after && std::int64_t(*after) == INT64_MAX) return out;
+  std::size_t r = after ? runOf(std::uint64_t(std::int64_t(*after) + 1)) : 0;
+  std::optional<std::uint64_t> from = after;
+  for (; r < runStart_.size() && out.size() < limit; ++r) {
+    const std::optional<std::int64_t> end =
+        r + 1 < runStart_.size() ? std::optional<std::int64_t>(runStart_[r + 1]) : std::nullopt;
+    auto rows = parts_[runPart_[r]]->rawRange(from, end, limit - out.size());
+    for (auto& row : rows) out.push_back(std::move(row));
+    if (end) from = std::uint64_t(*end - 1);  // the next run starts at *end
+  }
+  return out;
+}
+
+std::vector<TileStore::RawTile> TileStore::rawRange(std::optional<std::uint64_t> after,
+                                                    std::optional<std::int64_t> before, std::size_t limit) const {
   std::lock_guard<std::mutex> lk(impl_->mu);
   Stmt s;
-  impl_->prepare(s, after ? "SELECT key, raw_size, checksum, data FROM tiles WHERE key > ?1 ORDER BY key LIMIT ?2"
-                          : "SELECT key, raw_size, checksum, data FROM tiles ORDER BY key LIMIT ?2");
+  static const char* const sql[4] = {
+      "SELECT key, raw_size, checksum, data FROM tiles ORDER BY key LIMIT ?2",
+      "SELECT key, raw_size, checksum, data FROM tiles WHERE key > ?1 ORDER BY key LIMIT ?2",
+      "SELECT key, raw_size, checksum, data FROM tiles WHERE key < ?3 ORDER BY key LIMIT ?2",
+      "SELECT key, raw_size, checksum, data FROM tiles WHERE key > ?1 AND key < ?3 ORDER BY key LIMIT ?2"};
+  impl_->prepare(s, sql[(after ? 1 : 0) + (before ? 2 : 0)]);
   if (after) sqlite3_bind_int64(s.s, 1, static_cast<sqlite3_int64>(*after));
+  if (before) sqlite3_bind_int64(s.s, 3, static_cast<sqlite3_int64>(*before));
   sqlite3_bind_int64(s.s, 2, static_cast<sqlite3_int64>(std::min<std::size_t>(limit, INT64_MAX)));
   std::vector<RawTile> out;
   int rc;
@@ -812,6 +873,10 @@ std::vector<TileStore::RawTile> TileStore::rawAfter(std::optional<std::uint64_t>
 }
 
 void TileStore::compact() {
+  if (isSet()) {
+    for (auto& part : parts_) part->compact();
+    return;
+  }
   if (impl_->readOnly) throw Error("tile store " + path_ + ": opened read-only");
   std::lock_guard<std::mutex> lk(impl_->mu);
   const int rc = sqlite3_exec(impl_->db, "VACUUM", nullptr, nullptr, nullptr);
@@ -819,6 +884,17 @@ void TileStore::compact() {
 }
 
 double TileStore::slack() const {
+  if (isSet()) {  // the parts' slack weighted by their files' sizes
+    double wasted = 0, total = 0;
+    for (const auto& part : parts_) {
+      std::error_code ec;
+      const double bytes = double(std::filesystem::file_size(part->path(), ec));
+      if (ec) continue;
+      wasted += part->slack() * bytes;
+      total += bytes;
+    }
+    return total > 0 ? wasted / total : 0.0;
+  }
   std::lock_guard<std::mutex> lk(impl_->mu);
   auto one = [&](const char* sql) {
     Stmt s;
@@ -981,6 +1057,238 @@ std::vector<std::size_t> TileStore::mergeFrom(const std::vector<const TileStore*
     writeMeta();
   }
   return copiedPer;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Store sets. The index is a text file, every line checked when it is read:
+//   regolith tile store set 1
+//   world_hash <16 hex digits>
+//   parts <P>
+//   part part-0000                      (P lines)
+//   runs <R>
+//   <part index> <first key>            (R lines; keys as 16 hex digits of the packed key, in
+//                                         ascending signed order, the first 8000000000000000)
+//   checksum <XXH64 of every byte before this line, 16 hex digits>
+namespace {
+struct SetIndex {
+  std::uint64_t worldHash = 0;
+  std::vector<std::string> parts;
+  std::vector<std::int64_t> start;
+  std::vector<std::uint32_t> part;
+};
+
+constexpr const char* kSetMagic = "regolith tile store set 1";
+constexpr std::size_t kMaxSetParts = 1u << 20;
+
+bool isPartName(const std::string& name) {
+  constexpr std::string_view prefix = "part-";
+  if (name.size() <= prefix.size() || name.size() > prefix.size() + 7 || name.compare(0, prefix.size(), prefix) != 0)
+    return false;
+  return std::all_of(name.begin() + std::ptrdiff_t(prefix.size()), name.end(), [](char c) { return c >= '0' && c <= '9'; });
+}
+
+std::string formatIndex(const SetIndex& ix) {
+  std::ostringstream os;
+  os << kSetMagic << "\nworld_hash " << hashHex(ix.worldHash) << "\nparts " << ix.parts.size() << "\n";
+  for (const auto& p : ix.parts) os << "part " << p << "\n";
+  os << "runs " << ix.start.size() << "\n";
+  for (std::size_t r = 0; r < ix.start.size(); ++r) os << ix.part[r] << " " << hashHex(std::uint64_t(ix.start[r])) << "\n";
+  std::string body = os.str();
+  return body + "checksum " + hashHex(xxh64(body.data(), body.size())) + "\n";
+}
+
+SetIndex parseIndex(const std::string& text, const std::string& where) {
+  auto bad = [&](const std::string& why) {
+    return Error("tile store set " + where + ": its index is damaged (" + why +
+                 "); rewrite it with `worldgen index` (the parts are not changed)");
+  };
+  const std::size_t cs = text.rfind("checksum ");
+  if (cs == std::string::npos || (cs > 0 && text[cs - 1] != '\n')) throw bad("no checksum line");
+  const std::string sum = text.substr(cs + 9);
+  if (sum != hashHex(xxh64(text.data(), cs)) + "\n") throw bad("checksum mismatch");
+  std::istringstream in(text.substr(0, cs));
+  std::string line;
+  auto next = [&](const char* what) {
+    if (!std::getline(in, line)) throw bad(std::string("it ends before ") + what);
+    return line;
+  };
+  auto hex = [&](const std::string& v, const char* what) {
+    if (v.size() != 16 || v.find_first_not_of("0123456789abcdef") != std::string::npos)
+      throw bad(std::string(what) + " '" + v + "' is not 16 hex digits");
+    return std::uint64_t(std::stoull(v, nullptr, 16));
+  };
+  auto count = [&](const std::string& l, const std::string& key, std::size_t hi) {
+    if (l.compare(0, key.size() + 1, key + " ") != 0) throw bad("expected '" + key + " <n>', got '" + l + "'");
+    const std::string v = l.substr(key.size() + 1);
+    if (v.empty() || v.size() > 10 || v.find_first_not_of("0123456789") != std::string::npos) throw bad(key + " '" + v + "'");
+    const std::size_t n = std::stoull(v);
+    if (n < 1 || n > hi) throw bad(key + " " + v + " is outside [1, " + std::to_string(hi) + "]");
+    return n;
+  };
+  SetIndex ix;
+  if (next("its first line") != kSetMagic) throw bad("not a store set index: first line '" + line + "'");
+  next("world_hash");
+  if (line.compare(0, 11, "world_hash ") != 0) throw bad("expected world_hash, got '" + line + "'");
+  ix.worldHash = hex(line.substr(11), "world_hash");
+  const std::size_t P = count(next("parts"), "parts", kMaxSetParts);
+  for (std::size_t i = 0; i < P; ++i) {
+    next("a part line");
+    if (line.compare(0, 5, "part ") != 0 || !isPartName(line.substr(5))) throw bad("part line '" + line + "'");
+    ix.parts.push_back(line.substr(5));
+  }
+  const std::size_t R = count(next("runs"), "runs", text.size());
+  ix.start.reserve(R);
+  ix.part.reserve(R);
+  for (std::size_t r = 0; r < R; ++r) {
+    next("a run line");
+    const std::size_t sp = line.find(' ');
+    const std::string pi = line.substr(0, sp);
+    if (sp == std::string::npos || pi.empty() || pi.size() > 7 || pi.find_first_not_of("0123456789") != std::string::npos ||
+        std::stoul(pi) >= P)
+      throw bad("run line '" + line + "'");
+    const auto key = std::int64_t(hex(line.substr(sp + 1), "run key"));
+    if (r == 0 ? key != INT64_MIN : key <= ix.start.back()) throw bad("run keys out of order at '" + line + "'");
+    ix.part.push_back(std::uint32_t(std::stoul(pi)));
+    ix.start.push_back(key);
+  }
+  if (std::getline(in, line)) throw bad("unexpected line '" + line + "'");
+  return ix;
+}
+
+std::string readSmallFile(const std::string& path, const std::string& where) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  if (ec) throw Error("tile store set " + where + ": cannot read " + path + ": " + ec.message());
+  if (size > (std::uintmax_t(1) << 31)) throw Error("tile store set " + where + ": index " + path + " is larger than 2 GiB");
+  std::ifstream f(path, std::ios::binary);
+  std::string text((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  if (!f.good() && !f.eof()) throw Error("tile store set " + where + ": cannot read " + path);
+  return text;
+}
+}  // namespace
+
+std::string TileStore::setPartPath(const std::string& dir, int i) {
+  char name[24];
+  std::snprintf(name, sizeof name, "part-%04d", i);
+  return (std::filesystem::path(dir) / name).string();
+}
+
+std::size_t TileStore::runOf(std::uint64_t key) const {
+  const auto it = std::upper_bound(runStart_.begin(), runStart_.end(), std::int64_t(key));
+  return std::size_t(it - runStart_.begin()) - 1;  // runStart_[0] is INT64_MIN
+}
+
+void TileStore::openSet(StoreMode mode, const TileStoreMeta* expect) {
+  const std::string indexPath = (std::filesystem::path(path_) / kSetIndexName).string();
+  std::error_code ec;
+  if (!std::filesystem::exists(indexPath, ec))
+    throw Error("tile store set " + path_ + ": no index in the folder: the bake that makes it has not finished "
+                "(rerun it), or index its part-NNNN stores with `worldgen index " + path_ + "`");
+  const SetIndex ix = parseIndex(readSmallFile(indexPath, path_), path_);
+  for (const auto& name : ix.parts) {
+    const std::string p = (std::filesystem::path(path_) / name).string();
+    if (!std::filesystem::is_regular_file(p, ec))
+      throw Error("tile store set " + path_ + ": its index names part " + name + ", which is missing");
+    parts_.push_back(std::make_unique<TileStore>(p, mode == StoreMode::ReadOnly ? StoreMode::ReadOnly : StoreMode::Resume,
+                                                 expect));
+    const TileStoreMeta& m = parts_.back()->meta();
+    const TileStoreMeta& first = parts_.front()->meta();
+    if (m.worldHash != ix.worldHash || m.N != first.N || m.pad != first.pad || m.projection != first.projection ||
+        m.twist != first.twist)
+      throw Error("tile store set " + path_ + ": part " + name + " holds world hash " + hashHex(m.worldHash) + " (N=" +
+                  std::to_string(m.N) + "), the index says " + hashHex(ix.worldHash) + " (N=" +
+                  std::to_string(first.N) + "): parts of different worlds");
+  }
+  runStart_ = ix.start;
+  runPart_ = ix.part;
+  meta_ = parts_.front()->meta();
+  for (const auto& part : parts_) meta_.maxLevel = std::max(meta_.maxLevel, part->meta().maxLevel);
+  impl_->readOnly = mode == StoreMode::ReadOnly;
+}
+
+TileStore::SetSummary TileStore::indexSet(const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw Error("tile store set " + dir + ": not a folder");
+  std::vector<std::pair<long, std::string>> found;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (isPartName(name) && e.is_regular_file(ec)) found.emplace_back(std::stol(name.substr(5)), name);
+  }
+  if (ec) throw Error("tile store set " + dir + ": cannot list the folder: " + ec.message());
+  if (found.empty()) throw Error("tile store set " + dir + ": no part-NNNN stores in the folder");
+  if (found.size() > kMaxSetParts) throw Error("tile store set " + dir + ": more than 2^20 parts");
+  std::sort(found.begin(), found.end());
+  SetIndex ix;
+  std::vector<std::unique_ptr<TileStore>> parts;
+  for (const auto& f : found) {
+    parts.push_back(std::make_unique<TileStore>((fs::path(dir) / f.second).string(), StoreMode::ReadOnly));
+    const TileStoreMeta& m = parts.back()->meta();
+    const TileStoreMeta& first = parts.front()->meta();
+    if (m.worldHash != first.worldHash || m.N != first.N || m.pad != first.pad || m.projection != first.projection ||
+        m.twist != first.twist)
+      throw Error("tile store set " + dir + ": " + f.second + " holds world hash " + hashHex(m.worldHash) + " (N=" +
+                  std::to_string(m.N) + "), " + found.front().second + " holds " + hashHex(first.worldHash) +
+                  " (N=" + std::to_string(first.N) + "): parts of different worlds");
+    ix.parts.push_back(f.second);
+  }
+  ix.worldHash = parts.front()->meta().worldHash;
+  // Every key with the part that holds it, in signed key order (the stores' order).
+  std::vector<std::pair<std::int64_t, std::uint32_t>> all;
+  for (std::uint32_t p = 0; p < parts.size(); ++p)
+    for (const std::uint64_t k : parts[p]->keys()) all.emplace_back(std::int64_t(k), p);
+  std::sort(all.begin(), all.end());
+  SetSummary sum;
+  sum.parts = parts.size();
+  ix.start.push_back(INT64_MIN);
+  ix.part.push_back(all.empty() ? 0 : all.front().second);
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    if (i > 0 && all[i].first == all[i - 1].first) {  // a copy: the first part keeps the tile
+      const TileKey key = TileKey::unpack(std::uint64_t(all[i].first));
+      const TileStore& a = *parts[all[i - 1].second];
+      const TileStore& b = *parts[all[i].second];
+      const auto ra = a.getRaw(key), rb = b.getRaw(key);
+      if (!ra || !rb || (ra->checksum != rb->checksum && !identicalTiles(a.unpack(*ra), b.unpack(*rb))))
+        throw Error("tile store set " + dir + ": tile " + key.toString() + " differs between " + a.path() + " and " +
+                    b.path());
+      ++sum.duplicates;
+      all[i].second = all[i - 1].second;
+      continue;
+    }
+    ++sum.tiles;
+    if (all[i].second != ix.part.back()) {
+      ix.start.push_back(all[i].first);
+      ix.part.push_back(all[i].second);
+    }
+  }
+  sum.runs = ix.start.size();
+  // Written under a temporary name, read back and compared, then renamed over the old index.
+  const std::string text = formatIndex(ix);
+  const std::string final = (fs::path(dir) / kSetIndexName).string();
+  const std::string tmp = final + ".tmp-" + std::to_string(::getpid());
+  {
+    std::FILE* f = std::fopen(tmp.c_str(), "wb");
+    if (!f) throw Error("tile store set " + dir + ": cannot write " + tmp + ": " + std::strerror(errno));
+    const bool ok = std::fwrite(text.data(), 1, text.size(), f) == text.size() && std::fflush(f) == 0 &&
+                    ::fsync(::fileno(f)) == 0;
+    const int err = errno;
+    if (std::fclose(f) != 0 || !ok) {
+      fs::remove(tmp, ec);
+      throw Error("tile store set " + dir + ": writing its index failed: " + std::strerror(err) +
+                  "; the old index, if any, is unchanged");
+    }
+  }
+  const SetIndex back = parseIndex(readSmallFile(tmp, dir), dir);
+  if (back.start != ix.start || back.part != ix.part || back.parts != ix.parts || back.worldHash != ix.worldHash) {
+    fs::remove(tmp, ec);
+    throw Error("tile store set " + dir + ": its index read back differs from what was written");
+  }
+  fs::rename(tmp, final, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw Error("tile store set " + dir + ": cannot rename its index into place: " + ec.message());
+  }
+  return sum;
 }
 
 }  // namespace regolith::terrain

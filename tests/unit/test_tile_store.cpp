@@ -2,7 +2,8 @@
 // bake -> store -> read equal to body.bakeTile bit for bit (also through Body::attachStore), a
 // flipped byte reported by its key, another world or format version refused with both values, a
 // full disk (a file size limit in a child process) failing with a clear error and leaving the
-// store readable, shards merged equal to one store, concurrent readers.
+// store readable, shards merged equal to one store, store sets read as one store, concurrent
+// readers.
 #include <signal.h>
 #include <sqlite3.h>
 #include <sys/resource.h>
@@ -489,6 +490,137 @@ TEST(TileStore, OverlappingInputsMergeInOnePass) {
     EXPECT_NE(std::string(e.what()).find("differs between"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("c.db"), std::string::npos) << e.what();
   }
+}
+
+// A store set (a folder of part stores and an index) reads as one store: the same keys, rows and
+// tiles as one file holding them, in the same order, however the keys interleave between parts;
+// copies of a tile in two parts count once, a copy that differs is refused, writes go to the part
+// that owns the key, and a damaged, missing or stale index is refused with a clear error.
+TEST(TileStore, StoreSetReadsAsOneStore) {
+  TempDir d;
+  auto body = makeBody(d, "w.toml", worldText(1));
+  const auto keys = keysToLevel(2);
+  const auto tiles = bakeAll(*body, keys);
+  const auto meta = TileStoreMeta::forBody(*body, 2, "test");
+  {
+    TileStore one(d.file("one.db"), StoreMode::Create, &meta);
+    one.put(tiles);
+  }
+  const std::string set = d.file("set");
+  fs::create_directories(set);
+  // Three parts: runs of 5 keys dealt round robin (in bake order), and part 2 also holds a copy
+  // of one of part 0's tiles.
+  for (int i = 0; i < 3; ++i) {
+    TileStore s(TileStore::setPartPath(set, i), StoreMode::Create, &meta);
+    std::vector<HermiteTile> mine;
+    for (std::size_t k = 0; k < keys.size(); ++k)
+      if (int(k / 5 % 3) == i) mine.push_back(tiles[k]);
+    if (i == 2) mine.push_back(tiles[0]);
+    s.put(mine);
+  }
+  try {
+    TileStore early(set, StoreMode::ReadOnly);
+    FAIL() << "a set without an index opened";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no index"), std::string::npos) << e.what();
+  }
+  const TileStore::SetSummary sum = TileStore::indexSet(set);
+  EXPECT_EQ(sum.parts, 3u);
+  EXPECT_EQ(sum.tiles, tiles.size());
+  EXPECT_EQ(sum.duplicates, 1u);
+  EXPECT_GT(sum.runs, 3u);
+  {
+    TileStore one(d.file("one.db"), StoreMode::ReadOnly), s(set, StoreMode::ReadOnly);
+    EXPECT_TRUE(s.isSet());
+    EXPECT_EQ(s.partCount(), 3u);
+    EXPECT_EQ(s.meta().worldHash, meta.worldHash);
+    ASSERT_EQ(s.keys(), one.keys());
+    EXPECT_EQ(s.count(), tiles.size());
+    for (const auto& t : tiles) {
+      ASSERT_TRUE(s.contains(t.key));
+      EXPECT_TRUE(bitEqual(*s.get(t.key), t));
+    }
+    EXPECT_FALSE(s.contains(TileKey::make(0, 3, 0, 0)));
+    EXPECT_FALSE(s.get(TileKey::make(0, 3, 0, 0)).has_value());
+    // A sequential scan in pages of 4 rows: every row once, in the single file's order.
+    std::vector<std::uint64_t> a, b;
+    for (std::optional<std::uint64_t> last;;) {
+      const auto rows = s.rawAfter(last, 4);
+      if (rows.empty()) break;
+      for (const auto& r : rows) a.push_back(r.key);
+      last = rows.back().key;
+    }
+    for (const auto& r : one.rawAfter(std::nullopt, 1u << 20)) b.push_back(r.key);
+    EXPECT_EQ(a, b);
+    const auto res = s.verify();
+    EXPECT_EQ(res.checked, tiles.size());
+    EXPECT_TRUE(res.bad.empty());
+    // Merged into one file, the set equals the single store row for row.
+    TileStore out(d.file("merged.db"), StoreMode::Create, &meta);
+    EXPECT_EQ(out.mergeFrom(s), tiles.size());
+    for (std::uint64_t k : one.keys()) EXPECT_EQ(out.getRaw(TileKey::unpack(k))->blob, one.getRaw(TileKey::unpack(k))->blob);
+    EXPECT_THROW(s.put(std::vector<HermiteTile>{tiles[0]}), Error);  // read-only
+  }
+  // Writes through the set go to the part whose run holds the key, and the index stays valid.
+  const TileKey extra = TileKey::make(3, 3, 5, 6);
+  {
+    TileStore s(set, StoreMode::Resume, &meta);
+    s.put({body->bakeTile(extra)});
+  }
+  {
+    TileStore s(set, StoreMode::ReadOnly);
+    ASSERT_TRUE(s.contains(extra));
+    EXPECT_TRUE(bitEqual(*s.get(extra), body->bakeTile(extra)));
+    EXPECT_EQ(s.count(), tiles.size() + 1);
+  }
+  // A damaged index (one byte changed) is refused, naming the set; so is one naming a lost part.
+  const std::string index = (fs::path(set) / TileStore::kSetIndexName).string();
+  std::string text;
+  {
+    std::ifstream f(index);
+    text.assign(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+  }
+  std::string damaged = text;
+  damaged[damaged.find("runs ") + 5] ^= 1;
+  std::ofstream(index, std::ios::trunc) << damaged;
+  try {
+    TileStore s(set, StoreMode::ReadOnly);
+    FAIL() << "a damaged index was read";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("index is damaged"), std::string::npos) << e.what();
+  }
+  std::ofstream(index, std::ios::trunc) << text;
+  fs::rename(TileStore::setPartPath(set, 1), d.file("lost"));
+  try {
+    TileStore s(set, StoreMode::ReadOnly);
+    FAIL() << "a set with a missing part opened";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("part-0001, which is missing"), std::string::npos) << e.what();
+  }
+  fs::rename(d.file("lost"), TileStore::setPartPath(set, 1));
+  // A copy that differs from the tile it duplicates is refused by indexSet, naming both parts.
+  HermiteTile changed = tiles[1];
+  changed.texels[0][0] += 1.0f;
+  {
+    TileStore s(TileStore::setPartPath(set, 3), StoreMode::Create, &meta);
+    s.put({changed});
+  }
+  try {
+    (void)TileStore::indexSet(set);
+    FAIL() << "differing copies indexed";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("differs between"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("part-0003"), std::string::npos) << e.what();
+  }
+  // A part of another world is refused.
+  fs::remove(TileStore::setPartPath(set, 3));
+  auto other = makeBody(d, "o.toml", worldText(5));
+  const auto mo = TileStoreMeta::forBody(*other, 2, "test");
+  {
+    TileStore s(TileStore::setPartPath(set, 3), StoreMode::Create, &mo);
+    s.put({other->bakeTile(keys[0])});
+  }
+  EXPECT_THROW((void)TileStore::indexSet(set), Error);
 }
 
 TEST(TileStore, ConcurrentReadersGetIdenticalTiles) {

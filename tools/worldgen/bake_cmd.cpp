@@ -378,6 +378,18 @@ std::string coverage(const std::vector<std::size_t>& perLevel, int maxLevel, boo
 }
 }  // namespace
 
+namespace {
+// The tiles a store holds at each level 0..max_level, from its keys alone.
+std::vector<std::size_t> tilesPerLevel(const TileStore& store) {
+  std::vector<std::size_t> perLevel(std::size_t(store.meta().maxLevel) + 1, 0);
+  for (const std::uint64_t k : store.keys()) {
+    const int L = TileKey::unpack(k).level;
+    if (L < int(perLevel.size())) ++perLevel[std::size_t(L)];
+  }
+  return perLevel;
+}
+}  // namespace
+
 int runMerge(const MergeArgs& a) {
   if (a.inputs.empty()) throw Error("merge: no input stores");
   std::vector<std::unique_ptr<TileStore>> inputs;
@@ -403,15 +415,23 @@ int runMerge(const MergeArgs& a) {
               secs, secs > 0 ? double(scanned) / secs : 0.0);
   std::printf("merge: %s now holds %zu tiles (%zu copied)\n", a.output.c_str(), out->count(), copied);
   // A merge of shards that leaves levels short is most often a missing shard: say so.
-  std::vector<std::size_t> perLevel(std::size_t(out->meta().maxLevel) + 1, 0);
-  for (const std::uint64_t k : out->keys()) {
-    const int L = int((k >> 56) & 31);  // the key's level bits (tile_key.hpp)
-    if (L < int(perLevel.size())) ++perLevel[std::size_t(L)];
-  }
+  const std::vector<std::size_t> perLevel = tilesPerLevel(*out);
   bool complete = true;
   const std::string cov = coverage(perLevel, out->meta().maxLevel, &complete);
   std::printf("merge: %s\n", cov.c_str());
   if (!complete) std::fprintf(stderr, "merge: warning: %s is incomplete; was a shard left out?\n", a.output.c_str());
+  return 0;
+}
+
+int runIndex(const std::string& dir) {
+  const auto t0 = Clock::now();
+  const TileStore::SetSummary sum = TileStore::indexSet(dir);
+  const double secs = secondsSince(t0);
+  std::printf("index: %s: %zu parts, %zu tiles in %zu runs of keys (%zu tiles held twice, kept once) in %.2f s\n",
+              dir.c_str(), sum.parts, sum.tiles, sum.runs, sum.duplicates, secs);
+  const TileStore set(dir, StoreMode::ReadOnly);
+  const std::vector<std::size_t> perLevel = tilesPerLevel(set);
+  std::printf("index: %s\n", coverage(perLevel, set.meta().maxLevel).c_str());
   return 0;
 }
 

@@ -21,7 +21,6 @@ struct BakeArgs {
   bool shardFromEnv = false;  // i/n from the job array's variables (Slurm, Grid Engine, PBS)
   int shardCount = 0;   // n for schedulers that export only the index (PBS); 0: from the environment
   bool mpi = false;     // share the keys dynamically between MPI ranks (bake_mpi.cpp)
-  bool keepShards = false;  // --mpi: keep the per-rank shard stores after the merge
   int threads = 0;      // 0: TBB default
   int batch = 0;        // tiles per transaction (0: automatic)
   std::string output;
@@ -31,7 +30,8 @@ struct BakeArgs {
 int runBake(const terrain::Body& body, const BakeArgs& a);
 
 // `mpirun -n P worldgen bake ... --mpi`: rank 0 hands out batches of keys, every rank bakes into
-// its own shard store next to the output, and rank 0 merges and verifies them (bake_mpi.cpp).
+// its own part of a store set (the output folder) and verifies it, and rank 0 writes the set's
+// index (bake_mpi.cpp).
 // Throws Error in a build without MPI, saying how to enable it.
 int runBakeMpi(const terrain::Body& body, const BakeArgs& a);
 // Whether this process was started by an MPI launcher with more than one rank (its variables).
@@ -89,6 +89,9 @@ struct MergeArgs {
   std::vector<std::string> inputs;
 };
 int runMerge(const MergeArgs& a);
+
+// `worldgen index DIR`: the index of a store set from what its part-NNNN stores hold.
+int runIndex(const std::string& dir);
 
 struct VerifyArgs {
   std::string store;

@@ -1,12 +1,14 @@
 // worldgen bake --mpi (docs/bake.md, "Bakes on a cluster"): rank 0 hands out batches of tile keys
 // on request (tile cost varies more than 10x between sea and mountains, so a static split leaves
-// ranks idle), every rank bakes into its own crash-safe shard store next to the output, and rank
-// 0 merges the shards into the output, verifies it and removes them.
+// ranks idle), and every rank bakes into its own crash-safe part of a store set: the output is a
+// folder holding part-0000 .. part-<P-1> and an index (tile_store.hpp). When every rank is done,
+// each verifies its own part (all at once), and rank 0 writes the index from the keys the parts
+// hold. No tile is copied after the bake, so nothing after it grows with the tiles' bytes.
 //
-// Resuming: rank 0 lists what the output and every shard file next to it already hold (shards of
-// an earlier run with another rank count included) and hands out only the rest; the merge copies
-// whatever the output lacks. Tiles are deterministic, so a resumed bake's output holds the same
-// rows, byte for byte, as a bake run straight through (tests/tools/test_bake_mpi.sh).
+// Resuming: rank 0 lists what every part in the folder already holds (parts of an earlier run
+// with another rank count included) and hands out only the rest. Tiles are deterministic, so a
+// resumed bake's store holds the same tiles, byte for byte, as a bake run straight through
+// (tests/tools/test_bake_mpi.sh).
 #include "bake_cmd.hpp"
 
 #include <cstdlib>
@@ -72,26 +74,18 @@ void quietBarrier() {
   }
 }
 
-std::string shardPath(const std::string& output, int rank) { return output + ".shard-" + std::to_string(rank); }
-
-// Every shard file next to `output` (OUTPUT.shard-<digits>; not their SQLite journals), in rank order.
-std::vector<std::string> shardFiles(const std::string& output) {
+// Every part-<digits> store in the set's folder (not their SQLite journals), in name order.
+std::vector<std::string> partFiles(const std::string& dir) {
   namespace fs = std::filesystem;
-  const fs::path out(output);
-  const fs::path dir = out.has_parent_path() ? out.parent_path() : fs::path(".");
-  const std::string prefix = out.filename().string() + ".shard-";
-  std::vector<std::pair<long, std::string>> found;
+  std::vector<std::string> paths;
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
-    if (name.rfind(prefix, 0) != 0 || name.size() == prefix.size() || name.size() > prefix.size() + 6) continue;
-    const std::string digits = name.substr(prefix.size());
-    if (!std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; })) continue;
-    found.emplace_back(std::stol(digits), (dir / name).string());
+    if (name.rfind("part-", 0) != 0 || name.size() == 5 || name.size() > 12) continue;
+    if (!std::all_of(name.begin() + 5, name.end(), [](char c) { return c >= '0' && c <= '9'; })) continue;
+    paths.push_back(e.path().string());
   }
-  std::sort(found.begin(), found.end());
-  std::vector<std::string> paths;
-  for (auto& f : found) paths.push_back(std::move(f.second));
+  std::sort(paths.begin(), paths.end());
   return paths;
 }
 
@@ -120,46 +114,51 @@ class WorkPool {
 
 int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
   const auto t0 = Clock::now();
-  const TileStoreMeta outMeta = TileStoreMeta::forBody(body, a.maxLevel, a.creator);
-  const TileStoreMeta shardMeta = TileStoreMeta::forBody(body, a.maxLevel, a.creator + " --mpi (shard)");
+  const TileStoreMeta meta = TileStoreMeta::forBody(body, a.maxLevel, a.creator + " --mpi");
   BakeLoopOptions o;
   o.threads = a.threads;
   o.batch = a.batch;
   o.killAfter = testKillAfter(rank);
 
-  // 1. Every rank opens (creates, or recovers after a kill) its own shard.
-  auto mine = std::make_unique<TileStore>(shardPath(a.output, rank), StoreMode::Resume, &shardMeta);
+  // 1. Rank 0 makes the set's folder; then every rank opens (creates, or recovers after a kill)
+  //    its own part.
+  if (rank == 0) std::filesystem::create_directories(a.output);
+  quietBarrier();
+  const std::string partPath = TileStore::setPartPath(a.output, rank);
+  auto mine = std::make_unique<TileStore>(partPath, StoreMode::Resume, &meta);
   quietBarrier();
 
-  // 2. Rank 0 lists the selection and what the output and every shard already hold.
+  // 2. Rank 0 lists the selection and what every part already holds. The keys go out in the
+  //    stores' order (ascending signed key), so each batch is one run of keys: a part's rows
+  //    arrive in order, and the index needs about one line per batch.
   std::vector<TileKey> selected;
   std::unique_ptr<WorkPool> pool;
   std::size_t skipped = 0;
   if (rank == 0) {
     selected = selectKeys(body, a.maxLevel, a.faces, a.region);
     std::unordered_set<std::uint64_t> present;
-    std::vector<std::string> sources = shardFiles(a.output);
-    if (std::filesystem::exists(a.output)) sources.insert(sources.begin(), a.output);
-    for (const auto& path : sources) {
-      TileStore s(path, StoreMode::ReadOnly, &outMeta);  // a store of another world is refused
+    for (const auto& path : partFiles(a.output)) {
+      TileStore s(path, StoreMode::ReadOnly, &meta);  // a store of another world is refused
       for (const std::uint64_t k : s.keys()) present.insert(k);
     }
     std::vector<TileKey> pending;
     for (const TileKey& k : selected)
       if (!present.count(k.pack())) pending.push_back(k);
+    std::sort(pending.begin(), pending.end(),
+              [](const TileKey& x, const TileKey& y) { return std::int64_t(x.pack()) < std::int64_t(y.pack()); });
     skipped = selected.size() - pending.size();
-    std::printf("bake: %s -> %s: %zu tiles selected (levels 0..%d), %zu already in the store or its shards, "
+    std::printf("bake: %s -> %s: %zu tiles selected (levels 0..%d), %zu already in the store's parts, "
                 "%zu to bake on %d MPI ranks\n",
                 body.desc().name.c_str(), a.output.c_str(), selected.size(), a.maxLevel, skipped, pending.size(),
                 ranks);
-    std::printf("bake: world hash %s\n", hashHex(outMeta.worldHash).c_str());
+    std::printf("bake: world hash %s\n", hashHex(meta.worldHash).c_str());
     // Open MPI binds each rank to one core when there are at most two: rank 0's bake threads, its
-    // commits and the merge's row checks then share that core.
+    // commits and its request service then share that core.
     cpu_set_t set;
     const long online = sysconf(_SC_NPROCESSORS_ONLN);
     if (sched_getaffinity(0, sizeof set, &set) == 0 && CPU_COUNT(&set) < online)
       std::printf("bake: note: rank 0 may use %d of this node's %ld CPUs; `mpirun --bind-to none` (or "
-                  "--map-by ppr:1:node:PE=T with --threads T) lets its threads and the merge use more\n",
+                  "--map-by ppr:1:node:PE=T with --threads T) lets its threads use more\n",
                   CPU_COUNT(&set), online);
     std::fflush(stdout);
     pool = std::make_unique<WorkPool>(std::move(pending), ranks);
@@ -239,19 +238,35 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
         },
         [&](std::size_t c) { myCommitted = c; });
   }
-  mine.reset();  // closes the shard: rank 0 merges it next
+  mine.reset();  // closes the part
 
-  // 4. Rank 0 gathers each rank's figures: tiles, time in the loop, time baking, time waiting.
-  const double mineFig[4] = {double(st.committed), st.secs, st.bakeSecs, st.waitSecs};
-  std::vector<double> all(std::size_t(4 * ranks));
-  MPI_Gather(mineFig, 4, MPI_DOUBLE, all.data(), 4, MPI_DOUBLE, 0, MPI_COMM_WORLD);
+  // 4. Every rank verifies its own part, all at once; rank 0 gathers each rank's figures: tiles,
+  //    time in the loop, time baking, time waiting, rows checked, rows bad, seconds verifying.
+  const auto tv = Clock::now();
+  std::size_t badRows = 0, checkedRows = 0;
+  {
+    const TileStore part(partPath, StoreMode::ReadOnly, &meta);
+    const auto res = part.verify();
+    printCorrupt(res);
+    std::fflush(stdout);
+    checkedRows = res.checked;
+    badRows = res.bad.size() + res.badRows.size();
+  }
+  const double mineFig[7] = {double(st.committed), st.secs, st.bakeSecs, st.waitSecs, double(checkedRows),
+                             double(badRows), secondsSince(tv)};
+  std::vector<double> all(std::size_t(7 * ranks));
+  MPI_Gather(mineFig, 7, MPI_DOUBLE, all.data(), 7, MPI_DOUBLE, 0, MPI_COMM_WORLD);
   int rc = 0;
   if (rank == 0) {
-    double tiles = 0, longest = 0, shortest = 1e300;
+    double tiles = 0, longest = 0, shortest = 1e300, checked = 0, bad = 0, verifySecs = 0;
     for (int r = 0; r < ranks; ++r) {
-      tiles += all[std::size_t(4 * r)];
-      longest = std::max(longest, all[std::size_t(4 * r + 1)]);
-      shortest = std::min(shortest, all[std::size_t(4 * r + 1)]);
+      const double* f = &all[std::size_t(7 * r)];
+      tiles += f[0];
+      longest = std::max(longest, f[1]);
+      shortest = std::min(shortest, f[1]);
+      checked += f[4];
+      bad += f[5];
+      verifySecs = std::max(verifySecs, f[6]);
     }
     if (!a.quiet && pool->total() > 0) {
       std::fprintf(stderr, "\n");
@@ -260,66 +275,47 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
     std::printf("bake: baked %.0f tiles in %.2f s on %d ranks x %d threads: %.1f tiles/s\n", tiles, longest, ranks,
                 st.threads, longest > 0 ? tiles / longest : 0.0);
     for (int r = 0; r < ranks; ++r) {
-      const double* f = &all[std::size_t(4 * r)];
+      const double* f = &all[std::size_t(7 * r)];
       std::printf("bake: rank %d: %.0f tiles (%.1f%%), %.2f s in the loop (baking %.2f s, waiting for commits "
                   "%.2f s), %.1f tiles/s\n",
                   r, f[0], tiles > 0 ? 100.0 * f[0] / tiles : 0.0, f[1], f[2], f[3], f[1] > 0 ? f[0] / f[1] : 0.0);
     }
     std::printf("bake: balance: the first rank finished %.2f s before the last (%.1f%% of the bake)\n",
                 longest - shortest, longest > 0 ? 100.0 * (longest - shortest) / longest : 0.0);
+    std::printf("bake: verified %.0f rows in %d parts at once in %.2f s: %.0f corrupted\n", checked, ranks,
+                verifySecs, bad);
     std::fflush(stdout);
 
-    // 5. Merge every shard into the output, verify it, and only then remove the shards.
-    const auto tm = Clock::now();
-    TileStore out(a.output, StoreMode::Resume, &outMeta);
-    std::size_t copied = 0, scanned = 0;
-    const std::vector<std::string> shards = shardFiles(a.output);
-    {
-      std::vector<std::unique_ptr<TileStore>> open;
-      std::vector<const TileStore*> in;
-      for (const auto& path : shards) {
-        open.push_back(std::make_unique<TileStore>(path, StoreMode::ReadOnly, &shardMeta));
-        in.push_back(open.back().get());
-        scanned += open.back()->count();
-      }
-      for (const std::size_t c : out.mergeFrom(in)) copied += c;
-    }
-    const double mergeSecs = secondsSince(tm);
-    std::printf("bake: merged %zu shard stores (%zu tiles, %zu new) into %s in %.2f s: %.0f tiles/s\n", shards.size(),
-                scanned, copied, a.output.c_str(), mergeSecs, mergeSecs > 0 ? scanned / mergeSecs : 0.0);
-    const auto tv = Clock::now();
-    const auto res = out.verify();
+    // 5. The index, from the keys every part holds (parts of an earlier run with more ranks too),
+    //    then the set read as one: every selected key must be in it.
+    const auto ti = Clock::now();
+    const TileStore::SetSummary sum = TileStore::indexSet(a.output);
+    const double indexSecs = secondsSince(ti);
+    std::printf("bake: indexed %zu parts (%zu tiles, %zu runs of keys, %zu duplicates) in %.2f s: %.0f tiles/s\n",
+                sum.parts, sum.tiles, sum.runs, sum.duplicates, indexSecs, indexSecs > 0 ? double(sum.tiles) / indexSecs : 0.0);
+    const TileStore out(a.output, StoreMode::ReadOnly, &meta);
     std::size_t missing = 0;
     {
       const auto have = out.keys();
       for (const TileKey& k : selected)
         if (!std::binary_search(have.begin(), have.end(), k.pack())) ++missing;
     }
-    const double verifySecs = secondsSince(tv);
-    printCorrupt(res);
-    std::printf("bake: verified %zu tiles of %s in %.2f s: %zu corrupted, %zu of the selection missing\n", res.checked,
-                a.output.c_str(), verifySecs, res.bad.size() + res.badRows.size(), missing);
-    if (!res.bad.empty() || !res.badRows.empty() || missing) {
-      std::fprintf(stderr, "bake: error: %s did not verify; the shard stores are kept (rerun the same command)\n",
-                   a.output.c_str());
+    std::printf("bake: %s: %.0f corrupted, %zu of the selection missing\n", a.output.c_str(), bad, missing);
+    if (bad > 0 || missing) {
+      std::fprintf(stderr, "bake: error: %s did not verify; rerun the same command (it resumes)\n", a.output.c_str());
       rc = 1;
     } else {
-      const double vacuumSecs = copied > 0 ? compactIfWorthIt(out, "bake") : 0.0;
-      if (!a.keepShards)
-        for (const auto& path : shards) {
-          std::error_code ec;
-          std::filesystem::remove(path, ec);
-          if (ec) std::fprintf(stderr, "bake: warning: could not remove %s: %s\n", path.c_str(), ec.message().c_str());
-        }
-      std::error_code ec;
-      const auto bytes = std::filesystem::file_size(a.output, ec);
-      std::printf("bake: store %s: %zu tiles, %llu bytes%s\n", a.output.c_str(), out.count(),
-                  static_cast<unsigned long long>(bytes), a.keepShards ? ", shard stores kept" : ", shard stores removed");
-      std::printf("bake: total %.2f s (merge %.2f s, verify %.2f s, compaction %.2f s)\n", secondsSince(t0), mergeSecs,
-                  verifySecs, vacuumSecs);
+      std::uintmax_t bytes = 0;
+      for (const auto& path : partFiles(a.output)) {
+        std::error_code ec;
+        bytes += std::filesystem::file_size(path, ec);
+      }
+      std::printf("bake: store set %s: %zu tiles in %zu parts, %llu bytes\n", a.output.c_str(), sum.tiles, sum.parts,
+                  static_cast<unsigned long long>(bytes));
+      std::printf("bake: total %.2f s (verify %.2f s, index %.2f s)\n", secondsSince(t0), verifySecs, indexSecs);
     }
   }
-  quietBarrier();  // the other ranks wait, without spinning, for the merge
+  quietBarrier();  // the other ranks wait, without spinning, for the index
   return rc;
 }
 
@@ -328,6 +324,10 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
 int runBakeMpi(const Body& body, const BakeArgs& a) {
   if (a.output.empty()) throw Error("bake: -o STORE is required");
   if (!a.shard.empty() || a.shardFromEnv) throw Error("bake: --mpi shares the keys itself; leave out --shard");
+  std::error_code ec;
+  if (std::filesystem::exists(a.output, ec) && !std::filesystem::is_directory(a.output, ec))
+    throw Error("bake: --mpi writes a store set (a folder of parts and an index), and " + a.output +
+                " is a single-file store: give another -o, or resume it without --mpi");
   (void)selectKeys(body, 0, a.faces, a.region);  // a malformed selection fails on every rank, before MPI
   int provided = 0;
   MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided);
@@ -339,7 +339,7 @@ int runBakeMpi(const Body& body, const BakeArgs& a) {
     rc = bakeMpi(body, a, rank, ranks);
   } catch (const std::exception& e) {
     // One rank's failure ends the job (the other ranks would wait for it forever); a rerun of the
-    // same command resumes from the shards.
+    // same command resumes from the parts.
     std::fprintf(stderr, "worldgen: error: bake --mpi, rank %d of %d: %s\n", rank, ranks, e.what());
     std::fflush(stderr);
     MPI_Abort(MPI_COMM_WORLD, 2);

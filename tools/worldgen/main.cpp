@@ -317,18 +317,22 @@ int main(int argc, char** argv) {
                        ->excludes(shardOpt);
   bake->add_option("--shard-count", ba.shardCount, "with --shard-from-env: the array's size (PBS exports none)")
       ->needs(shardEnv)->check(CLI::Range(1, 1 << 30));
-  bake->add_flag("--mpi", ba.mpi, "under mpirun: rank 0 hands out keys, ranks bake shards, rank 0 merges them")
+  bake->add_flag("--mpi", ba.mpi, "under mpirun: rank 0 hands out keys, each rank bakes one part of a store set "
+                                  "(a folder), rank 0 indexes it")
       ->excludes(shardOpt)->excludes(shardEnv);
-  bake->add_flag("--keep-shards", ba.keepShards, "with --mpi: keep the per-rank shard stores after the merge");
   bake->add_option("--threads", ba.threads, "bake threads (default: all cores)")->check(CLI::Range(1, 1024));
   bake->add_option("--batch", ba.batch, "tiles per transaction (default: adaptive)")->check(CLI::Range(1, 100000));
-  bake->add_option("-o,--output", ba.output, "tile store (SQLite file); an existing one is resumed")->required();
+  bake->add_option("-o,--output", ba.output, "tile store (SQLite file, or a store set's folder); an existing one is resumed")->required();
   bake->add_flag("--quiet", ba.quiet, "no progress output");
 
   auto* merge = app.add_subcommand("merge", "merge shard stores of one world into one store");
   tools::MergeArgs ma;
   merge->add_option("output", ma.output, "store to create or extend")->required();
   merge->add_option("inputs", ma.inputs, "shard stores")->required();
+
+  auto* index = app.add_subcommand("index", "write the index of a store set: a folder of part-NNNN stores");
+  std::string indexDir;
+  index->add_option("folder", indexDir, "the store set's folder")->required();
 
   auto* verify = app.add_subcommand("verify", "check every tile's checksum in a store (exit 1 on corruption)");
   tools::VerifyArgs va;
@@ -376,6 +380,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*merge) return tools::runMerge(ma);
+    if (*index) return tools::runIndex(indexDir);
     if (*verify && verifyWorld.empty()) return tools::runVerify(nullptr, va);
     if (*verify) world = verifyWorld;
 #ifdef REGOLITH_HAS_ENGINE

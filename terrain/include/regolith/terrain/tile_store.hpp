@@ -13,6 +13,12 @@
 // Thread safety: a TileStore may be shared between threads (all members are const-callable from
 // any thread except put/merge, which may also run concurrently). One SQLite connection is
 // serialised by an internal mutex; decompression and checksum checks run outside the lock.
+//
+// A store set is a directory of ordinary stores (its parts, `part-0000`, `part-0001`, ...) and an
+// index that gives every range of keys to one part: what `worldgen bake --mpi` writes, one part
+// per rank, so that no tile is copied after the bake (docs/bake.md, "Store sets"). The constructor
+// opens a directory as one store: every member works on a set as on one file (a put() is one
+// transaction per part it touches). indexSet() writes the index from what the parts hold.
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -87,6 +93,8 @@ class TileStore {
 
   const std::string& path() const { return path_; }
   const TileStoreMeta& meta() const { return meta_; }
+  bool isSet() const { return !parts_.empty(); }
+  std::size_t partCount() const { return parts_.empty() ? 1 : parts_.size(); }
 
   bool contains(const TileKey& key) const;
   std::size_t count() const;
@@ -158,6 +166,18 @@ class TileStore {
   // come from the row headers).
   double slack() const;
 
+  // Writes the index of the store set in directory `dir` from what its parts (every `part-<digits>`
+  // file there) hold, replacing an older index atomically (written to a temporary name, read back,
+  // renamed). A key held by several parts goes to the first; the copies must be identical tiles.
+  // The parts must be stores of one world and layout. Reads only keys (and the rows of duplicates).
+  struct SetSummary {
+    std::size_t parts = 0, tiles = 0, runs = 0, duplicates = 0;
+  };
+  static SetSummary indexSet(const std::string& dir);
+  static constexpr const char* kSetIndexName = "index";
+  // `dir`/part-NNNN: the name of part `i` of a store set.
+  static std::string setPartPath(const std::string& dir, int i);
+
   // Serialisation used by the store (exposed for tests): uncompressed tile bytes.
   static std::vector<std::uint8_t> encode(const HermiteTile& t);
   static HermiteTile decode(const std::uint8_t* data, std::size_t n, const TileKey& key);
@@ -167,6 +187,17 @@ class TileStore {
   std::string path_;
   TileStoreMeta meta_;
   std::unique_ptr<Impl> impl_;
+  // A store set: its parts, and the runs of its index (run r holds the keys from runStart_[r], as
+  // signed integers, to the next run's start, and lives in part runPart_[r]).
+  std::vector<std::unique_ptr<TileStore>> parts_;
+  std::vector<std::int64_t> runStart_;
+  std::vector<std::uint32_t> runPart_;
+  void openSet(StoreMode mode, const TileStoreMeta* expect);
+  std::size_t runOf(std::uint64_t key) const;
+  const TileStore& owner(std::uint64_t key) const { return *parts_[runPart_[runOf(key)]]; }
+  // rawAfter with an exclusive upper bound `before` (signed), for one part's share of a run.
+  std::vector<RawTile> rawRange(std::optional<std::uint64_t> after, std::optional<std::int64_t> before,
+                                std::size_t limit) const;
   HermiteTile unpack(const RawTile& raw, bool texels = true) const;  // texels: decode them too
   void writeMeta(bool begin = true);  // begin: in its own transaction
   // The checksum seed of a row: its key and the store's world hash, so a row is valid only in
