@@ -1206,7 +1206,8 @@ void TileStore::openSet(StoreMode mode, const TileStoreMeta* expect) {
   impl_->readOnly = mode == StoreMode::ReadOnly;
 }
 
-TileStore::SetSummary TileStore::indexSet(const std::string& dir) {
+TileStore::SetSummary TileStore::indexSet(const std::string& dir,
+                                          const std::map<std::string, std::vector<std::uint64_t>>* known) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw Error("tile store set " + dir + ": not a folder");
@@ -1235,8 +1236,14 @@ TileStore::SetSummary TileStore::indexSet(const std::string& dir) {
   ix.worldHash = parts.front()->meta().worldHash;
   // Every key with the part that holds it, in signed key order (the stores' order).
   std::vector<std::pair<std::int64_t, std::uint32_t>> all;
-  for (std::uint32_t p = 0; p < parts.size(); ++p)
-    for (const std::uint64_t k : parts[p]->keys()) all.emplace_back(std::int64_t(k), p);
+  for (std::uint32_t p = 0; p < parts.size(); ++p) {
+    const auto it = known ? known->find(ix.parts[p]) : decltype(known->end()){};
+    if (known && it != known->end()) {
+      for (const std::uint64_t k : it->second) all.emplace_back(std::int64_t(k), p);
+    } else {
+      for (const std::uint64_t k : parts[p]->keys()) all.emplace_back(std::int64_t(k), p);
+    }
+  }
   std::sort(all.begin(), all.end());
   SetSummary sum;
   sum.parts = parts.size();

@@ -78,6 +78,12 @@ grep -q "0 corrupted, 0 of the selection missing" "$T/m.log" || { cat "$T/m.log"
 grep -q "checked $TOTAL tiles of .*: 0 corrupted" "$T/mv.log" || { cat "$T/mv.log"; fail "the set does not read as $TOTAL tiles"; }
 dump_set "$T/m.db" > "$T/m.txt"
 cmp -s "$T/ref.txt" "$T/m.txt" || { diff "$T/ref.txt" "$T/m.txt" | head -5; fail "the 3-rank store differs from the single bake"; }
+# Rerun on 2 ranks: nothing left to bake, and the index, rewritten, still covers part-0002 (listed
+# by rank 0 itself, as no rank of this run owns it).
+"$MPIEXEC" --oversubscribe -n 2 "$WG" bake "$T/w.toml" --max-level $L --threads 1 --mpi -o "$T/m.db" --quiet > "$T/m2.log" 2>&1 \
+  || { cat "$T/m2.log"; fail "the 2-rank rerun failed"; }
+grep -q "$TOTAL already in the store's parts, 0 to bake" "$T/m2.log" || { cat "$T/m2.log"; fail "the 2-rank rerun baked again"; }
+cmp -s "$T/ref.txt" <(dump_set "$T/m.db") || fail "the store set reindexed on 2 ranks differs from the single bake"
 echo "3 ranks: a store set identical to the single bake ($TOTAL tiles;$(grep '^bake: rank' "$T/m.log" | sed 's/^bake: rank \([0-9]\): \([0-9]*\) tiles.*/ r\1=\2/' | tr -d '\n'); $(sed -n 's/^bake: indexed [0-9]* parts ([0-9]* tiles, \([0-9]*\) runs.*/\1 runs in its index/p' "$T/m.log"))"
 
 # 2. A rank killed by SIGKILL mid-bake ends the job, and the same command resumes it to the same

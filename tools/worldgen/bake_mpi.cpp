@@ -26,6 +26,7 @@
 #include <cstdint>
 #include <exception>
 #include <filesystem>
+#include <map>
 #include <mutex>
 #include <thread>
 #include <unordered_set>
@@ -132,11 +133,11 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
   //    stores' order (ascending signed key), so each batch is one run of keys: a part's rows
   //    arrive in order, and the index needs about one line per batch.
   std::vector<TileKey> selected;
+  std::unordered_set<std::uint64_t> present;  // in some part before this run
   std::unique_ptr<WorkPool> pool;
   std::size_t skipped = 0;
   if (rank == 0) {
     selected = selectKeys(body, a.maxLevel, a.faces, a.region);
-    std::unordered_set<std::uint64_t> present;
     for (const auto& path : partFiles(a.output)) {
       TileStore s(path, StoreMode::ReadOnly, &meta);  // a store of another world is refused
       for (const std::uint64_t k : s.keys()) present.insert(k);
@@ -244,6 +245,7 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
   //    time in the loop, time baking, time waiting, rows checked, rows bad, seconds verifying.
   const auto tv = Clock::now();
   std::size_t badRows = 0, checkedRows = 0;
+  std::vector<std::uint64_t> partKeys;
   {
     const TileStore part(partPath, StoreMode::ReadOnly, &meta);
     const auto res = part.verify();
@@ -251,7 +253,24 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
     std::fflush(stdout);
     checkedRows = res.checked;
     badRows = res.bad.size() + res.badRows.size();
+    partKeys = part.keys();  // for the index: rank 0 then reads no part's keys
   }
+  // 5a. Rank 0 gathers every part's keys.
+  const int myCount = int(partKeys.size());
+  std::vector<int> counts(std::size_t(ranks), 0), offsets(std::size_t(ranks), 0);
+  MPI_Gather(&myCount, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, MPI_COMM_WORLD);
+  std::vector<std::uint64_t> gathered;
+  if (rank == 0) {
+    long total = 0;
+    for (int r = 0; r < ranks; ++r) {
+      offsets[std::size_t(r)] = int(total);
+      total += counts[std::size_t(r)];
+    }
+    if (total > INT32_MAX) throw Error("bake --mpi: more than 2^31 tiles in one set");
+    gathered.resize(std::size_t(total));
+  }
+  MPI_Gatherv(partKeys.data(), myCount, MPI_UINT64_T, gathered.data(), counts.data(), offsets.data(), MPI_UINT64_T, 0,
+              MPI_COMM_WORLD);
   const double mineFig[7] = {double(st.committed), st.secs, st.bakeSecs, st.waitSecs, double(checkedRows),
                              double(badRows), secondsSince(tv)};
   std::vector<double> all(std::size_t(7 * ranks));
@@ -282,24 +301,29 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
     }
     std::printf("bake: balance: the first rank finished %.2f s before the last (%.1f%% of the bake)\n",
                 longest - shortest, longest > 0 ? 100.0 * (longest - shortest) / longest : 0.0);
-    std::printf("bake: verified %.0f rows in %d parts at once in %.2f s: %.0f corrupted\n", checked, ranks,
+    std::printf("bake: verified %.0f rows in %d parts at once, and listed their keys, in %.2f s: %.0f corrupted\n", checked, ranks,
                 verifySecs, bad);
     std::fflush(stdout);
 
-    // 5. The index, from the keys every part holds (parts of an earlier run with more ranks too),
-    //    then the set read as one: every selected key must be in it.
+    // 5b. The index, from the keys every part holds (parts of an earlier run with more ranks are
+    //     listed by indexSet), then the set opened as one store; every selected key must be in
+    //     it: in a part before this run, or in one of the parts' keys gathered now.
     const auto ti = Clock::now();
-    const TileStore::SetSummary sum = TileStore::indexSet(a.output);
+    std::map<std::string, std::vector<std::uint64_t>> known;
+    for (int r = 0; r < ranks; ++r) {
+      const auto* k0 = gathered.data() + offsets[std::size_t(r)];
+      known[std::filesystem::path(TileStore::setPartPath(a.output, r)).filename().string()].assign(
+          k0, k0 + counts[std::size_t(r)]);
+    }
+    const TileStore::SetSummary sum = TileStore::indexSet(a.output, &known);
     const double indexSecs = secondsSince(ti);
     std::printf("bake: indexed %zu parts (%zu tiles, %zu runs of keys, %zu duplicates) in %.2f s: %.0f tiles/s\n",
                 sum.parts, sum.tiles, sum.runs, sum.duplicates, indexSecs, indexSecs > 0 ? double(sum.tiles) / indexSecs : 0.0);
     const TileStore out(a.output, StoreMode::ReadOnly, &meta);
     std::size_t missing = 0;
-    {
-      const auto have = out.keys();
-      for (const TileKey& k : selected)
-        if (!std::binary_search(have.begin(), have.end(), k.pack())) ++missing;
-    }
+    std::sort(gathered.begin(), gathered.end());
+    for (const TileKey& k : selected)
+      if (!present.count(k.pack()) && !std::binary_search(gathered.begin(), gathered.end(), k.pack())) ++missing;
     std::printf("bake: %s: %.0f corrupted, %zu of the selection missing\n", a.output.c_str(), bad, missing);
     if (bad > 0 || missing) {
       std::fprintf(stderr, "bake: error: %s did not verify; rerun the same command (it resumes)\n", a.output.c_str());

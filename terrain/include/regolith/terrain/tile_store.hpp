@@ -21,6 +21,7 @@
 // transaction per part it touches). indexSet() writes the index from what the parts hold.
 #include <cstddef>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -170,10 +171,13 @@ class TileStore {
   // file there) hold, replacing an older index atomically (written to a temporary name, read back,
   // renamed). A key held by several parts goes to the first; the copies must be identical tiles.
   // The parts must be stores of one world and layout. Reads only keys (and the rows of duplicates).
+  // `known` gives the keys of parts (by file name) that the caller has listed already: bake --mpi
+  // lets every rank list its own part, so that no process reads the keys of all of them.
   struct SetSummary {
     std::size_t parts = 0, tiles = 0, runs = 0, duplicates = 0;
   };
-  static SetSummary indexSet(const std::string& dir);
+  static SetSummary indexSet(const std::string& dir,
+                             const std::map<std::string, std::vector<std::uint64_t>>* known = nullptr);
   static constexpr const char* kSetIndexName = "index";
   // `dir`/part-NNNN: the name of part `i` of a store set.
   static std::string setPartPath(const std::string& dir, int i);
