@@ -346,6 +346,7 @@ struct TileStore::Impl {
   sqlite3* db = nullptr;
   mutable std::mutex mu;
   Stmt get, has, ins;
+  Stmt range[4];  // rawRange's four queries (no bound, after, before, both)
   std::string path;
   bool readOnly = false;
 
@@ -371,6 +372,10 @@ struct TileStore::Impl {
     has.s = nullptr;
     sqlite3_finalize(ins.s);
     ins.s = nullptr;
+    for (Stmt& r : range) {
+      sqlite3_finalize(r.s);
+      r.s = nullptr;
+    }
     if (db) sqlite3_close(db);
   }
   // Rolls back an open transaction after a failure (the store keeps what committed before) and
@@ -847,13 +852,19 @@ std::vector<TileStore::RawTile> TileStore::rawAfter(std::optional<std::uint64_t>
 std::vector<TileStore::RawTile> TileStore::rawRange(std::optional<std::uint64_t> after,
                                                     std::optional<std::int64_t> before, std::size_t limit) const {
   std::lock_guard<std::mutex> lk(impl_->mu);
-  Stmt s;
   static const char* const sql[4] = {
       "SELECT key, raw_size, checksum, data FROM tiles ORDER BY key LIMIT ?2",
       "SELECT key, raw_size, checksum, data FROM tiles WHERE key > ?1 ORDER BY key LIMIT ?2",
       "SELECT key, raw_size, checksum, data FROM tiles WHERE key < ?3 ORDER BY key LIMIT ?2",
       "SELECT key, raw_size, checksum, data FROM tiles WHERE key > ?1 AND key < ?3 ORDER BY key LIMIT ?2"};
-  impl_->prepare(s, sql[(after ? 1 : 0) + (before ? 2 : 0)]);
+  // Prepared once per variant: a scan of a store set runs one query per run of keys.
+  Stmt& s = impl_->range[(after ? 1 : 0) + (before ? 2 : 0)];
+  if (!s.s) impl_->prepare(s, sql[(after ? 1 : 0) + (before ? 2 : 0)]);
+  sqlite3_reset(s.s);
+  struct Reset {
+    sqlite3_stmt* st;
+    ~Reset() { sqlite3_reset(st); }
+  } reset{s.s};
   if (after) sqlite3_bind_int64(s.s, 1, static_cast<sqlite3_int64>(*after));
   if (before) sqlite3_bind_int64(s.s, 3, static_cast<sqlite3_int64>(*before));
   sqlite3_bind_int64(s.s, 2, static_cast<sqlite3_int64>(std::min<std::size_t>(limit, INT64_MAX)));
