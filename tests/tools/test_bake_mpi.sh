@@ -78,6 +78,13 @@ grep -q "0 corrupted, 0 of the selection missing" "$T/m.log" || { cat "$T/m.log"
 grep -q "checked $TOTAL tiles of .*: 0 corrupted" "$T/mv.log" || { cat "$T/mv.log"; fail "the set does not read as $TOTAL tiles"; }
 dump_set "$T/m.db" > "$T/m.txt"
 cmp -s "$T/ref.txt" "$T/m.txt" || { diff "$T/ref.txt" "$T/m.txt" | head -5; fail "the 3-rank store differs from the single bake"; }
+# Queries stream from the set as from the single file (Body::attachStore).
+for ll in "12.5 -40.25" "-61 170" "3 3"; do
+  set -- $ll
+  "$WG" query "$T/w.toml" --lat $1 --lon $2 --level $L --json --store "$T/ref.db" > "$T/q1.txt"
+  "$WG" query "$T/w.toml" --lat $1 --lon $2 --level $L --json --store "$T/m.db" > "$T/q2.txt"
+  cmp -s "$T/q1.txt" "$T/q2.txt" || fail "a query through the store set differs from one through the single file"
+done
 # Rerun on 2 ranks: nothing left to bake, and the index, rewritten, still covers part-0002 (listed
 # by rank 0 itself, as no rank of this run owns it).
 "$MPIEXEC" --oversubscribe -n 2 "$WG" bake "$T/w.toml" --max-level $L --threads 1 --mpi -o "$T/m.db" --quiet > "$T/m2.log" 2>&1 \
