@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The gallery (docs/gallery/): every shipped world from orbit, from 10 km and from 100 m above
 # the ground (a fraction of that for the small bodies), at a low sun, with the full look.
-# Needs a build (bash scripts/build.sh). SIZE=WxH to change the image size (default 640x360).
+# Needs a build (bash scripts/build.sh). SIZE=WxH to change the image size (default 640x360);
+# WORLDS="earth mars" to redraw only those worlds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=./build/bin/worldgen
@@ -21,6 +22,7 @@ shots=(
 )
 for s in "${shots[@]}"; do
   read -r name lat lon heading saz sel orbit mid near orbitPitch midPitch <<<"$s"
+  if [[ -n ${WORLDS:-} && " $WORLDS " != *" $name "* ]]; then continue; fi
   if [[ $name == bilobe ]] && ! $W info bilobe >/dev/null 2>&1; then
     echo "gallery: skipping bilobe (this build has no OpenVDB)"
     continue

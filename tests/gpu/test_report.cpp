@@ -108,8 +108,48 @@ TEST(Report, QuickReportOnTwoWorlds) {
 // The fixed-function convergence study on the Earth (eroded and ridged fBm, no C1 feature): the
 // observed orders over N = 48..96 (the asymptotic range) against theory for a C4 function.
 // Tolerance 0.3: the spread of the fitted slope over the random points and tiles.
+// The orders are measured on the Earth's smooth layers (fBm continents, eroded mountains, simplex
+// hills): the theory's orders hold for smooth functions, and a creased layer (the Earth's ridged
+// ranges: crests rounded over 1 % of a cell) acts as a kink at any practical N and caps every
+// method's order (the report's per-world study shows that on the whole graph).
 TEST(Report, FixedFunctionOrdersMatchTheory) {
-  const Body b(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  const Body b(parseWorld(R"(
+name = "smooth Earth"
+body = "planet"
+[shape]
+type = "ellipsoid"
+equatorial_radius = 6378137.0
+inverse_flattening = 298.257223563
+[[layers]]
+name = "continents"
+type = "fbm"
+octaves = 8
+wavelength = 4.0e6
+amplitude = 3000.0
+offset = -500.0
+seed = 11
+[[layers]]
+name = "mountains"
+type = "eroded"
+octaves = 10
+wavelength = 6.0e5
+amplitude = 1800.0
+erosion = 1.5
+seed = 12
+mask = { layer = "continents", low = 0.0, high = 2000.0 }
+[[layers]]
+name = "hills"
+type = "fbm"
+basis = "simplex"
+octaves = 8
+wavelength = 2.0e4
+amplitude = 120.0
+seed = 13
+[tiles]
+N = 65
+projection = "equiangular"
+twist = "fd"
+)"));
   std::vector<TileKey> keys;
   const TileKey k0 = tileContaining(b.desc().tiles.projection,
                                     b.geodeticToBody(46.5, 8.0, 0.0) / b.referenceRadius(), 9);
