@@ -36,6 +36,10 @@ ATMO_CONST int kTransmittanceSteps = 256;    // midpoint steps per transmittance
 ATMO_CONST int kMultiScatteringDirs = 64;    // 8 x 8 directions per multiple-scattering texel
 ATMO_CONST int kMultiScatteringSteps = 20;   // steps along each of them
 ATMO_CONST int kViewSamples = 28;            // samples along a ray in integrateScattering
+// A ray grazes the ground sphere when its lowest point lies inside its segment and within this
+// many scale heights (the larger of Rayleigh's and Mie's) of the ground (grazingRay): beyond that
+// the air is less than exp(-8) = 3e-4 as dense as at the ground.
+ATMO_CONST float kGrazingScaleHeights = 8.0f;
 // The renderer's view volume (atmosphere_view.comp): per column of 8 x 8 pixels, kViewSlices
 // slices along the ray's part in the atmosphere, slice k ending at t = tMax ((k + 1) / K)^2,
 // each integrated with kSliceSamples midpoint samples.
@@ -70,6 +74,16 @@ float atmoOzoneDensity(float h) {
 vec3 atmoExtinction(float h) {
   return gMedium.rayleighScattering * atmoRayleighDensity(h) + gMedium.mieExtinction * atmoMieDensity(h) +
          gMedium.ozoneAbsorption * atmoOzoneDensity(h);
+}
+
+// Whether the ray x + t v (v unit) over its segment [t0, t1] in the atmosphere misses the ground
+// sphere and passes its lowest point within kGrazingScaleHeights scale heights of the ground: the
+// view volume's columns are too coarse for such rays (shading.glsl integrates them per pixel).
+bool grazingRay(vec3 x, vec3 v, float t0, float t1, bool onGround) {
+  float tLow = -dot(x, v);
+  return !onGround && tLow > t0 && tLow < t1 &&
+         length(x + v * tLow) - gMedium.bottom <
+             kGrazingScaleHeights * max(gMedium.rayleighHeight, gMedium.mieHeight);
 }
 
 // (1 - exp(-ext dt)) / ext per channel, the weight of a segment of length dt in the

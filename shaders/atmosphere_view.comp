@@ -3,7 +3,8 @@
 // kViewColumnPixels x kViewColumnPixels pixels, the ray through its centre, integrated slice by
 // slice over its part in the atmosphere above the ground sphere; layer k holds the light
 // scattered towards the camera (rgb, per unit sun illuminance) and the transmittance at the end
-// of slice k (alpha: whether the ray ends on the ground sphere, and the segment's length).
+// of slice k (alpha: whether the ray ends on the ground sphere, in layer 1 whether it grazes the
+// ground sphere, and the segment's length).
 // raymarch.glsl interpolates both at each pixel's own hit distance.
 #extension GL_GOOGLE_include_directive : require
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
@@ -39,6 +40,9 @@ void main() {
   bool onGround;
   bool inside = viewSegment(cA, dA, t0, t1, onGround);
   float ground = inside && onGround ? 1.0 : 0.0;
+  // Whether the column's ray grazes the ground sphere (alpha of inscatter layer 1; grazingRay in
+  // atmosphere.h): pixels next to such a column integrate themselves.
+  float grazes = inside && grazingRay(cA, dA, t0, t1, onGround) ? 1.0 : 0.0;
   float tMax = inside ? t1 - t0 : 0.0;
   vec3 x = cA + dA * (inside ? t0 : 0.0);
   float nu = dot(dA, sA);
@@ -48,7 +52,7 @@ void main() {
     float tB = sliceEnd(s, tMax);
     scatterSegment(x, dA, tA, tB, sA, phR, phM, kSliceSamples, L, T);
     tA = tB;
-    imageStore(inscatter, ivec3(col, s), vec4(L, ground));
+    imageStore(inscatter, ivec3(col, s), vec4(L, s == 1 ? grazes : ground));
     imageStore(transmittance, ivec3(col, s), vec4(T, tMax));
   }
 }

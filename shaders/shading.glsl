@@ -30,7 +30,13 @@ vec3 inScattered(vec2 at, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
   vec2 uvc = at / (vec2(textureSize(viewInscatter, 0).xy) * float(kViewColumnPixels));
   float around = textureLod(viewInscatter, vec3(uvc, 0.0), 0.0).a;
   float lengthAround = textureLod(viewTransmittance, vec3(uvc, 0.0), 0.0).a;
-  if (abs(around - ownGround) > 1e-3 || abs(lengthAround - (t1 - t0)) > 0.05 * (t1 - t0))
+  // A sky ray that grazes the ground sphere (grazingRay) gathers light that grows exponentially
+  // as its lowest point sinks, which the columns' bilinear mix overshoots by orders of magnitude:
+  // seen from orbit, a line of bright slivers along the limb. Such a ray, and every pixel next to
+  // a column whose ray grazes, integrates itself.
+  float grazingAround = textureLod(viewInscatter, vec3(uvc, 1.0), 0.0).a;
+  if ((tEnd < 0.0 && grazingRay(cA, dA, t0, t1, onGround)) || grazingAround > 0.0 ||
+      abs(around - ownGround) > 1e-3 || abs(lengthAround - (t1 - t0)) > 0.05 * (t1 - t0))
     return integrateScattering(cA + dA * t0, dA, t - t0, sA, kViewSamples, T) * look.sun.xyz;
   float u = sqrt(clamp((t - t0) / max(t1 - t0, 1e-6), 0.0, 1.0));
   vec2 uv = uvc;

@@ -1,5 +1,5 @@
 // The full look on the GPU: the atmosphere's LUTs against the CPU twin, the sky's colours in a
-// render, and terrain shadows against a peak of closed-form shape.
+// render, terrain shadows against a peak of closed-form shape, and the limb from orbit.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -231,6 +231,50 @@ TEST(Look, RadianceIsTheImageBeforeTheDisplayTransform) {
   }
   std::printf("radiance: the displayed image is displayEncode(radiance) within %d levels\n", worst);
   EXPECT_LE(worst, 2);
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
+TEST(Look, SkyAboveTheLimbDimsOutwards) {
+  // The Earth from 2,000 km at a low sun: above the limb the sky's light comes from ever thinner
+  // air, so in every image column the sky pixels get no brighter going up from the limb. The view
+  // volume's columns (8 x 8 pixels) cannot follow the exponential rise of a grazing ray's light:
+  // before grazing rays integrated themselves, 171 sky pixels at 640 x 360 were brighter than the
+  // one below them, up to 290x (bright slivers along the limb).
+  const Body b(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  const Camera cam = cameraFromGeodetic(b, 37.0, 25.5, 2.0e6, 300.0, -50.0);
+  RenderSettings s;
+  s.width = 320;
+  s.height = 180;
+  s.radiance = true;
+  s.aux = true;
+  Renderer r(ctx(), b, s);
+  r.setSun(directionFromLocal(37.0, 25.5, 250.0, 10.0));
+  r.setTiles(tilesAroundCamera(b, cam, s.height, 6, 300));
+  const RenderImage img = r.render(cam);
+  ASSERT_EQ(img.aux.size(), img.radiance.size());
+  auto lum = [&](int x, int y) {
+    const glm::vec4 v = img.radiance[std::size_t(y) * s.width + x];
+    return double(v.x + v.y + v.z);
+  };
+  auto sky = [&](int x, int y) { return img.aux[std::size_t(y) * s.width + x].w < 0.0f; };
+  // Brighter by more than 20 % and 1e-4 (far below one display level at this exposure).
+  int brighter = 0, columns = 0;
+  double worst = 1.0;
+  for (int x = 0; x < s.width; ++x) {
+    int y0 = 0;
+    while (y0 < s.height && sky(x, y0)) ++y0;
+    if (y0 == s.height || y0 == 0) continue;  // no limb in this column
+    ++columns;
+    for (int y = y0 - 1; y > 0 && sky(x, y - 1); --y)
+      if (lum(x, y - 1) > 1.2 * lum(x, y) + 1e-4) {
+        ++brighter;
+        worst = std::max(worst, lum(x, y - 1) / std::max(lum(x, y), 1e-9));
+      }
+  }
+  std::printf("limb: %d columns; %d sky pixels brighter than the one below them (worst %.2fx)\n", columns, brighter,
+              worst);
+  EXPECT_GT(columns, 100);
+  EXPECT_EQ(brighter, 0);
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
 
