@@ -48,6 +48,9 @@ REGOLITH_STRUCT(FrameParams) {
   // the shader forms a_s, a_t, e_m from the face's axes and u0, v0);
   // [5f+3] u0, v0 (gnomonic, of the reference point), f0 hi (s, t);  [5f+4] f0 lo (s, t), unused.
   vec4 faces[30];
+  vec4 accum;          // temporal accumulation: xy: the sample's offset from the pixel centre
+                       // (pixels), z: this frame's weight in the running mean (1: a fresh
+                       // image), w: unused
 };
 
 // One resident tile (binding 2, storage buffer), indexed by atlas layer.

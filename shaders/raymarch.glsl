@@ -39,6 +39,9 @@ layout(constant_id = 12) const int kShadowSteps = 32;
 // each four more rays.
 layout(constant_id = 13) const int kSupersample = 0;
 layout(constant_id = 14) const float kEdgeContrast = 0.08;
+// 1: temporal accumulation (RenderSettings::accumulate): the display buffer keeps the running
+// mean of jittered samples, and the image shows it.
+layout(constant_id = 15) const int kAccumulate = 0;
 const float kShadowRelax = 1.5;
 
 #include "gpu_types.h"
@@ -811,13 +814,20 @@ void main() {
   }
   vec4 auxv;
   uint n;
-  vec3 colour = renderSample(vec2(px) + 0.5, auxv, n);
+  vec3 colour = renderSample(vec2(px) + 0.5 + frame.accum.xy, auxv, n);
+  vec3 e = kLook != 0 ? displayEncodeLinear(colour) : colour;
+  if (kAccumulate != 0) {
+    // The running mean in display space (as supersampling averages), reset where the weight is
+    // 1; a select, not a branch, and never a read of what a fresh image replaces.
+    vec3 mean = display[idx].rgb;
+    e = frame.accum.z >= 1.0 ? e : mix(mean, e, frame.accum.z);
+    display[idx] = vec4(e, 1.0);
+  }
   if (kLook != 0) {
-    vec3 e = displayEncodeLinear(colour);
     color[idx] = packEncoded(e, px);
-    if ((frame.size.z & 8) != 0) display[idx] = vec4(e, 1.0);
+    if (kAccumulate == 0 && (frame.size.z & 8) != 0) display[idx] = vec4(e, 1.0);
   } else {
-    color[idx] = packColour(colour);
+    color[idx] = packColour(e);
   }
   if ((frame.size.z & 1) != 0) aux[idx] = auxv;
   if ((frame.size.z & 4) != 0) radiance[idx] = vec4(colour, 1.0);

@@ -40,7 +40,8 @@ using terrain::TileKey;
 constexpr double kEdgeContrast = 0.15;
 
 // One definition for both sides: check the C++ view of the shader structs.
-static_assert(sizeof(gpu::FrameParams) == 46 * 16);
+static_assert(sizeof(gpu::FrameParams) == 47 * 16);
+static_assert(offsetof(gpu::FrameParams, accum) == 46 * 16);
 static_assert(offsetof(gpu::FrameParams, camDir) == 12 * 16);
 static_assert(offsetof(gpu::FrameParams, levels) == 15 * 16);
 static_assert(offsetof(gpu::FrameParams, faces) == 16 * 16);
@@ -298,6 +299,12 @@ struct Renderer::Impl {
   std::vector<std::uint32_t> freeLayers;
   std::vector<std::uint64_t> drawn;  // keys in the last page table
   std::uint64_t frameNo = 0;
+  // Temporal accumulation (RenderSettings::accumulate): the last frame's camera and sun, whether
+  // the drawn tiles changed since, and how many frames the running mean holds before this one.
+  bool haveLast = false, sceneChanged = true;
+  Camera lastCam;
+  glm::dvec3 lastSun{0.0};
+  int accumFrames = 0;
   double bias = 0;
   GpuStreamStats last;
   std::unique_ptr<LookResources> look;
@@ -357,7 +364,7 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                       std::bit_cast<std::uint32_t>(float(terrain::MarchRule::kRefineWidth)),
                       full ? 1u : 0u, impl_->look->atmosphere() ? 1u : 0u, shadows ? 1u : 0u,
                       std::uint32_t(impl_->look->materials()), std::uint32_t(s.shadowSteps), 0u,
-                      std::bit_cast<std::uint32_t>(float(kEdgeContrast))};
+                      std::bit_cast<std::uint32_t>(float(kEdgeContrast)), s.accumulate ? 1u : 0u};
   impl_->antialias = full && s.antialias;
   impl_->makePipelines(ctx);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
@@ -372,7 +379,8 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                               VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT, true);
   impl_->aux = createBuffer(ctx, s.aux ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->radiance = createBuffer(ctx, s.radiance ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
-  impl_->display = createBuffer(ctx, impl_->antialias ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
+  // The first pass's display colour (supersampling), or the running mean (accumulation).
+  impl_->display = createBuffer(ctx, impl_->antialias || s.accumulate ? px * 16 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
   impl_->edges = createBuffer(ctx, impl_->antialias ? (px + 1) * 4 : 16, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, false);
   impl_->steps = createBuffer(ctx, px * 4, VK_BUFFER_USAGE_STORAGE_BUFFER_BIT, true);
   impl_->timer = std::make_unique<GpuTimer>(ctx, 1);
@@ -387,10 +395,22 @@ void Renderer::setSun(const glm::dvec3& towardsSun) {
   // Scaled by its largest component first, so no square overflows or underflows.
   const double m = std::max({std::abs(towardsSun.x), std::abs(towardsSun.y), std::abs(towardsSun.z)});
   if (!(m > 0)) throw Error("sun direction: must not be the zero vector");
-  impl_->sun = glm::normalize(towardsSun / m);
+  const glm::dvec3 sun = glm::normalize(towardsSun / m);
+  if (sun != impl_->sun) impl_->sceneChanged = true;
+  impl_->sun = sun;
+}
+
+glm::dvec2 accumulationJitter(int k) {
+  if (k <= 0) return {0.0, 0.0};
+  // R2: the plastic number g (g^3 = g + 1), steps 1/g and 1/g^2 (Roberts 2018).
+  constexpr double g = 1.32471795724474602596;
+  const double x = 0.5 + double(k) / g, y = 0.5 + double(k) / (g * g);
+  return {x - std::floor(x) - 0.5, y - std::floor(y) - 0.5};
 }
 
 const glm::dvec3& Renderer::sun() const { return impl_->sun; }
+
+int Renderer::accumulated() const { return impl_->haveLast ? impl_->accumFrames + 1 : 0; }
 
 Renderer::~Renderer() {
   if (impl_ && impl_->sampler) vkDestroySampler(ctx_.device(), impl_->sampler, nullptr);
@@ -398,6 +418,7 @@ Renderer::~Renderer() {
 
 void Renderer::setTiles(const std::vector<TileKey>& keys) {
   if (keys.empty()) throw Error("setTiles: no tiles");
+  impl_->sceneChanged = true;
   using clock = std::chrono::steady_clock;
   const auto t0 = clock::now();
   const auto& ts = body_.desc().tiles;
@@ -501,6 +522,7 @@ void Renderer::bindPipeline(ComputePipeline& p) {
 }
 
 void Renderer::setStreamer(terrain::TileStreamer& streamer, const GpuStreamSettings& g) {
+  impl_->sceneChanged = true;
   if (&streamer.body() != &body_) throw Error("setStreamer: the streamer serves another body");
   if (g.atlasLayers < 6) throw Error("setStreamer: the atlas pool needs at least 6 layers");
   requireRange("uploads per frame", g.uploadsPerFrame, 6, 4096);
@@ -644,6 +666,7 @@ void Renderer::integrate(const Camera& cam, RenderStats* stats) {
   const double m = 1.25 * maxSlope * R / I.rmin;
   I.lambda = std::sqrt(1.0 + m * m);
   I.tileCount = order.size();
+  if (!uploadLayers.empty() || fading > 0 || order != I.drawn) I.sceneChanged = true;
   I.drawn = std::move(order);
   const auto t2 = clock::now();
   GpuStreamStats& st = I.last;
@@ -681,8 +704,23 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
   }
   requireRange("camera field of view", cam.fovYDeg, 1e-3, 179.0);
   if (impl_->streamer) integrate(cam, stats);
+  // Temporal accumulation goes on while nothing drawn has changed since the last frame.
+  const bool same = settings_.accumulate && impl_->haveLast && !impl_->sceneChanged &&
+                    cam.position == impl_->lastCam.position && cam.forward == impl_->lastCam.forward &&
+                    cam.up == impl_->lastCam.up && cam.fovYDeg == impl_->lastCam.fovYDeg &&
+                    impl_->sun == impl_->lastSun;
+  impl_->accumFrames = same ? std::min(impl_->accumFrames + 1, kMaxAccumulatedFrames - 1) : 0;
+  impl_->lastCam = cam;
+  impl_->lastSun = impl_->sun;
+  impl_->haveLast = true;
+  impl_->sceneChanged = false;
+  const int accumulated = impl_->accumFrames + 1;  // frames in this image's mean
   const auto& w = body_.desc();
   gpu::FrameParams f{};
+  {
+    const glm::dvec2 j = accumulationJitter(impl_->accumFrames);
+    f.accum = {float(j.x), float(j.y), float(1.0 / accumulated), 0.0f};
+  }
   // Camera = hi + lo exactly: hi the float nearest each coordinate, lo the (float) remainder.
   const glm::vec3 hi = splitHigh(cam.position);
   const glm::dvec3 lo = cam.position - glm::dvec3(hi);
@@ -762,7 +800,7 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     impl_->timer->begin(cb, 0);
     impl_->look->recordView(cb);  // the atmosphere's view volume (nothing without one)
     impl_->pipeline->dispatch(cb, gx, gy, 1);
-    if (impl_->supersample) {
+    if (impl_->supersample && accumulated == 1) {  // (an accumulating image is its own antialiasing)
       vkCmdFillBuffer(cb, impl_->edges.buffer, 0, 4, 0);  // the edge count
       computeBarrier(cb);
       impl_->listEdges->dispatch(cb, gx, gy, 1);
@@ -788,6 +826,7 @@ RenderImage Renderer::render(const Camera& cam, RenderStats* stats) {
     downloadBuffer(ctx_, impl_->radiance, img.radiance.data(), n * 16);
   }
   if (stats) {
+    stats->accumulated = accumulated;
     stats->gpuMs = impl_->timer->milliseconds(0);
     std::vector<std::uint32_t> s = img.steps;
     double sum = 0;

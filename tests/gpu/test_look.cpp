@@ -278,6 +278,109 @@ TEST(Look, SkyAboveTheLimbDimsOutwards) {
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
 
+TEST(Look, AccumulationConvergesWhileTheCameraRests) {
+  // RenderSettings::accumulate: the first frame of a resting camera is the plain render bit for
+  // bit; then each frame's samples move within the pixel (R2) and the image is their running mean,
+  // which converges towards a supersampled image: here 4 x 4 samples per pixel (a render at 4x the
+  // size, averaged in display space). Moving the camera, or the sun, starts afresh. The
+  // convergence is measured in the plain look: the full look's material noise and view volume
+  // follow the pixel's size, so a render at 4x the size is another image there (on the edges the
+  // same comparison gave 8.2 levels at 1 frame and 6.0 after 32). The full look is checked for
+  // its fresh frames and its reset.
+  const Body b(loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/earth.toml"));
+  const Camera cam = cameraFromGeodetic(b, 37.0, 25.5, 2.0e6, 300.0, -50.0);
+  const auto keys = tilesAroundCamera(b, cam, 360, 6, 300);
+  auto make = [&](int w, int h, bool acc) {
+    RenderSettings s;
+    s.width = w;
+    s.height = h;
+    s.accumulate = acc;
+    s.look = Look::Plain;
+    auto r = std::make_unique<Renderer>(ctx(), b, s);
+    r->setTiles(keys);
+    return r;
+  };
+  const int W = 160, H = 90, S = 4;
+  auto plain = make(W, H, false), acc = make(W, H, true), big = make(W * S, H * S, false);
+  const RenderImage ref4 = big->render(cam);
+  auto chan = [](const RenderImage& img, std::size_t i, int c) { return double((img.rgba[i] >> (8 * c)) & 255u); };
+  // The 4 x 4 supersampled colour of pixel (x, y), channel c.
+  auto reference = [&](int x, int y, int c) {
+    double m = 0;
+    for (int j = 0; j < S; ++j)
+      for (int i = 0; i < S; ++i) m += chan(ref4, std::size_t(y * S + j) * (W * S) + (x * S + i), c);
+    return m / (S * S);
+  };
+  // Mean absolute difference from it (8-bit levels, all channels) over the pixels where one
+  // sample is more than 4 levels off in some channel: the edges, where one sample aliases (away
+  // from them both images differ from the reference by the dither's level or so).
+  std::vector<char> edge;
+  auto error = [&](const RenderImage& img) {
+    double sum = 0;
+    std::size_t n = 0;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        if (!edge[std::size_t(y) * W + x]) continue;
+        ++n;
+        for (int c = 0; c < 3; ++c) sum += std::abs(chan(img, std::size_t(y) * W + x, c) - reference(x, y, c));
+      }
+    return sum / (3.0 * double(std::max<std::size_t>(n, 1)));
+  };
+  const RenderImage one = plain->render(cam);
+  edge.assign(std::size_t(W) * H, 0);
+  std::size_t edges = 0;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      for (int c = 0; c < 3; ++c)
+        if (std::abs(chan(one, std::size_t(y) * W + x, c) - reference(x, y, c)) > 4.0) {
+          edge[std::size_t(y) * W + x] = 1;
+          ++edges;
+          break;
+        }
+  RenderStats st;
+  const RenderImage first = acc->render(cam, &st);
+  EXPECT_EQ(st.accumulated, 1);
+  EXPECT_EQ(first.rgba, one.rgba);  // a fresh image is the plain render
+  RenderImage last;
+  for (int k = 1; k < 32; ++k) last = acc->render(cam, &st);
+  EXPECT_EQ(st.accumulated, 32);
+  const double e1 = error(one), e32 = error(last);
+  std::printf("accumulation: on the %zu of %d pixels where one sample is over 4 levels off, the mean |difference| "
+              "from a 4 x 4 supersampled image is %.2f levels at 1 frame, %.2f after 32\n", edges, W * H, e1, e32);
+  EXPECT_GT(edges, 20u);
+  EXPECT_LT(e32, 0.5 * e1);
+  // A moved camera: a fresh image again.
+  Camera moved = cam;
+  moved.position *= 1.0 + 1e-6;
+  const RenderImage again = acc->render(moved, &st);
+  EXPECT_EQ(st.accumulated, 1);
+  EXPECT_EQ(again.rgba, plain->render(moved).rgba);
+  // So does a new sun.
+  acc->setSun(directionFromLocal(37.0, 25.5, 200.0, 30.0));
+  (void)acc->render(moved, &st);
+  EXPECT_EQ(st.accumulated, 1);
+  // The full look (atmosphere, shadows, materials, supersampling off).
+  {
+    RenderSettings s;
+    s.width = W;
+    s.height = H;
+    Renderer fullPlain(ctx(), b, s);
+    s.accumulate = true;
+    Renderer fullAcc(ctx(), b, s);
+    fullPlain.setTiles(keys);
+    fullAcc.setTiles(keys);
+    EXPECT_EQ(fullAcc.render(cam, &st).rgba, fullPlain.render(cam).rgba);
+    EXPECT_EQ(st.accumulated, 1);
+    RenderImage later;
+    for (int k = 1; k < 8; ++k) later = fullAcc.render(cam, &st);
+    EXPECT_EQ(st.accumulated, 8);
+    EXPECT_NE(later.rgba, fullPlain.render(cam).rgba);  // the mean moved off the one sample
+    EXPECT_EQ(fullAcc.render(moved, &st).rgba, fullPlain.render(moved).rgba);
+    EXPECT_EQ(st.accumulated, 1);
+  }
+  EXPECT_EQ(ctx().messageCount(), 0u);
+}
+
 TEST(Look, SupersamplingChangesOnlyEdgePixels) {
   // RenderSettings::antialias: pixels whose display colour is within the edge contrast (0.15 of
   // full scale, 38 levels, plus the dither's level) of all four neighbours are left as the march

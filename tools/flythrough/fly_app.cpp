@@ -165,6 +165,7 @@ class FlyApp {
   bool dynres_ = true;
   int scaleStep_ = 0;
   double emaGpuMs_ = -1, lastGpuMs_ = 0, renderWallMs_ = 0;
+  int accumulated_ = 1;  // frames in the shown image's temporal mean
   bool timestampsSuspect_ = false;
   Clock::time_point lastSample_ = Clock::now();
   Clock::time_point lastScaleChange_ = Clock::now();
@@ -388,6 +389,7 @@ engine::Renderer* FlyApp::activeRenderer(int w, int h) {
     s.height = h;
     s.method = method_;
     s.bgra = presenter_ ? presenter_->swizzleBgra() : false;
+    s.accumulate = opt_.accumulate;
     slots_.push_back({method_, w, h, std::make_unique<engine::Renderer>(*ctx_, *body_, s), 0, 0, 0});
     slot = &slots_.back();
     if (sunOverride_) slot->r->setSun(sunDir_);
@@ -744,6 +746,10 @@ void FlyApp::drawHud(double frameMs) {
   ImGui::Text("render %dx%d of %dx%d (%.0f %%)%s", std::max(16, int(std::lround(W * s))),
               std::max(16, int(std::lround(H * s))), W, H, 100 * s,
               s < 1 ? ", upscaled (linear blit)" : "");
+  if (accumulated_ > 1) {
+    ImGui::SameLine();
+    ImGui::TextDisabled("  at rest: the mean of %d frames", accumulated_);
+  }
   ImGui::Checkbox("dynamic resolution", &dynres_);
   ImGui::SameLine();
   ImGui::SetNextItemWidth(120);
@@ -975,6 +981,7 @@ int FlyApp::run() {
         const auto tr = Clock::now();
         lastImage_ = r->render(cam_, sample ? &st : nullptr);
         renderWallMs_ = msBetween(tr, Clock::now());
+        accumulated_ = r->accumulated();
         if (streamer_) {
           drawn_.reset();
           drawn_.emplace(r->residentSurface());

@@ -31,6 +31,7 @@ struct FlyOptions {
   bool warmAll = false;        // create a renderer for every method at load
   std::string screenshotDir = ".";
   std::string store;           // read tiles from this baked store (worldgen bake)
+  bool accumulate = true;      // temporal accumulation while the camera rests (RenderSettings)
   bool unattended() const { return frames > 0; }
 };
 

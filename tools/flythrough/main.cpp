@@ -47,6 +47,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 100));
   app.add_option("--bench-methods", bo.methods, "benchmark: all, or a comma-separated list");
   app.add_flag("--overlay", o.overlay, "start with the tile/level overlay on");
+  bool noAccumulate = false;
+  app.add_flag("--no-accumulate", noAccumulate, "no temporal accumulation while the camera rests");
   if (const auto rc = tools::parseCommandLine(app, "flythrough", argc, argv)) return *rc;
   std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress lines appear at once when piped
   return tools::guarded("flythrough", [&]() -> int {
@@ -65,6 +67,7 @@ int main(int argc, char** argv) {
     else throw Error("--present: '" + present + "' (expected fifo, mailbox or immediate)");
     if (dynres) o.dynres = true;
     if (noDynres) o.dynres = false;
+    if (noAccumulate) o.accumulate = false;
     if (benchmark) {
       bo.world = o.world;
       bo.camera = o.camera;

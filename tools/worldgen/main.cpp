@@ -273,6 +273,10 @@ int main(int argc, char** argv) {
   render->add_flag("--no-shadows", ra.noShadows, "full look without the shadow march");
   render->add_flag("--antialias", ra.antialias,
                    "full look: adaptive supersampling of edges (about 1.5x the frame, and its pipeline's compile at load)");
+  render->add_option("--accumulate", ra.accumulate,
+                     "the image is the mean of N frames whose samples move within each pixel (temporal "
+                     "accumulation, as the flythrough at rest); the frames timed are those N")
+      ->check(CLI::Range(2, 256));
   render->add_option("--relaxation", ra.relaxation,
                      "over-relaxation of the safe step, [1, 1.99) (1: plain safe steps)")
       ->check(CLI::Range(1.0, 1.99));

@@ -91,6 +91,10 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   s.look = lookFromString(a.look);
   s.shadows = !a.noShadows;
   s.antialias = a.antialias;
+  s.accumulate = a.accumulate >= 2;
+  if (s.accumulate && a.exr)
+    throw Error("render: --accumulate averages the displayed image, and --exr's radiance, depth and normals "
+                "are one frame's; use one or the other");
   const Context ctx;
   Renderer r(ctx, body, s);
   if (a.sunAzimuth) r.setSun(terrain::directionFromLocal(lat, lon, *a.sunAzimuth, *a.sunElevation));
@@ -121,7 +125,9 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
   if (progress) progress->finish();
   if (streamer) keys = streamer->selection().tiles;
   std::vector<double> ms;
-  for (int i = 0; i < std::max(a.frames, 1); ++i) {
+  // With --accumulate N the first frame is the mean's first; the N - 1 after it are timed.
+  const int frames = s.accumulate ? a.accumulate - 1 : std::max(a.frames, 1);
+  for (int i = 0; i < frames; ++i) {
     img = r.render(cam, &st);
     ms.push_back(st.gpuMs);
   }
@@ -150,7 +156,8 @@ int runRender(const terrain::Body& body, const RenderArgs& a) {
     std::printf("tiles: %zu (uniform level %d), baked in %.0f ms, uploaded in %.0f ms\n", st.tiles,
                 a.level, st.bakeMs, st.uploadMs);
   }
-  std::printf("frame: %.2f ms GPU (median of %zu)\n", ms[ms.size() / 2], ms.size());
+  std::printf("frame: %.2f ms GPU (median of %zu)%s\n", ms[ms.size() / 2], ms.size(),
+              s.accumulate ? (", the image the mean of " + std::to_string(r.accumulated()) + " frames").c_str() : "");
   if (a.stats)
     std::printf("steps per pixel: mean %.1f, p95 %.0f, max %.0f (safe-step Lambda %.4f)%s\n",
                 st.stepsMean, st.stepsP95, st.stepsMax, st.lambda,

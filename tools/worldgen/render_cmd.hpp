@@ -21,6 +21,7 @@ struct RenderArgs {
   std::string look = "full";                          // full | plain
   bool noShadows = false;
   bool antialias = false;
+  int accumulate = 0;  // >= 2: the image is the mean of this many jittered frames (temporal accumulation)
   std::optional<double> sunAzimuth, sunElevation;     // at the camera (degrees); default: the world's
 };
 

@@ -63,6 +63,12 @@ struct RenderSettings {
   // Off by default: on lavapipe it costs 1.4-1.7x the frame, and compiling its pipeline about
   // 15 s at load (docs/look.md); worldgen render --antialias.
   bool antialias = false;
+  // Temporal accumulation: while a frame's camera, sun, size and drawn tiles (their fades
+  // included) equal the last frame's, each pixel's sample moves within the pixel (the R2
+  // sequence) and the image is the running mean of up to kMaxAccumulatedFrames frames in display
+  // space; anything that changes starts a fresh image, so its first frame is the plain render.
+  // Costs one more vec4 read and write per pixel. On in the flythrough (while the camera rests).
+  bool accumulate = false;
   RenderMethod method = RenderMethod::Hermite;
   int maxSteps = 256;
   bool aux = false;  // also return per-pixel normal and distance
@@ -122,7 +128,14 @@ struct RenderStats {
   double shellMin = 0, shellMax = 0;  // the bounding shell's radii (from the tiles)
   bool streaming = false;
   GpuStreamStats stream;
+  int accumulated = 1;  // frames in the image's running mean (RenderSettings::accumulate)
 };
+
+// The most frames temporal accumulation averages: later ones keep the weight 1 / 256.
+inline constexpr int kMaxAccumulatedFrames = 256;
+// The sample's offset from the pixel centre in frame k of an accumulation (k = 0: none), in
+// pixels, each in [-0.5, 0.5): Roberts' R2 low-discrepancy sequence.
+glm::dvec2 accumulationJitter(int k);
 
 struct RenderImage {
   int width = 0, height = 0;
@@ -161,6 +174,9 @@ class Renderer {
   void setSun(const glm::dvec3& towardsSun);
   const glm::dvec3& sun() const;
   const RenderSettings& settings() const { return settings_; }
+  // Frames in the last image's temporal mean (1: a fresh image, 0: no frame yet;
+  // RenderSettings::accumulate).
+  int accumulated() const;
   // The tiles drawn in the last streamed frame, with their fade weights (for CPU queries of the
   // same surface: terrain::ResidentSurface).
   terrain::ResidentSurface residentSurface() const;
