@@ -10,18 +10,19 @@ OUT=docs/gallery
 SIZE=${SIZE:-640x360}
 mkdir -p "$OUT"
 # world lat lon heading sun-azimuth sun-elevation orbit-altitude mid-altitude near-altitude
-# orbit-pitch mid-pitch (altitudes above the ground there; small bodies get heights in
-# proportion to their size, and look more steeply down)
+# orbit-pitch mid-pitch near-pitch (altitudes above the ground there; small bodies get heights in
+# proportion to their size, and look more steeply down: the bilobe's surface falls away 23
+# degrees below the horizontal 30 m above it)
 shots=(
-  "earth 37.0 25.5 300 250 10 2.0e6 1.0e4 100 -50 -15"
-  "mars -14.0 -59.0 45 120 15 1.5e6 1.0e4 100 -50 -15"
-  "moon 0.0 90.0 0 90 8 1.5e6 1.0e4 100 -50 -15"
-  "default 10.0 20.0 30 110 12 1.0e6 1.0e4 100 -50 -15"
-  "rubble 20.0 0.0 0 90 15 750 150 10 -90 -45"
-  "bilobe 0.0 0.0 0 90 25 3000 600 30 -90 -45"
+  "earth 37.0 25.5 300 250 10 2.0e6 1.0e4 100 -50 -15 -6"
+  "mars -14.0 -59.0 45 120 15 1.5e6 1.0e4 100 -50 -15 -6"
+  "moon 0.0 90.0 0 90 8 1.5e6 1.0e4 100 -50 -15 -6"
+  "default 10.0 20.0 30 110 12 1.0e6 1.0e4 100 -50 -15 -6"
+  "rubble 20.0 0.0 0 90 15 750 150 10 -90 -45 -6"
+  "bilobe 0.0 0.0 0 90 25 3000 600 30 -90 -90 -35"
 )
 for s in "${shots[@]}"; do
-  read -r name lat lon heading saz sel orbit mid near orbitPitch midPitch <<<"$s"
+  read -r name lat lon heading saz sel orbit mid near orbitPitch midPitch nearPitch <<<"$s"
   if [[ -n ${WORLDS:-} && " $WORLDS " != *" $name "* ]]; then continue; fi
   if [[ $name == bilobe ]] && ! $W info bilobe >/dev/null 2>&1; then
     echo "gallery: skipping bilobe (this build has no OpenVDB)"
@@ -32,7 +33,7 @@ for s in "${shots[@]}"; do
     case $view in
       orbit) alt=$orbit; pitch=$orbitPitch ;;
       mid) alt=$mid; pitch=$midPitch ;;
-      near) alt=$near; pitch=-6 ;;
+      near) alt=$near; pitch=$nearPitch ;;
     esac
     camAlt=$(awk -v g="$ground" -v a="$alt" 'BEGIN { printf "%.3f", (g > 0 ? g : 0) + a }')
     $W render "$name" --camera "$lat,$lon,$camAlt,$heading,$pitch" --sun "$saz,$sel" --size "$SIZE" \
