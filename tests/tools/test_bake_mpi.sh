@@ -143,6 +143,9 @@ mkdir "$T/set"
 for i in 0 1 2; do cp "$T/slurm$i.db" "$T/set/part-000$i"; done
 "$WG" index "$T/set" > "$T/ix.log" || { cat "$T/ix.log"; fail "worldgen index failed"; }
 grep -q "3 parts, $TOTAL tiles" "$T/ix.log" || { cat "$T/ix.log"; fail "the index does not hold $TOTAL tiles in 3 parts"; }
+# Shards are blocks of 64 consecutive keys: one index line per block, not one per tile.
+runs=$(sed -n 's/.* tiles in \([0-9]*\) runs of keys.*/\1/p' "$T/ix.log")
+[ "$runs" -le $(( (TOTAL + 63) / 64 )) ] || { cat "$T/ix.log"; fail "the shards' set needs $runs index lines for $TOTAL tiles"; }
 dump_set "$T/set" > "$T/set.txt"
 cmp -s "$T/ref.txt" "$T/set.txt" || fail "Slurm array shards indexed as a store set differ from the single bake"
 # Grid Engine's 1-based task 2 of 1..3 and PBS's index 1 with --shard-count 3 are shard 1/3.
@@ -154,7 +157,7 @@ env -i PATH="$PATH" PBS_ARRAY_INDEX=1 \
 grep -q "shard 1/3" "$T/p.log" || { cat "$T/p.log"; fail "PBS index 1 with --shard-count 3 is not shard 1/3"; }
 cmp -s <(dump "$T/sge1.db") <(dump "$T/slurm1.db") || fail "the Grid Engine shard differs from Slurm's"
 cmp -s <(dump "$T/pbs1.db") <(dump "$T/slurm1.db") || fail "the PBS shard differs from Slurm's"
-echo "job arrays: Slurm shards merged, and indexed as a store set, identical to the single bake; Grid Engine and PBS pick the same shard"
+echo "job arrays: Slurm shards merged, and indexed as a store set ($runs runs), identical to the single bake; Grid Engine and PBS pick the same shard"
 
 refused() {  # refused PATTERN ENV... -- ARGS...: exit 2, one error line matching PATTERN, no store
   local pat=$1; shift

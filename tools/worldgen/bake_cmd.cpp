@@ -81,6 +81,21 @@ bool tileTouches(const Body& body, const TileKey& k, const Region& r) {
 
 }  // namespace
 
+std::vector<TileKey> shardOf(const std::vector<TileKey>& keys, int i, int n) {
+  // Each key's place in the stores' order (ascending signed packed key).
+  std::vector<std::pair<std::int64_t, std::size_t>> order(keys.size());
+  for (std::size_t k = 0; k < keys.size(); ++k) order[k] = {std::int64_t(keys[k].pack()), k};
+  std::sort(order.begin(), order.end());
+  std::vector<std::size_t> mine;
+  for (std::size_t r = 0; r < order.size(); ++r)
+    if ((r / kShardBlock) % std::size_t(n) == std::size_t(i)) mine.push_back(order[r].second);
+  std::sort(mine.begin(), mine.end());  // back in the bake order
+  std::vector<TileKey> out;
+  out.reserve(mine.size());
+  for (const std::size_t k : mine) out.push_back(keys[k]);
+  return out;
+}
+
 std::vector<TileKey> selectKeys(const Body& body, int maxLevel, const std::string& faces,
                                 const std::string& region) {
   requireRange("--max-level", maxLevel, 0, kMaxTileLevel);
@@ -299,10 +314,7 @@ int runBake(const Body& body, const BakeArgs& a) {
     std::istringstream ss(shard);
     if (!(ss >> i >> slash >> n) || slash != '/' || !ss.eof() || n < 1 || i < 0 || i >= n)
       throw Error("--shard expects i/n with 0 <= i < n, got '" + shard + "'");
-    std::vector<TileKey> mine;
-    for (std::size_t k = 0; k < keys.size(); ++k)
-      if (k % static_cast<std::size_t>(n) == static_cast<std::size_t>(i)) mine.push_back(keys[k]);
-    keys.swap(mine);
+    keys = shardOf(keys, i, n);
   }
   const TileStoreMeta meta = TileStoreMeta::forBody(body, a.maxLevel, a.creator);
   TileStore store(a.output, StoreMode::Resume, &meta);

@@ -100,6 +100,13 @@ struct VerifyArgs {
 // `body` may be null (checksums only); with a body the world hash is checked too.
 int runVerify(const terrain::Body* body, const VerifyArgs& a);
 
+// Shard i of n of `keys` (--shard i/n): blocks of kShardBlock consecutive keys in the stores' order
+// (ascending signed packed key) dealt to the shards in turn, returned in the order of `keys`.
+// Every shard gets every level and a mix of costly and cheap tiles, and the shards of a job array
+// indexed as a store set (worldgen index) need one index line per block, not one per tile.
+inline constexpr std::size_t kShardBlock = 64;
+std::vector<terrain::TileKey> shardOf(const std::vector<terrain::TileKey>& keys, int i, int n);
+
 // The tile keys a bake covers, in the bake's deterministic order (level, face, y, x), before
 // sharding. Throws Error on a malformed --faces or --region.
 std::vector<terrain::TileKey> selectKeys(const terrain::Body& body, int maxLevel,
