@@ -1166,6 +1166,18 @@ SetIndex parseIndex(const std::string& text, const std::string& where) {
   return ix;
 }
 
+// A part of a set holds the tiles of world hash `hash` in the layout of `layout`, else Error
+// naming the set, the part and what it is compared with (`other`: "part-0000 holds", or "the
+// index says").
+void requireSameTiles(const std::string& set, const std::string& part, const TileStoreMeta& m,
+                      const std::string& other, std::uint64_t hash, const TileStoreMeta& layout) {
+  if (m.worldHash != hash || m.N != layout.N || m.pad != layout.pad || m.projection != layout.projection ||
+      m.twist != layout.twist)
+    throw Error("tile store set " + set + ": " + part + " holds world hash " + hashHex(m.worldHash) + " (N=" +
+                std::to_string(m.N) + "), " + other + " " + hashHex(hash) + " (N=" + std::to_string(layout.N) +
+                "): parts of different worlds");
+}
+
 std::string readSmallFile(const std::string& path, const std::string& where) {
   std::error_code ec;
   const auto size = std::filesystem::file_size(path, ec);
@@ -1202,13 +1214,7 @@ void TileStore::openSet(StoreMode mode, const TileStoreMeta* expect) {
       throw Error("tile store set " + path_ + ": its index names part " + name + ", which is missing");
     parts_.push_back(std::make_unique<TileStore>(p, mode == StoreMode::ReadOnly ? StoreMode::ReadOnly : StoreMode::Resume,
                                                  expect));
-    const TileStoreMeta& m = parts_.back()->meta();
-    const TileStoreMeta& first = parts_.front()->meta();
-    if (m.worldHash != ix.worldHash || m.N != first.N || m.pad != first.pad || m.projection != first.projection ||
-        m.twist != first.twist)
-      throw Error("tile store set " + path_ + ": part " + name + " holds world hash " + hashHex(m.worldHash) + " (N=" +
-                  std::to_string(m.N) + "), the index says " + hashHex(ix.worldHash) + " (N=" +
-                  std::to_string(first.N) + "): parts of different worlds");
+    requireSameTiles(path_, name, parts_.back()->meta(), "the index says", ix.worldHash, parts_.front()->meta());
   }
   runStart_ = ix.start;
   runPart_ = ix.part;
@@ -1217,32 +1223,37 @@ void TileStore::openSet(StoreMode mode, const TileStoreMeta* expect) {
   impl_->readOnly = mode == StoreMode::ReadOnly;
 }
 
-TileStore::SetSummary TileStore::indexSet(const std::string& dir,
-                                          const std::map<std::string, std::vector<std::uint64_t>>* known) {
+std::vector<std::string> TileStore::setPartFiles(const std::string& dir) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw Error("tile store set " + dir + ": not a folder");
   std::vector<std::pair<long, std::string>> found;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
-    if (isPartName(name) && e.is_regular_file(ec)) found.emplace_back(std::stol(name.substr(5)), name);
+    if (isPartName(name) && e.is_regular_file(ec)) found.emplace_back(std::stol(name.substr(5)), e.path().string());
   }
   if (ec) throw Error("tile store set " + dir + ": cannot list the folder: " + ec.message());
+  std::sort(found.begin(), found.end());
+  std::vector<std::string> paths;
+  for (auto& f : found) paths.push_back(std::move(f.second));
+  return paths;
+}
+
+TileStore::SetSummary TileStore::indexSet(const std::string& dir,
+                                          const std::map<std::string, std::vector<std::uint64_t>>* known) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const std::vector<std::string> found = setPartFiles(dir);
   if (found.empty()) throw Error("tile store set " + dir + ": no part-NNNN stores in the folder");
   if (found.size() > kMaxSetParts) throw Error("tile store set " + dir + ": more than 2^20 parts");
-  std::sort(found.begin(), found.end());
   SetIndex ix;
   std::vector<std::unique_ptr<TileStore>> parts;
-  for (const auto& f : found) {
-    parts.push_back(std::make_unique<TileStore>((fs::path(dir) / f.second).string(), StoreMode::ReadOnly));
-    const TileStoreMeta& m = parts.back()->meta();
-    const TileStoreMeta& first = parts.front()->meta();
-    if (m.worldHash != first.worldHash || m.N != first.N || m.pad != first.pad || m.projection != first.projection ||
-        m.twist != first.twist)
-      throw Error("tile store set " + dir + ": " + f.second + " holds world hash " + hashHex(m.worldHash) + " (N=" +
-                  std::to_string(m.N) + "), " + found.front().second + " holds " + hashHex(first.worldHash) +
-                  " (N=" + std::to_string(first.N) + "): parts of different worlds");
-    ix.parts.push_back(f.second);
+  for (const auto& path : found) {
+    parts.push_back(std::make_unique<TileStore>(path, StoreMode::ReadOnly));
+    const std::string name = fs::path(path).filename().string();
+    requireSameTiles(dir, name, parts.back()->meta(), fs::path(found.front()).filename().string() + " holds",
+                     parts.front()->meta().worldHash, parts.front()->meta());
+    ix.parts.push_back(name);
   }
   ix.worldHash = parts.front()->meta().worldHash;
   // Every key with the part that holds it, in signed key order (the stores' order).

@@ -86,6 +86,25 @@ std::vector<HermiteTile> bakeAll(const Body& b, const std::vector<TileKey>& keys
   return t;
 }
 
+// The small world's body, its keys and tiles to level 2 and their store metadata, with one.db in
+// `d` holding them all: what the merge and store set tests compare with.
+struct Level2 {
+  std::unique_ptr<Body> body;
+  std::vector<TileKey> keys;
+  std::vector<HermiteTile> tiles;
+  TileStoreMeta meta;
+};
+Level2 level2Store(const TempDir& d) {
+  Level2 w;
+  w.body = makeBody(d, "w.toml", worldText(1));
+  w.keys = keysToLevel(2);
+  w.tiles = bakeAll(*w.body, w.keys);
+  w.meta = TileStoreMeta::forBody(*w.body, 2, "test");
+  TileStore one(d.file("one.db"), StoreMode::Create, &w.meta);
+  one.put(w.tiles);
+  return w;
+}
+
 bool bitEqual(const HermiteTile& a, const HermiteTile& b) {
   return a.key == b.key && a.N == b.N && a.pad == b.pad && a.projection == b.projection &&
          a.twist == b.twist && std::memcmp(&a.heightRef, &b.heightRef, 8) == 0 &&
@@ -401,14 +420,8 @@ TEST(TileStore, FullDiskFailsClearlyAndLeavesTheStoreReadable) {
 
 TEST(TileStore, ShardsMergedEqualOneStore) {
   TempDir d;
-  auto body = makeBody(d, "w.toml", worldText(1));
-  const auto keys = keysToLevel(2);
-  const auto tiles = bakeAll(*body, keys);
-  const auto meta = TileStoreMeta::forBody(*body, 2, "test");
-  {
-    TileStore one(d.file("one.db"), StoreMode::Create, &meta);
-    one.put(tiles);
-  }
+  const Level2 w = level2Store(d);
+  const auto& [body, keys, tiles, meta] = w;
   const int n = 3;
   for (int i = 0; i < n; ++i) {
     TileStore s(d.file("shard" + std::to_string(i) + ".db"), StoreMode::Create, &meta);
@@ -450,13 +463,9 @@ TEST(TileStore, ShardsMergedEqualOneStore) {
 // the per-input counts add up, and two inputs that disagree on a tile are refused by name.
 TEST(TileStore, OverlappingInputsMergeInOnePass) {
   TempDir d;
-  auto body = makeBody(d, "w.toml", worldText(1));
-  const auto keys = keysToLevel(2);
-  const auto tiles = bakeAll(*body, keys);
-  const auto meta = TileStoreMeta::forBody(*body, 2, "test");
+  const Level2 w = level2Store(d);
+  const auto& [body, keys, tiles, meta] = w;
   {
-    TileStore one(d.file("one.db"), StoreMode::Create, &meta);
-    one.put(tiles);
     // a: the first two thirds, b: the last two thirds (the middle third is in both).
     TileStore a(d.file("a.db"), StoreMode::Create, &meta), b(d.file("b.db"), StoreMode::Create, &meta);
     a.put(std::vector<HermiteTile>(tiles.begin(), tiles.begin() + std::ptrdiff_t(2 * tiles.size() / 3)));
@@ -498,14 +507,8 @@ TEST(TileStore, OverlappingInputsMergeInOnePass) {
 // that owns the key, and a damaged, missing or stale index is refused with a clear error.
 TEST(TileStore, StoreSetReadsAsOneStore) {
   TempDir d;
-  auto body = makeBody(d, "w.toml", worldText(1));
-  const auto keys = keysToLevel(2);
-  const auto tiles = bakeAll(*body, keys);
-  const auto meta = TileStoreMeta::forBody(*body, 2, "test");
-  {
-    TileStore one(d.file("one.db"), StoreMode::Create, &meta);
-    one.put(tiles);
-  }
+  const Level2 w = level2Store(d);
+  const auto& [body, keys, tiles, meta] = w;
   const std::string set = d.file("set");
   fs::create_directories(set);
   // Three parts: runs of 5 keys dealt round robin (in bake order), and part 2 also holds a copy

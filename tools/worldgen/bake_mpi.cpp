@@ -75,21 +75,6 @@ void quietBarrier() {
   }
 }
 
-// Every part-<digits> store in the set's folder (not their SQLite journals), in name order.
-std::vector<std::string> partFiles(const std::string& dir) {
-  namespace fs = std::filesystem;
-  std::vector<std::string> paths;
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(dir, ec)) {
-    const std::string name = e.path().filename().string();
-    if (name.rfind("part-", 0) != 0 || name.size() == 5 || name.size() > 12) continue;
-    if (!std::all_of(name.begin() + 5, name.end(), [](char c) { return c >= '0' && c <= '9'; })) continue;
-    paths.push_back(e.path().string());
-  }
-  std::sort(paths.begin(), paths.end());
-  return paths;
-}
-
 // The keys still to bake, handed out in guided batches: what a rank asks for, but no more than a
 // share of what is left, so the last batches are small and ranks finish together.
 class WorkPool {
@@ -138,7 +123,7 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
   std::size_t skipped = 0;
   if (rank == 0) {
     selected = selectKeys(body, a.maxLevel, a.faces, a.region);
-    for (const auto& path : partFiles(a.output)) {
+    for (const auto& path : TileStore::setPartFiles(a.output)) {
       TileStore s(path, StoreMode::ReadOnly, &meta);  // a store of another world is refused
       for (const std::uint64_t k : s.keys()) present.insert(k);
     }
@@ -330,7 +315,7 @@ int bakeMpi(const Body& body, const BakeArgs& a, int rank, int ranks) {
       rc = 1;
     } else {
       std::uintmax_t bytes = 0;
-      for (const auto& path : partFiles(a.output)) {
+      for (const auto& path : TileStore::setPartFiles(a.output)) {
         std::error_code ec;
         bytes += std::filesystem::file_size(path, ec);
       }

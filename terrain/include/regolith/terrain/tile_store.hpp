@@ -179,6 +179,8 @@ class TileStore {
   static SetSummary indexSet(const std::string& dir,
                              const std::map<std::string, std::vector<std::uint64_t>>* known = nullptr);
   static constexpr const char* kSetIndexName = "index";
+  // Every part-<digits> store file in `dir` (not their SQLite journals), in part-number order.
+  static std::vector<std::string> setPartFiles(const std::string& dir);
   // `dir`/part-NNNN: the name of part `i` of a store set.
   static std::string setPartPath(const std::string& dir, int i);
 
