@@ -4,12 +4,14 @@
 //
 // The model is Hillaire 2020 ("A Scalable and Production Ready Sky and Atmosphere Rendering
 // Technique"): Rayleigh, Mie and an ozone layer over a spherical planet; a transmittance LUT in
-// Bruneton's (r, mu) parametrisation; a multiple-scattering LUT Psi_ms(r, mu_s) for an isotropic
-// phase beyond the second order; and single scattering integrated along each view ray with both.
+// Bruneton's (r, mu) parametrisation; the diffuse light field (every order of scattering but the
+// direct sun) as spherical harmonics up to l = 2 per (r, mu_s), started from Hillaire's isotropic
+// Psi_ms and iterated with the real phase functions; and single scattering integrated along each
+// view ray with both.
 //
 // Both languages compile this file: the includer provides
 //   vec3 transmittanceLut(float r, float mu);    // T from radius r (m), view cosine mu, to the top
-//   vec3 multiScatteringLut(float r, float muS);  // Psi_ms
+//   vec3 multiScatteringLut(float r, float muS, int layer);  // the field's SH coefficient `layer`
 //   Medium gMedium;                               // the atmosphere (below), already filled in
 // In C++ the file is included inside a class (engine/src/atmosphere.cpp), so those are members and
 // the functions below are member functions; literals carry an f suffix (GLSL accepts it) so that
@@ -33,8 +35,19 @@ ATMO_CONST int kTransmittanceW = 256;
 ATMO_CONST int kTransmittanceH = 64;
 ATMO_CONST int kMultiScatteringSize = 32;
 ATMO_CONST int kTransmittanceSteps = 256;    // midpoint steps per transmittance texel
-ATMO_CONST int kMultiScatteringDirs = 64;    // 8 x 8 directions per multiple-scattering texel
+ATMO_CONST int kMultiScatteringDirs = 64;    // 8 x 8 directions per texel of Hillaire's Psi_ms
 ATMO_CONST int kMultiScatteringSteps = 20;   // steps along each of them
+// The diffuse field's LUT: kMultiScatteringSize^2 texels of kFieldLayers SH coefficients (RGB
+// each), iterated kFieldIterations times from Psi_ms. Each iteration integrates per texel
+// kFieldSkyRings + kFieldGroundRings rings of directions (crowded towards the horizon) times
+// kFieldAzimuths azimuths over half the circle (the field is symmetric about the sun's plane),
+// each ray with kFieldSamples samples.
+ATMO_CONST int kFieldLayers = 6;
+ATMO_CONST int kFieldIterations = 3;
+ATMO_CONST int kFieldSkyRings = 12;
+ATMO_CONST int kFieldGroundRings = 4;
+ATMO_CONST int kFieldAzimuths = 8;
+ATMO_CONST int kFieldSamples = 20;
 ATMO_CONST int kViewSamples = 28;            // samples along a ray in integrateScattering
 // A ray grazes the ground sphere when its lowest point lies inside its segment and within this
 // many scale heights (the larger of Rayleigh's and Mie's) of the ground (grazingRay): beyond that
@@ -61,6 +74,7 @@ struct Medium {
   float ozoneCentre;       // altitude of the peak (m)
   float ozoneHalfWidth;    // the tent falls to 0 this far above and below (m); 0: no ozone
   vec3 groundAlbedo;
+  vec2 mieMoments;         // k1, k2 of the Mie phase (mieLegendreMoments(mieG))
 };
 #endif
 
@@ -102,6 +116,21 @@ float miePhase(float g, float nu) {
   float k = 3.0f / (8.0f * kAtmoPi) * (1.0f - g * g) / (2.0f + g * g);
   float den = 1.0f + g * g - 2.0f * g * nu;
   return k * (1.0f + nu * nu) / (den * sqrt(den));
+}
+// The Legendre moments k_l = 2 pi int p(mu) P_l(mu) dmu of Cornette-Shanks, l = 1 and 2 (k_0 = 1).
+// It is Henyey-Greenstein (k_l = g^l) times 3 (1 + mu^2) / (2 (2 + g^2)), and mu^2 P_l expands in
+// P_(l-2), P_l and P_(l+2). Rayleigh's are k_1 = 0, k_2 = 1/10 (g = 0 here).
+vec2 mieLegendreMoments(float g) {
+  float g2 = g * g;
+  float a = 3.0f / (2.0f * (2.0f + g2));
+  return vec2(a * (1.6f * g + 0.4f * g * g2),
+              a * (g2 + (12.0f / 35.0f) * g2 * g2 + (11.0f / 21.0f) * g2 + 2.0f / 15.0f));
+}
+// The real spherical harmonics l <= 2 that are even in y, of a unit direction (x, y, z) given as x,
+// y^2 and z: (Y00, Y10 ~ z, Y11 ~ x) and (Y20, Y21 ~ xz, Y22 ~ x^2 - y^2).
+vec3 shLowA(float x, float z) { return vec3(0.282095f, 0.488603f * z, 0.488603f * x); }
+vec3 shLowB(float x, float y2, float z) {
+  return vec3(0.315392f * (3.0f * z * z - 1.0f), 1.092548f * x * z, 0.546274f * (x * x - y2));
 }
 
 // Distance from radius r along a direction of cosine mu (to the local zenith) to the sphere of
@@ -228,6 +257,48 @@ vec3 integrateMultiScattering(float r, float muS) {
   return L2 / max(vec3(1.0f) - fms, vec3(1e-6f));
 }
 
+// The diffuse field at radius r, sun cosine muS: its 6 SH coefficients, in the frame with z up
+// and x towards the sun's azimuth.
+void fieldAt(float r, float muS, ATMO_OUT(vec3) c0, ATMO_OUT(vec3) c1, ATMO_OUT(vec3) c2, ATMO_OUT(vec3) c3,
+             ATMO_OUT(vec3) c4, ATMO_OUT(vec3) c5) {
+  c0 = multiScatteringLut(r, muS, 0);
+  c1 = multiScatteringLut(r, muS, 1);
+  c2 = multiScatteringLut(r, muS, 2);
+  c3 = multiScatteringLut(r, muS, 3);
+  c4 = multiScatteringLut(r, muS, 4);
+  c5 = multiScatteringLut(r, muS, 5);
+}
+// The diffuse light scattered at p (radius rp, sun cosine muS) towards a viewer looking along v,
+// with the scattering coefficients sR (Rayleigh) and sM (Mie) there: the field convolved with each
+// phase function, which on SH is a product (Funk-Hecke: coefficient l times k_l). Rayleigh's is
+// exact for the l <= 2 field; Mie's keeps its first three moments.
+vec3 diffuseInscatter(vec3 p, float rp, float muS, vec3 v, vec3 s, vec3 sR, vec3 sM) {
+  vec3 up = p / rp;
+  vec3 sx = s - up * muS;
+  float len = length(sx);
+  // The sun at the zenith or nadir: the field is symmetric about up, any x will do.
+  vec3 other = abs(up.x) < 0.9f ? vec3(1.0f, 0.0f, 0.0f) : vec3(0.0f, 1.0f, 0.0f);
+  vec3 ex = len > 1e-4f ? sx / len : normalize(other - up * dot(other, up));
+  float vz = dot(v, up), vx = dot(v, ex);
+  float vy2 = max(1.0f - vx * vx - vz * vz, 0.0f);
+  vec3 A = shLowA(vx, vz), B = shLowB(vx, vy2, vz);
+  vec3 c0, c1, c2, c3, c4, c5;
+  fieldAt(rp, muS, c0, c1, c2, c3, c4, c5);
+  vec3 l0 = c0 * A.x, l1 = c1 * A.y + c2 * A.z, l2 = c3 * B.x + c4 * B.y + c5 * B.z;
+  vec3 jR = max(l0 + 0.1f * l2, vec3(0.0f));
+  vec3 jM = max(l0 + gMedium.mieMoments.x * l1 + gMedium.mieMoments.y * l2, vec3(0.0f));
+  return sR * jR + sM * jM;
+}
+// The sky's irradiance on the ground sphere from the field (the clamped cosine on SH: pi, 2 pi / 3
+// and pi / 4 for l = 0, 1, 2, at n = up).
+vec3 fieldGroundIrradiance(float r, float muS) {
+  vec3 c0, c1, c2, c3, c4, c5;
+  fieldAt(r, muS, c0, c1, c2, c3, c4, c5);
+  return max(kAtmoPi * 0.282095f * c0 + (2.0f * kAtmoPi / 3.0f) * 0.488603f * c1 +
+                 (kAtmoPi / 4.0f) * 0.630784f * c3,
+             vec3(0.0f));
+}
+
 // One sample of a view ray at distance t standing for a segment dt long: the single scattering
 // (real phases phR, phM) and the multiple (Psi_ms) of the air there, added to L through the
 // transmittance T so far in the energy-conserving form, then T carried across the segment.
@@ -240,7 +311,7 @@ void scatterSample(vec3 x, vec3 v, float t, float dt, vec3 s, float phR, float p
     vec3 sR = gMedium.rayleighScattering * atmoRayleighDensity(h);
     vec3 sM = gMedium.mieScattering * atmoMieDensity(h);
     vec3 ext = atmoExtinction(h);
-    vec3 S = sunTransmittance(rp, muS) * (sR * phR + sM * phM) + (sR + sM) * multiScatteringLut(rp, muS);
+    vec3 S = sunTransmittance(rp, muS) * (sR * phR + sM * phM) + diffuseInscatter(p, rp, muS, v, s, sR, sM);
     L += T * S * segmentWeight(ext, dt);
     T *= exp(-ext * dt);
 }
@@ -270,6 +341,53 @@ vec3 integrateScattering(vec3 x, vec3 v, float tMax, vec3 s, int samples, ATMO_O
   }
   transmittance = T;
   return L;
+}
+
+// One texel of the diffuse field: from a point at radius r with the sun at cosine muS, the light
+// arriving from every direction (integrateScattering along the ray, on the field so far, plus the
+// Lambertian ground lit by the sun and by the field's sky), projected on the 6 SH functions. The
+// rings crowd towards the horizon from both sides (mu = mu_h + (1 - mu_h) u^2 above it, mu_h -
+// (1 + mu_h) u^2 below), where the light changes fastest.
+void integrateField(float r, float muS, ATMO_OUT(vec3) c0, ATMO_OUT(vec3) c1, ATMO_OUT(vec3) c2, ATMO_OUT(vec3) c3,
+                    ATMO_OUT(vec3) c4, ATMO_OUT(vec3) c5) {
+  vec3 x = vec3(0.0f, 0.0f, r);
+  vec3 s = vec3(sqrt(max(1.0f - muS * muS, 0.0f)), 0.0f, muS);
+  float q = gMedium.bottom / r;
+  float muH = -sqrt(max(1.0f - q * q, 0.0f));
+  c0 = c1 = c2 = c3 = c4 = c5 = vec3(0.0f);
+  for (int k = 0; k < kFieldSkyRings + kFieldGroundRings; ++k) {
+    bool sky = k < kFieldSkyRings;
+    float n = sky ? float(kFieldSkyRings) : float(kFieldGroundRings);
+    float u = (float(sky ? k : k - kFieldSkyRings) + 0.5f) / n;
+    float span = sky ? 1.0f - muH : 1.0f + muH;
+    float ct = sky ? muH + span * u * u : muH - span * u * u;
+    float dmu = span * 2.0f * u / n;
+    float st = sqrt(max(1.0f - ct * ct, 0.0f));
+    bool ground = rayHitsGround(r, ct);
+    float tMax = ground ? distanceToBottom(r, ct) : distanceToTop(r, ct);
+    for (int a = 0; a < kFieldAzimuths; ++a) {
+      float ph = kAtmoPi * (float(a) + 0.5f) / float(kFieldAzimuths);
+      vec3 v = vec3(st * cos(ph), st * sin(ph), ct);
+      vec3 T;
+      vec3 L = integrateScattering(x, v, tMax, s, kFieldSamples, T);
+      if (ground) {
+        vec3 g = x + v * tMax;
+        float rg = length(g);
+        float mu = dot(g, s) / rg;
+        L += T * (gMedium.groundAlbedo / kAtmoPi) *
+             (max(mu, 0.0f) * sunTransmittance(rg, mu) + fieldGroundIrradiance(rg, mu));
+      }
+      // Solid angle: dmu times pi / kFieldAzimuths, twice (the mirrored half, y -> -y).
+      float dw = dmu * 2.0f * kAtmoPi / float(kFieldAzimuths);
+      vec3 A = shLowA(v.x, v.z) * dw, B = shLowB(v.x, v.y * v.y, v.z) * dw;
+      c0 += L * A.x;
+      c1 += L * A.y;
+      c2 += L * A.z;
+      c3 += L * B.x;
+      c4 += L * B.y;
+      c5 += L * B.z;
+    }
+  }
 }
 
 // The sky's irradiance on a horizontal surface at radius r with the sun at cosine muS, per unit

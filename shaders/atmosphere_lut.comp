@@ -1,6 +1,8 @@
 #version 460
 // The atmosphere's LUTs, built at load (one dispatch per pass; shaders/atmosphere.h):
-// pass 0 the transmittance, 1 the multiple scattering (reads 0), 2 the sky irradiance (reads 0, 1).
+// pass 0 the transmittance; 1 the diffuse field's isotropic start, Hillaire's Psi_ms (reads 0);
+// 3 one iteration of the diffuse field (reads 0 and the field before it, kFieldLayers layers);
+// 2 the sky irradiance (reads 0 and the last field).
 #extension GL_GOOGLE_include_directive : require
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 layout(constant_id = 0) const int kPass = 0;
@@ -30,7 +32,22 @@ void main() {
     // Texel centres: x = mu_s from -1 to 1, y = the altitude from the ground to the top.
     float muS = 2.0 * atmoUnitFromTexel(uv.x, size.x) - 1.0;
     float r = gMedium.bottom + atmoUnitFromTexel(uv.y, size.y) * (gMedium.top - gMedium.bottom);
-    v = kPass == 1 ? integrateMultiScattering(r, muS) : integrateSkyIrradiance(r, muS);
+    if (kPass == 3) {
+      vec3 c0, c1, c2, c3, c4, c5;
+      integrateField(r, muS, c0, c1, c2, c3, c4, c5);
+      imageStore(lut, ivec3(px, 1), vec4(c1, 1.0));
+      imageStore(lut, ivec3(px, 2), vec4(c2, 1.0));
+      imageStore(lut, ivec3(px, 3), vec4(c3, 1.0));
+      imageStore(lut, ivec3(px, 4), vec4(c4, 1.0));
+      imageStore(lut, ivec3(px, 5), vec4(c5, 1.0));
+      v = c0;
+    } else if (kPass == 1) {
+      // Psi_ms is the isotropic field's mean radiance: c0 = Psi / Y00, the rest 0.
+      v = integrateMultiScattering(r, muS) / 0.282095;
+      for (int l = 1; l < kFieldLayers; ++l) imageStore(lut, ivec3(px, l), vec4(0.0, 0.0, 0.0, 1.0));
+    } else {
+      v = integrateSkyIrradiance(r, muS);
+    }
   }
   imageStore(lut, ivec3(px, 0), vec4(v, 1.0));
 }

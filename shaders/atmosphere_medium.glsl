@@ -15,10 +15,12 @@ struct Medium {
   float ozoneCentre;
   float ozoneHalfWidth;
   vec3 groundAlbedo;
+  vec2 mieMoments;
 };
 #define REGOLITH_MEDIUM_DECLARED 1
 Medium gMedium;
 
+vec2 mieLegendreMoments(float g);
 void loadMedium() {
   gMedium.bottom = look.radii.x;
   gMedium.top = look.radii.y;
@@ -32,6 +34,7 @@ void loadMedium() {
   gMedium.ozoneCentre = look.mieExtinction.w;
   gMedium.ozoneHalfWidth = look.ozone.w;
   gMedium.groundAlbedo = look.groundAlbedo.xyz;
+  gMedium.mieMoments = mieLegendreMoments(gMedium.mieG);
 }
 
 vec2 transmittanceUv(float r, float mu);
@@ -39,7 +42,7 @@ vec2 multiScatteringUv(float r, float muS);
 vec3 transmittanceLut(float r, float mu) {
   return textureLod(transmittanceTex, vec3(transmittanceUv(r, mu), 0.0), 0.0).rgb;
 }
-vec3 multiScatteringLut(float r, float muS) {
-  return textureLod(multiScatteringTex, vec3(multiScatteringUv(r, muS), 0.0), 0.0).rgb;
+vec3 multiScatteringLut(float r, float muS, int layer) {
+  return textureLod(multiScatteringTex, vec3(multiScatteringUv(r, muS), float(layer)), 0.0).rgb;
 }
 #endif

@@ -89,6 +89,8 @@ REGOLITH_STRUCT(LookParams) {
   vec4 waterShallow;   // xyz: albedo, w: depth scale (m)
   vec4 waterDeep;      // xyz: albedo, w: glint roughness
   vec4 waterShore;     // x: shore width (m), yzw: unused
+  vec4 noiseWavelengths;  // the material rules' distinct noise wavelengths (m), one per slot
+                          // (kMaterialNoises of them; a rule finds its slot by its own wavelength)
   MaterialGpu materials[REGOLITH_MAX_MATERIALS];
 };
 

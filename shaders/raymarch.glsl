@@ -42,6 +42,9 @@ layout(constant_id = 14) const float kEdgeContrast = 0.08;
 // 1: temporal accumulation (RenderSettings::accumulate): the display buffer keeps the running
 // mean of jittered samples, and the image shows it.
 layout(constant_id = 15) const int kAccumulate = 0;
+// The material rules' distinct noise wavelengths (look.noiseWavelengths), each evaluated once per
+// pixel: 0 none, 1-4 slots, 5 more than 4 (each rule evaluates its own).
+layout(constant_id = 16) const int kMaterialNoises = 0;
 const float kShadowRelax = 1.5;
 
 #include "gpu_types.h"

@@ -103,10 +103,21 @@ vec3 materialAt(float hSea, float slopeDeg, float absLat, vec3 X, float footprin
   vec3 albedo = vec3(0.3);
   rough = 0.8;
   float sinLat = sin(radians(absLat));
+  // The noise of each distinct wavelength once, not once per rule (both sides of the rules'
+  // noise-or-not test run here): the same function of the same arguments, so the same values.
+  vec4 slot = vec4(0.0), W = look.noiseWavelengths;
+  if (kMaterialNoises >= 1 && kMaterialNoises <= 4)
+    for (int j = 0; j < kMaterialNoises; ++j) slot[j] = bandNoise(X / W[j], footprint / W[j]);
   for (int i = 0; i < kMaterials; ++i) {
     vec4 A = look.materials[i].albedo, Hb = look.materials[i].height, Sb = look.materials[i].slope,
          Lb = look.materials[i].latitude;
-    float nz = Sb.w > 0.0 ? Sb.w * bandNoise(X / Lb.w, footprint / Lb.w) : 0.0;
+    float nz = 0.0;
+    if (kMaterialNoises == 5) {
+      nz = Sb.w > 0.0 ? Sb.w * bandNoise(X / Lb.w, footprint / Lb.w) : 0.0;
+    } else if (kMaterialNoises > 0) {
+      float n = Lb.w == W.x ? slot.x : Lb.w == W.y ? slot.y : Lb.w == W.z ? slot.z : slot.w;
+      nz = Sb.w > 0.0 ? Sb.w * n : 0.0;
+    }
     float h = hSea + Hb.w * sinLat + nz;
     float fh = sqrt(Hb.z * Hb.z + dh * dh);
     float wgt = band(h, Hb.x, Hb.y, fh) * angleBand(slopeDeg, Sb.x, Sb.y, Sb.z) * angleBand(absLat, Lb.x, Lb.y, Lb.z);
@@ -147,13 +158,10 @@ vec3 shadeFull(vec2 at, vec3 d, bool hit, bool inside, float t, Under kept, inou
     auxv = vec4(-d, 0.0);
     return vec3(0.0);
   }
-  vec3 Tv = vec3(1.0);
-  if (!hit) {
-    vec3 sky = kAtmosphere != 0 ? inScattered(at, cA, dA, -1.0, sA, Tv) : vec3(0.0);
-    // The sun's disc, seen through the air.
-    if (dot(d, L) > cos(look.sun.w)) sky += Tv * look.sun.xyz / (kAtmoPi * look.sun.w * look.sun.w);
-    return sky;
-  }
+  // Lavapipe runs both sides of a branch (docs/performance.md), so the sky and the surface share
+  // one lookup of the air along the ray, at the end.
+  vec3 colour = vec3(0.0);
+  if (hit) {
   vec3 w, gradS;
   float hRel, hSea;
   bool sea;
@@ -191,7 +199,7 @@ vec3 shadeFull(vec2 at, vec3 d, bool hit, bool inside, float t, Under kept, inou
   float skyLand = 0.5 + 0.5 * dot(nLand, up);
   vec3 land = albedo / kAtmoPi * (Esun * nlLand * vis + Esky * skyLand) +
               Esun * vis * ggxSpecular(nLand, V, L, rough, 0.04);
-  vec3 colour = land;
+  colour = land;
   if (kSea != 0) {
     // Water over the sea floor: colour by depth, Fresnel reflection of the sky (its mean
     // radiance, E_sky / pi), a GGX sun glint, and a soft shoreline over shore_width of depth.
@@ -205,11 +213,16 @@ vec3 shadeFull(vec2 at, vec3 d, bool hit, bool inside, float t, Under kept, inou
     float shore = sea ? smoothstep(0.0, max(look.waterShore.x, 1e-3), depth + 0.5 * footprint) : 0.0;
     colour = mix(land, water, shore);
   }
-  // Aerial perspective: the surface seen through the air, and the light the air adds.
+  }
+  // The air: the sky where the ray missed; where it hit, the surface seen through the air
+  // (aerial perspective) and the light the air adds.
+  vec3 Tv = vec3(1.0);
   if (kAtmosphere != 0) {
-    vec3 Lin = inScattered(at, cA, dA, t * dScale, sA, Tv);
+    vec3 Lin = inScattered(at, cA, dA, hit ? t * dScale : -1.0, sA, Tv);
     colour = colour * Tv + Lin;
   }
+  // The sun's disc, seen through the air.
+  if (!hit && dot(d, L) > cos(look.sun.w)) colour += Tv * look.sun.xyz / (kAtmoPi * look.sun.w * look.sun.w);
   return colour;
 }
 

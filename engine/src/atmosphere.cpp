@@ -35,23 +35,23 @@ struct Model {
   std::vector<vec4> trans, ms, irr;
   bool withMultiple = true;
 
-  static vec3 sample(const std::vector<vec4>& t, int W, int H, vec2 uv) {
+  static vec3 sample(const std::vector<vec4>& t, int W, int H, vec2 uv, int layer = 0) {
     const float x = uv.x * float(W) - 0.5f, y = uv.y * float(H) - 0.5f;
     const float fx = std::floor(x), fy = std::floor(y);
     const float ax = x - fx, ay = y - fy;
     auto at = [&](int i, int j) {
       i = std::clamp(i, 0, W - 1);
       j = std::clamp(j, 0, H - 1);
-      const vec4& v = t[std::size_t(j) * std::size_t(W) + std::size_t(i)];
+      const vec4& v = t[(std::size_t(layer) * std::size_t(H) + std::size_t(j)) * std::size_t(W) + std::size_t(i)];
       return vec3(v.x, v.y, v.z);
     };
     const int i = int(fx), j = int(fy);
     return (at(i, j) * (1 - ax) + at(i + 1, j) * ax) * (1 - ay) + (at(i, j + 1) * (1 - ax) + at(i + 1, j + 1) * ax) * ay;
   }
   vec3 transmittanceLut(float r, float mu) { return sample(trans, kTransmittanceW, kTransmittanceH, transmittanceUv(r, mu)); }
-  vec3 multiScatteringLut(float r, float muS) {
+  vec3 multiScatteringLut(float r, float muS, int layer) {
     if (!withMultiple) return vec3(0.0f);
-    return sample(ms, kMultiScatteringSize, kMultiScatteringSize, multiScatteringUv(r, muS));
+    return sample(ms, kMultiScatteringSize, kMultiScatteringSize, multiScatteringUv(r, muS), layer);
   }
 
 #include "atmosphere.h"
@@ -64,8 +64,8 @@ struct Atmosphere::Model : shaderside::Model {};
 
 AtmosphereLutSizes atmosphereLutSizes() {
   using M = shaderside::Model;
-  return {M::kTransmittanceW, M::kTransmittanceH, M::kMultiScatteringSize, M::kIrradianceW, M::kIrradianceH, M::kViewSamples, M::kViewSlices,
-          M::kViewColumnPixels};
+  return {M::kTransmittanceW, M::kTransmittanceH, M::kMultiScatteringSize, M::kIrradianceW, M::kIrradianceH,
+          M::kFieldLayers, M::kFieldIterations, M::kViewSamples, M::kViewSlices, M::kViewColumnPixels};
 }
 
 Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std::make_unique<Model>()) {
@@ -84,6 +84,7 @@ Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std
   g.ozoneHalfWidth = float(d.ozoneHalfWidthMeters);
   g.groundAlbedo = vec3(d.groundAlbedo);
   Model& m = *m_;
+  g.mieMoments = m.mieLegendreMoments(g.mieG);
   // As atmosphere_lut.comp: each texel from its centre's coordinates.
   auto build = [&](int W, int H, std::vector<glm::vec4>& out, auto&& texel) {
     out.resize(std::size_t(W) * std::size_t(H));
@@ -102,10 +103,27 @@ Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std
     const float r = g.bottom + m.atmoUnitFromTexel(uv.y, H) * (g.top - g.bottom);
     return glm::vec2(r, muS);
   };
-  build(Model::kMultiScatteringSize, Model::kMultiScatteringSize, m.ms, [&](glm::vec2 uv, int W, int H) {
-    const glm::vec2 p = rMuS(uv, W, H);
-    return m.integrateMultiScattering(p.x, p.y);
-  });
+  // The diffuse field: Hillaire's Psi_ms as its isotropic start (c0 = Psi / Y00), then
+  // kFieldIterations iterations, each reading the one before (the GPU ping-pongs two images).
+  constexpr int S = Model::kMultiScatteringSize;
+  constexpr std::size_t layer = std::size_t(S) * S;
+  m.ms.assign(layer * Model::kFieldLayers, glm::vec4(0.0f, 0.0f, 0.0f, 1.0f));
+  for (int y = 0; y < S; ++y)
+    for (int x = 0; x < S; ++x) {
+      const glm::vec2 p = rMuS(glm::vec2((float(x) + 0.5f) / float(S), (float(y) + 0.5f) / float(S)), S, S);
+      m.ms[std::size_t(y) * S + std::size_t(x)] = glm::vec4(m.integrateMultiScattering(p.x, p.y) / 0.282095f, 1.0f);
+    }
+  for (int it = 0; it < Model::kFieldIterations; ++it) {
+    std::vector<glm::vec4> next(m.ms.size());
+    for (int y = 0; y < S; ++y)
+      for (int x = 0; x < S; ++x) {
+        const glm::vec2 p = rMuS(glm::vec2((float(x) + 0.5f) / float(S), (float(y) + 0.5f) / float(S)), S, S);
+        vec3 c[6];
+        m.integrateField(p.x, p.y, c[0], c[1], c[2], c[3], c[4], c[5]);
+        for (int l = 0; l < Model::kFieldLayers; ++l) next[layer * std::size_t(l) + std::size_t(y) * S + std::size_t(x)] = glm::vec4(c[l], 1.0f);
+      }
+    m.ms = std::move(next);
+  }
   build(Model::kIrradianceW, Model::kIrradianceH, m.irr, [&](glm::vec2 uv, int W, int H) {
     const glm::vec2 p = rMuS(uv, W, H);
     return m.integrateSkyIrradiance(p.x, p.y);

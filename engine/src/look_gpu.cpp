@@ -19,6 +19,19 @@ gpu::vec4 v4(const glm::dvec3& v, double w) { return {float(v.x), float(v.y), fl
 constexpr double kSunAngularRadius = 0.004652;
 }  // namespace
 
+int noiseSlots(const terrain::LookDesc& L, float* wavelengths) {
+  std::vector<float> slots;
+  for (std::size_t i = 0; i < L.materials.size() && i < REGOLITH_MAX_MATERIALS; ++i) {
+    const terrain::MaterialRule& m = L.materials[i];
+    const float wl = float(m.noiseWavelength);  // the value the look buffer holds
+    if (m.noise > 0 && std::find(slots.begin(), slots.end(), wl) == slots.end()) slots.push_back(wl);
+  }
+  if (slots.size() > 4) return LookResources::kNoisePerRule;
+  if (wavelengths)
+    for (std::size_t j = 0; j < 4; ++j) wavelengths[j] = j < slots.size() ? slots[j] : 1.0f;
+  return int(slots.size());
+}
+
 gpu::LookParams packLook(const terrain::WorldDesc& w, double R) {
   gpu::LookParams p{};
   const terrain::LookDesc& L = w.look;
@@ -43,6 +56,9 @@ gpu::LookParams packLook(const terrain::WorldDesc& w, double R) {
   p.waterShallow = v4(L.water.shallow, L.water.depthScale);
   p.waterDeep = v4(L.water.deep, L.water.roughness);
   p.waterShore = {float(L.water.shoreWidth), 0, 0, 0};
+  float wl[4] = {1, 1, 1, 1};
+  noiseSlots(L, wl);
+  p.noiseWavelengths = {wl[0], wl[1], wl[2], wl[3]};
   for (std::size_t i = 0; i < L.materials.size() && i < REGOLITH_MAX_MATERIALS; ++i) {
     const terrain::MaterialRule& m = L.materials[i];
     auto lim = [](double x) { return std::clamp(x, -1e9, 1e9); };
@@ -59,6 +75,7 @@ LookResources::LookResources(const Context& ctx, const terrain::WorldDesc& w, do
   look_ = createBuffer(ctx, sizeof params, VK_BUFFER_USAGE_UNIFORM_BUFFER_BIT, true);
   uploadBuffer(ctx, look_, &params, sizeof params);
   materials_ = full ? int(std::min<std::size_t>(w.look.materials.size(), REGOLITH_MAX_MATERIALS)) : 0;
+  materialNoises_ = full ? noiseSlots(w.look, nullptr) : 0;
   atmosphere_ = full && w.look.atmosphere.has_value();
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_LINEAR;
@@ -75,39 +92,59 @@ LookResources::LookResources(const Context& ctx, const terrain::WorldDesc& w, do
     throw Error("this Vulkan device (" + ctx.deviceName() +
                 ") cannot filter RGBA32F storage images linearly, which the atmosphere's LUTs need; "
                 "render with --look plain");
+  // The diffuse field has one layer per SH coefficient (a placeholder too: shaders read them all).
+  const std::uint32_t layers[3] = {1, std::uint32_t(z.multiScatteringLayers), 1};
   for (int i = 0; i < 3; ++i)
-    lut_[i] = createImage2DArray(ctx, atmosphere_ ? sizes[i][0] : 1, atmosphere_ ? sizes[i][1] : 1, 1,
+    lut_[i] = createImage2DArray(ctx, atmosphere_ ? sizes[i][0] : 1, atmosphere_ ? sizes[i][1] : 1, layers[i],
                                  VK_FORMAT_R32G32B32A32_SFLOAT,
                                  VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_STORAGE_BIT);
   if (!atmosphere_) {
     const float zero[4] = {0, 0, 0, 0};
-    for (auto& img : lut_) uploadImageLayer(ctx, img, 0, zero, sizeof zero);
+    for (auto& img : lut_)
+      for (std::uint32_t l = 0; l < img.layers; ++l) uploadImageLayer(ctx, img, l, zero, sizeof zero);
     return;
   }
   const auto t0 = std::chrono::steady_clock::now();
-  // Pass 0 writes the transmittance, pass 1 the multiple scattering (reading 0), pass 2 the sky
-  // irradiance (reading 0 and 1); placeholders fill the bindings a pass does not read.
-  Image none = createImage2DArray(ctx, 1, 1, 1, VK_FORMAT_R32G32B32A32_SFLOAT, VK_IMAGE_USAGE_SAMPLED_BIT);
+  // In order: the transmittance; the diffuse field's isotropic start (Psi_ms, reading the
+  // transmittance); kFieldIterations iterations of the field, each reading the one before, in two
+  // images taken in turn so that the last lands in lut_[1]; the sky irradiance (reading the
+  // transmittance and the field). Placeholders fill the bindings a pass does not read.
+  Image none = createImage2DArray(ctx, 1, 1, layers[1], VK_FORMAT_R32G32B32A32_SFLOAT, VK_IMAGE_USAGE_SAMPLED_BIT);
   const float zero[4] = {0, 0, 0, 0};
-  uploadImageLayer(ctx, none, 0, zero, sizeof zero);
+  for (std::uint32_t l = 0; l < layers[1]; ++l) uploadImageLayer(ctx, none, l, zero, sizeof zero);
+  Image other = createImage2DArray(ctx, sizes[1][0], sizes[1][1], layers[1], VK_FORMAT_R32G32B32A32_SFLOAT,
+                                   VK_IMAGE_USAGE_SAMPLED_BIT | VK_IMAGE_USAGE_STORAGE_BIT);
+  const int iterations = z.fieldIterations;
+  // The field image written by step j (0: the start, 1..iterations): the last is lut_[1].
+  auto field = [&](int j) -> const Image& { return (iterations - j) % 2 == 0 ? lut_[1] : other; };
+  struct Step {
+    std::uint32_t pass;
+    const Image* read;   // binding 2
+    const Image* write;  // binding 3
+    int size;            // index into sizes
+  };
+  std::vector<Step> steps = {{0, &none, &lut_[0], 0}, {1, &none, &field(0), 1}};
+  for (int j = 1; j <= iterations; ++j) steps.push_back({3, &field(j - 1), &field(j), 1});
+  steps.push_back({2, &lut_[1], &lut_[2], 2});
   std::vector<std::unique_ptr<ComputePipeline>> passes;
-  for (std::uint32_t pass = 0; pass < 3; ++pass) {
+  for (const Step& st : steps) {
     ComputePipelineDesc d;
     d.spirv = atmosphere_lut_comp_spv;
     d.words = sizeof(atmosphere_lut_comp_spv) / sizeof(std::uint32_t);
     d.bindings = {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                   VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE};
-    d.specialization = {pass};
+    d.specialization = {st.pass};
     auto p = std::make_unique<ComputePipeline>(ctx, d);
     p->bindBuffer(0, look_);
-    p->bindImage(1, pass >= 1 ? lut_[0] : none, sampler_);
-    p->bindImage(2, pass >= 2 ? lut_[1] : none, sampler_);
-    p->bindImage(3, lut_[pass]);
+    p->bindImage(1, st.pass >= 1 ? lut_[0] : none, sampler_);
+    p->bindImage(2, *st.read, sampler_);
+    p->bindImage(3, *st.write);
     passes.push_back(std::move(p));
   }
-  for (int pass = 0; pass < 3; ++pass)
+  for (std::size_t i = 0; i < steps.size(); ++i)
     ctx.submitAndWait([&](VkCommandBuffer cb) {
-      passes[std::size_t(pass)]->dispatch(cb, (sizes[pass][0] + 7) / 8, (sizes[pass][1] + 7) / 8, 1);
+      const int k = steps[i].size;
+      passes[i]->dispatch(cb, (sizes[k][0] + 7) / 8, (sizes[k][1] + 7) / 8, 1);
       computeBarrier(cb);  // this LUT is complete before any later read
     });
   lutMs_ = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -158,7 +195,7 @@ LookResources::~LookResources() {
 
 std::vector<float> LookResources::download(int which) const {
   const Image& img = lut_[which];
-  const VkDeviceSize bytes = VkDeviceSize(img.width) * img.height * 16;
+  const VkDeviceSize bytes = VkDeviceSize(img.width) * img.height * img.layers * 16;
   Buffer b = createBuffer(ctx_, bytes, VK_BUFFER_USAGE_TRANSFER_DST_BIT, true);
   ctx_.submitAndWait([&](VkCommandBuffer cb) {
     // To TRANSFER_SRC_OPTIMAL for the copy and back to GENERAL, where the LUTs live.
@@ -170,7 +207,7 @@ std::vector<float> LookResources::download(int which) const {
       ib.newLayout = to;
       ib.srcQueueFamilyIndex = ib.dstQueueFamilyIndex = VK_QUEUE_FAMILY_IGNORED;
       ib.image = img.image;
-      ib.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, 1};
+      ib.subresourceRange = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 1, 0, img.layers};
       VkDependencyInfo dep{VK_STRUCTURE_TYPE_DEPENDENCY_INFO};
       dep.imageMemoryBarrierCount = 1;
       dep.pImageMemoryBarriers = &ib;
@@ -178,7 +215,7 @@ std::vector<float> LookResources::download(int which) const {
     };
     layout(VK_IMAGE_LAYOUT_GENERAL, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL);
     VkBufferImageCopy r{};
-    r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, 1};
+    r.imageSubresource = {VK_IMAGE_ASPECT_COLOR_BIT, 0, 0, img.layers};
     r.imageExtent = {img.width, img.height, 1};
     vkCmdCopyImageToBuffer(cb, img.image, VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, b.buffer, 1, &r);
     layout(VK_IMAGE_LAYOUT_TRANSFER_SRC_OPTIMAL, VK_IMAGE_LAYOUT_GENERAL);

@@ -30,6 +30,10 @@ class LookResources {
   VkSampler sampler() const { return sampler_; }
   bool atmosphere() const { return atmosphere_; }
   int materials() const { return materials_; }
+  // The material rules' distinct noise wavelengths, each evaluated once per pixel (0: no rule has
+  // noise; kNoisePerRule: more than the look buffer's 4 slots, each rule evaluates its own).
+  int materialNoises() const { return materialNoises_; }
+  static constexpr int kNoisePerRule = 5;
   double lutMs() const { return lutMs_; }
   // The LUTs back on the CPU (for tests), rows of RGBA floats.
   std::vector<float> download(int which) const;
@@ -44,10 +48,14 @@ class LookResources {
   VkSampler sampler_ = VK_NULL_HANDLE;
   bool atmosphere_ = false;
   int materials_ = 0;
+  int materialNoises_ = 0;
   double lutMs_ = 0;
 };
 
 // The look buffer's contents for a world (exposure folded into the sun's illuminance).
 gpu::LookParams packLook(const terrain::WorldDesc& world, double referenceRadius);
+// The distinct noise wavelengths of a look's material rules (those with noise > 0), in rule order,
+// into wavelengths[0..3] when given (unused slots 1); their count, or kNoisePerRule above 4.
+int noiseSlots(const terrain::LookDesc& look, float* wavelengths);
 
 }  // namespace regolith::engine

@@ -42,9 +42,12 @@ glm::dvec3 rowMean(const RenderImage& img, int y) {
 }  // namespace
 
 TEST(Look, GpuLutsEqualTheCpuTwin) {
-  // Every texel written (alpha 1), none non-finite, and each within 2e-3 relative (or 1e-6 of the
+  // Every texel written (alpha 1), none non-finite, and each within 2e-3 relative (or 1e-3 of the
   // table's largest value) of the CPU build: the same code, so what is left is float rounding
-  // and the device's exp/sqrt, whose errors the integrals accumulate over up to 256 steps.
+  // and the device's exp/sqrt, whose errors the integrals accumulate over up to 256 steps. The
+  // diffuse field's higher SH coefficients are differences of large terms and often near 0, so
+  // each is held relative to the field's mean there (its l = 0 coefficient in layer 0): the error
+  // in the light it reconstructs.
   for (const char* preset : {"earth", "mars"}) {
     const double R = std::string(preset) == "earth" ? 6378137.0 : 3396190.0;
     const auto body = bodyOf("[shape]\ntype = \"sphere\"\nradius = " + std::to_string(R) +
@@ -61,6 +64,8 @@ TEST(Look, GpuLutsEqualTheCpuTwin) {
       for (const auto& v : c) top = std::max({top, double(v.x), double(v.y), double(v.z)});
       double worst = 0;
       std::size_t unwritten = 0, bad = 0;
+      const int side = atmosphereLutSizes().multiScattering;
+      const std::size_t layer = k == 1 ? std::size_t(side) * std::size_t(side) : c.size();
       for (std::size_t i = 0; i < c.size(); ++i) {
         unwritten += g[4 * i + 3] != 1.0f;
         for (int ch = 0; ch < 3; ++ch) {
@@ -69,7 +74,8 @@ TEST(Look, GpuLutsEqualTheCpuTwin) {
             ++bad;
             continue;
           }
-          const double e = std::abs(a - b) / std::max(std::abs(b), 1e-3 * top);
+          const double scale = std::abs(double(c[i % layer][ch]));
+          const double e = std::abs(a - b) / std::max(scale, 1e-3 * top);
           worst = std::max(worst, e);
         }
       }

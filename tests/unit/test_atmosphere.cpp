@@ -322,7 +322,9 @@ TEST(Atmosphere, MultipleScatteringNearAMonteCarloReferenceAtALowSun) {
   const glm::dvec3 s = dirFrom(sunEl, 0);
   struct View { const char* what; double el, az; };
   const View views[] = {{"zenith", 90, 0}, {"30 deg away from the sun", 30, 180}, {"10 deg across", 10, 90}};
-  constexpr int kPaths = 60000;
+  // 300,000 paths per channel: standard errors of 0.5-2.3 % of the multiple part (at 60,000 they
+  // were 1-5 %, as large as the error measured).
+  constexpr int kPaths = 300000;
   for (const View& vw : views) {
     const glm::dvec3 v = dirFrom(vw.el, vw.az);
     const glm::dvec3 model = skyLuminance(atm, x, v, s, true), modelSingle = skyLuminance(atm, x, v, s, false);
@@ -343,15 +345,13 @@ TEST(Atmosphere, MultipleScatteringNearAMonteCarloReferenceAtALowSun) {
       std::printf("sun %.0f deg, %s, channel %d: multiple scattering model %.4e, Monte Carlo %.4e +- %.1f%%: "
                   "%+.1f%%; total %+.1f%%\n",
                   sunEl, vw.what, k, mMult, mean, 100 * se / mean, 100 * err, 100 * totalErr);
-      // Hillaire's approximation (orders beyond the second as an isotropic geometric series)
-      // against the full transport. The bar, 5 % on the multiple part, is NOT met: the
-      // model is 5-30 % low there at this sun (printed above; docs/atmosphere.md). What is
-      // asserted is what the method was measured to give, so that a regression shows: the sky a
-      // user sees (all orders) within 15 % (worst measured: -12 %, blue, 10 degrees up across
-      // the sun), the multiple part within 35 % (worst: -30 %), each plus two standard errors
-      // of the Monte Carlo.
-      EXPECT_LT(std::abs(totalErr), 0.15 + 2 * se / total) << vw.what << " channel " << k;
-      EXPECT_LT(std::abs(err), 0.35 + 2 * se / mean) << vw.what << " channel " << k;
+      // The diffuse field (SH l <= 2, iterated from Hillaire's isotropic start with the real
+      // phases) against the full transport. The bar: the multiple part within 5 %, plus two
+      // standard errors of the Monte Carlo (measured: -2.6 % to +2.5 %; Hillaire's isotropic
+      // approximation alone was -5 % to -30 %, docs/atmosphere.md). The sky a user sees (all
+      // orders) within 2 % (measured: within 1.1 %).
+      EXPECT_LT(std::abs(err), 0.05 + 2 * se / mean) << vw.what << " channel " << k;
+      EXPECT_LT(std::abs(totalErr), 0.02 + 2 * se / total) << vw.what << " channel " << k;
     }
   }
 }

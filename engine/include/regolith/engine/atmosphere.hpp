@@ -15,6 +15,8 @@ namespace regolith::engine {
 
 struct AtmosphereLutSizes {
   int transmittanceW, transmittanceH, multiScattering, irradianceW, irradianceH;
+  int multiScatteringLayers;  // the diffuse field's SH coefficients, one layer each
+  int fieldIterations;        // its iterations from the isotropic start
   int viewSamples;     // samples along a ray in scattering()
   int viewSlices;      // the renderer's view volume: slices per column
   int viewColumnPixels;  // and the column's width and height in pixels
@@ -33,6 +35,7 @@ class Atmosphere {
   double topRadius() const;
   // The LUTs as the GPU builds them: rows of RGBA floats (A = 1), x fastest.
   const std::vector<glm::vec4>& transmittanceTable() const;
+  // The diffuse field: kFieldLayers layers of multiScattering^2 texels, one per SH coefficient.
   const std::vector<glm::vec4>& multiScatteringTable() const;
   const std::vector<glm::vec4>& irradianceTable() const;
 
