@@ -670,4 +670,9 @@ std::size_t Body::cachedBytes() const {
   return impl_->bytes;
 }
 
+bool Body::isCached(const TileKey& key) const {
+  std::lock_guard<std::mutex> lk(impl_->mu);
+  return impl_->cache.count(key.pack()) != 0;
+}
+
 }  // namespace regolith::terrain

@@ -66,6 +66,22 @@ TEST(Queries, SingleQueriesBakeNoTiles) {
   EXPECT_EQ(body.cachedBytes(), 0u) << "a default query baked (and cached) a whole tile";
 }
 
+TEST(Queries, IsCachedSaysWhetherTileWouldBake) {
+  // Options with a budget of about one tile: a second tile evicts the first.
+  BodyOptions opt;
+  const Body probe(loadWorld(kWorlds + "/moon.toml"));
+  const TileKey a{2, 1, 1, 0}, b{2, 1, 0, 1};
+  opt.tileCacheBytes = probe.tile(a)->bytes();
+  const Body body(loadWorld(kWorlds + "/moon.toml"), opt);
+  EXPECT_FALSE(body.isCached(a));
+  (void)body.tile(a);
+  EXPECT_TRUE(body.isCached(a));
+  EXPECT_FALSE(body.isCached(b));
+  (void)body.tile(b);
+  EXPECT_TRUE(body.isCached(b));
+  EXPECT_FALSE(body.isCached(a)) << "evicted within the byte budget";
+}
+
 TEST(Queries, GroupedBatchMatchesSingleQueries) {
   const Body body(loadWorld(kWorlds + "/default.toml"));
   std::mt19937_64 rng(5);

@@ -584,6 +584,23 @@ int runReport(const ReportArgs& a) {
     // Bodies and renderers are kept across views: a pipeline is compiled once per world, variant,
     // N and method (on lavapipe each takes about a second), and tiles are cached per body.
     std::map<std::string, std::unique_ptr<Body>> bodies;
+    // Production time per tile (wall, one tile at a time with the bake's own row parallelism),
+    // from the tiles of a view that a body does not hold yet: they are baked here, once, and the
+    // renders find them cached. A view whose tiles an earlier view baked keeps that figure.
+    std::map<const Body*, double> bakeMsOf;
+    auto bakeMissing = [&](const Body& b, const std::vector<TileKey>& keys) {
+      const auto b0 = Clock::now();
+      std::size_t baked = 0;
+      for (const auto& k : keys)
+        if (!b.isCached(k)) {
+          b.tile(k);
+          ++baked;
+        }
+      if (baked > 0)
+        bakeMsOf[&b] = std::chrono::duration<double, std::milli>(Clock::now() - b0).count() / double(baked);
+      phase["tiles (bake + upload)"] += since(b0);
+      return bakeMsOf[&b];
+    };
     std::map<std::string, std::unique_ptr<Renderer>> renderers;
     auto bodyFor = [&](const std::string& key, const WorldDesc& d) -> const Body& {
       auto& b = bodies[key];
@@ -643,6 +660,7 @@ int runReport(const ReportArgs& a) {
       auto tp = Clock::now();
       if (!cpuRef) {
         Renderer& ref = rendererFor("reference", bn, rs);
+        bakeMissing(bn, keys);
         tp = Clock::now();
         ref.setTiles(keys);
         phase["tiles (bake + upload)"] += since(tp);
@@ -660,6 +678,8 @@ int runReport(const ReportArgs& a) {
         hs.method = RenderMethod::Hermite;
         hs.aux = true;  // the same renderer serves the Hermite rows, which need hit or miss per pixel
         Renderer& hr = rendererFor("standard/" + std::to_string(dn.tiles.N) + "/hermite", bn, hs);
+        bakeMissing(bn, keys);
+        tp = Clock::now();
         hr.setTiles(keys);
         RenderStats hst;
         hr.render(cam, &hst);
@@ -760,16 +780,8 @@ int runReport(const ReportArgs& a) {
           dv.tiles.twist = var.twist;
           if (var.name == "full-octaves") dv.bandLimit = false;
           const Body& bv = bodyFor(var.name + "/" + std::to_string(var.n), dv);
-          // Production time of this variant's tiles (wall, the bake's own row parallelism), on a
-          // body of its own: the cached one may hold some of them already.
-          const auto b0 = Clock::now();
-          {
-            const Body fresh(dv);
-            for (const auto& k : keys) fresh.tile(k);
-          }
-          const double bakeMs =
-              std::chrono::duration<double, std::milli>(Clock::now() - b0).count() / double(keys.size());
-          phase["tiles (bake + upload)"] += since(b0);
+          // Production time of this variant's tiles (bakeMissing).
+          const double bakeMs = bakeMissing(bv, keys);
           const std::vector<SurfacePoint>& fnPts = functionPoints(bv);
           // Truncation: the tiles' function against the full graph (method-independent).
           ErrStats trunc;

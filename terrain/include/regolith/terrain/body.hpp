@@ -205,6 +205,8 @@ class Body {
   HermiteTile bakeTileOf(const NodePtr& height, const TileKey& key, int N, bool exact = false) const;
   std::shared_ptr<const HermiteTile> tile(const TileKey& key) const;
   std::size_t cachedBytes() const;
+  // Whether tile(key) would return a cached tile now (without baking or reading a store).
+  bool isCached(const TileKey& key) const;
   // Streaming from a baked store (tile_store.hpp): tile() reads a key from the store when it holds
   // it and bakes otherwise. The store must come from this world (same world hash), else Error.
   // A corrupted stored tile throws TileCorruptError from tile() (it is never drawn). Thread-safe;
