@@ -353,10 +353,15 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
     for (std::size_t i : paretoFront(rows, methodRows(rows, v), totalNormal))
       d << rows[i].gpuMs << " " << rows[i].total.nMean << "\n";
     d << "\n\n";
+    // A log axis needs a positive error: a view that sees no surface has none, and gnuplot would
+    // stop the whole script at its plot ("all points y value undefined").
+    bool positive = false;
+    for (std::size_t i : methodRows(rows, v)) positive = positive || rows[i].total.nMean > 0;
     gp << "set output '" << dir << "/error_vs_time_" << v << ".png'\n"
-       << "set title 'mean normal error against GPU time: " << v << " (labels: N; dashed: the front)'\n"
-       << "set xlabel 'GPU ms per frame'\nset ylabel 'mean normal error [deg]'\nset logscale y\n"
-       << "plot ";
+       << "set title 'mean normal error against GPU time: " << v << " (labels: N; dashed: the front)"
+       << (positive ? "" : "; no surface in view") << "'\n"
+       << "set xlabel 'GPU ms per frame'\nset ylabel 'mean normal error [deg]'\n"
+       << (positive ? "set logscale y\n" : "") << "plot ";
     int i = 0;
     for (const auto& m : methods) {
       if (m.rfind("reference", 0) == 0) {
