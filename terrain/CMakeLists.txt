@@ -15,6 +15,7 @@ add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   src/noise_simd.cpp
   ${REGOLITH_LAYER_SOURCES}
   src/hermite_tile.cpp
+  src/tile_simd.cpp
   src/samplers.cpp
   src/streaming.cpp
   src/tile_store.cpp

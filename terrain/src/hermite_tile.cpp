@@ -11,6 +11,7 @@
 #include <tbb/task_arena.h>
 
 #include "regolith/terrain/error.hpp"
+#include "tile_simd.hpp"
 
 namespace regolith::terrain {
 
@@ -64,42 +65,36 @@ Axis axisOf(const TileKey& key, const TileBakeSettings& s, int ext, int M, bool 
 // Per-thread buffers for a block of rows, reused from block to block.
 struct RowScratch {
   BatchScratch batch;
-  std::vector<glm::dvec3> x, wU, wV;
+  std::vector<glm::dvec3> x;
+  std::vector<double> invRho;
   std::vector<HeightSample> out;
 };
 
 // Rows [gj0, gj1) in one batch: small batches waste SIMD lanes on their tails and pay each
-// node's per-call work once per row.
+// node's per-call work once per row. The directions and the projection of the gradient onto the
+// face tangents run in SIMD lanes (tile_simd.hpp), one row at a time.
 void bakeRows(const HeightNode& f, const TileKey& key, const TileBakeSettings& s, const Axis& ax,
               const Axis& ay, int gj0, int gj1, Grid& g, RowScratch& r) {
   const double d = 1.0 / (s.N - 1);
   const double dUds = std::ldexp(1.0, 1 - key.level);
-  const std::size_t n = std::size_t(gj1 - gj0) * g.M;
+  const std::size_t M = std::size_t(g.M);
+  const std::size_t n = std::size_t(gj1 - gj0) * M;
   r.x.resize(n);
-  r.wU.resize(n);
-  r.wV.resize(n);
+  r.invRho.resize(n);
   r.out.resize(n);
-  std::size_t k = 0;
   const FaceFrame& frame = faceFrame(key.face);
-  for (int gj = gj0; gj < gj1; ++gj)
-    for (int gi = 0; gi < g.M; ++gi, ++k) {
-      const FaceJacobian J = faceTangentsFromPlane(frame, ax.u[gi], ay.u[gj], ax.c[gi], ay.c[gj]);
-      r.x[k] = J.w;
-      r.wU[k] = J.wU;
-      r.wV[k] = J.wV;
-    }
+  for (int gj = gj0; gj < gj1; ++gj) {
+    const std::size_t k = std::size_t(gj - gj0) * M;
+    simd::tileRowDirections(frame, ax.u.data(), ay.u[gj], M, r.x.data() + k, r.invRho.data() + k);
+  }
   f.evalBatch(r.x.data(), n, r.out.data(), r.batch);
-  k = 0;
-  for (int gj = gj0; gj < gj1; ++gj)
-    for (int gi = 0; gi < g.M; ++gi, ++k) {
-      const std::size_t t = g.idx(gi, gj);
-      const glm::dvec3 grad = r.out[k].grad;
-      g.h[t] = r.out[k].value;
-      g.S[t] = d * dUds * glm::dot(grad, r.wU[k]);
-      g.T[t] = d * dUds * glm::dot(grad, r.wV[k]);
-      const glm::dvec3 gs = grad - glm::dot(grad, r.x[k]) * r.x[k];  // P_T grad = grad_S h
-      g.slope[t] = glm::dot(gs, gs);  // squared: one square root per tile, of the maximum
-    }
+  for (int gj = gj0; gj < gj1; ++gj) {
+    const std::size_t k = std::size_t(gj - gj0) * M, t = g.idx(0, gj);
+    // S = d (dU/ds) grad . w_U: the derivatives per tile step (docs/math.md section 3).
+    simd::tileRowDerivatives(frame, ax.u.data(), ax.c.data(), ay.u[gj], ay.c[gj],
+                             r.invRho.data() + k, d * dUds, r.out.data() + k, M, &g.h[t], &g.S[t],
+                             &g.T[t], &g.slope[t]);
+  }
 }
 
 // Points per batch of rows: large enough to amortise the per-call work, small enough to stay in
@@ -135,6 +130,42 @@ double centreHeight(const HeightNode& f, const TileKey& key, Projection projecti
   return r.out[0].value;
 }
 
+// The height range and the largest squared slope of some stored rows.
+struct PackedRange {
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo, slope = 0;
+};
+
+// The stored rows [j0, j1) (j from -pad) of the evaluated grid as texels: the value relative to
+// ref, S, T and the twist (the symmetrised difference of the neighbouring nodes' S and T when
+// fdTwist; the grid then has one more ring than the padding).
+template <class Real>
+PackedRange packRows(const Grid& g, int N, int pad, int ext, bool fdTwist, double ref, int j0,
+                     int j1, typename BasicHermiteTile<Real>::Texel* texels) {
+  using Texel = typename BasicHermiteTile<Real>::Texel;
+  const int stride = N + 2 * pad;
+  PackedRange r;
+  for (int j = j0; j < j1; ++j) {
+    const std::size_t k0 = g.idx(ext - pad, j + ext);
+    const double* h = &g.h[k0];
+    const double* S = &g.S[k0];
+    const double* T = &g.T[k0];
+    const double* sl = &g.slope[k0];
+    const double* Sn = fdTwist ? S + g.M : S;  // row j + 1
+    const double* Ss = fdTwist ? S - g.M : S;  // row j - 1
+    const double* Te = fdTwist ? T + 1 : T;    // column i + 1
+    const double* Tw = fdTwist ? T - 1 : T;    // column i - 1
+    Texel* out = texels + std::size_t(j + pad) * stride;
+    for (int i = 0; i < stride; ++i) {
+      r.lo = std::min(r.lo, h[i]);
+      r.hi = std::max(r.hi, h[i]);
+      r.slope = std::max(r.slope, sl[i]);
+      const double X = fdTwist ? 0.25 * ((Sn[i] - Ss[i]) + (Te[i] - Tw[i])) : 0.0;
+      out[i] = Texel(Real(h[i] - ref), Real(S[i]), Real(T[i]), Real(X));
+    }
+  }
+  return r;
+}
+
 // The nodes [i0, i0 + n) x [j0, j0 + n) of tile `key` (N = s.N) with s.pad nodes of padding, as a
 // tile of n nodes per edge: a whole tile for (0, 0, N).
 template <class Real>
@@ -155,19 +186,47 @@ BasicHermiteTile<Real> bakeNodes(const HeightNode& f, const TileKey& key, const 
   g.resize(N + 2 * ext);
   const Axis ax = axisOf(key, s, ext, g.M, false, i0), ay = axisOf(key, s, ext, g.M, true, j0);
 
+  BasicHermiteTile<Real> t;
+  t.key = key;
+  t.N = N;
+  t.pad = pad;
+  t.projection = s.projection;
+  t.twist = s.twist;
+  // The reference height is the function at the tile's centre: a value any part of the tile can
+  // compute without the rest, so a cell baked alone (bakeTileCell) stores the tile's very bits.
+  // Stored |H| <= max - min (the midrange would halve that, but needs every node first).
+  t.heightRef = centreHeight(f, key, s.projection, sc.rows);
+  const int stride = N + 2 * pad;
+  t.texels.resize(std::size_t(stride) * stride);
+
+  // Two passes over blocks of rows: evaluate the grid, then pack the stored rows (the twist reads
+  // the neighbouring rows, which another block may evaluate).
   const int rowsPerBlock = std::max(1, kBatchPoints / g.M);
   const int blocks = (g.M + rowsPerBlock - 1) / rowsPerBlock;
   auto block = [&](int b, RowScratch& r) {
     bakeRows(f, key, s, ax, ay, b * rowsPerBlock, std::min(g.M, (b + 1) * rowsPerBlock), g, r);
   };
+  const int packRowsPerBlock = std::max(1, kBatchPoints / stride);
+  const int packBlocks = (stride + packRowsPerBlock - 1) / packRowsPerBlock;
+  std::vector<PackedRange> ranges(static_cast<std::size_t>(packBlocks));
+  auto pack = [&](int b) {
+    const int r0 = -pad + b * packRowsPerBlock, r1 = std::min(N + pad, r0 + packRowsPerBlock);
+    ranges[std::size_t(b)] = packRows<Real>(g, N, pad, ext, s.twist == TwistMode::FiniteDifference,
+                                            t.heightRef, r0, r1, t.texels.data());
+  };
   if (s.threads == 1 || blocks == 1) {
     for (int b = 0; b < blocks; ++b) block(b, sc.rows);
+    for (int b = 0; b < packBlocks; ++b) pack(b);
   } else {
     auto run = [&] {
       tbb::parallel_for(tbb::blocked_range<int>(0, blocks, 1), [&](const tbb::blocked_range<int>& r) {
         RowScratch& rs = sc.perThread.local();
         for (int b = r.begin(); b != r.end(); ++b) block(b, rs);
       });
+      tbb::parallel_for(tbb::blocked_range<int>(0, packBlocks, 1),
+                        [&](const tbb::blocked_range<int>& r) {
+                          for (int b = r.begin(); b != r.end(); ++b) pack(b);
+                        });
     };
     if (s.threads == 0) {
       run();
@@ -177,41 +236,15 @@ BasicHermiteTile<Real> bakeNodes(const HeightNode& f, const TileKey& key, const 
     }
   }
 
-  BasicHermiteTile<Real> t;
-  t.key = key;
-  t.N = N;
-  t.pad = pad;
-  t.projection = s.projection;
-  t.twist = s.twist;
-  const int stride = N + 2 * pad;
   double lo = std::numeric_limits<double>::infinity(), hi = -lo, slope = 0;
-  for (int j = -pad; j < N + pad; ++j)
-    for (int i = -pad; i < N + pad; ++i) {
-      const std::size_t k = g.idx(i + ext, j + ext);
-      lo = std::min(lo, g.h[k]);
-      hi = std::max(hi, g.h[k]);
-      slope = std::max(slope, g.slope[k]);
-    }
-  // The reference height is the function at the tile's centre: a value any part of the tile can
-  // compute without the rest, so a cell baked alone (bakeTileCell) stores the tile's very bits.
-  // Stored |H| <= max - min (the midrange would halve that, but needs every node first).
-  t.heightRef = centreHeight(f, key, s.projection, sc.rows);
+  for (const PackedRange& r : ranges) {
+    lo = std::min(lo, r.lo);
+    hi = std::max(hi, r.hi);
+    slope = std::max(slope, r.slope);
+  }
   t.minHeight = lo;
   t.maxHeight = hi;
   t.maxSlopeRad = std::sqrt(slope) / radiusMeters;
-  t.texels.resize(std::size_t(stride) * stride);
-  for (int j = -pad; j < N + pad; ++j)
-    for (int i = -pad; i < N + pad; ++i) {
-      const int gi = i + ext, gj = j + ext;
-      const std::size_t k = g.idx(gi, gj);
-      double X = 0;
-      if (s.twist == TwistMode::FiniteDifference)
-        X = 0.25 * ((g.S[g.idx(gi, gj + 1)] - g.S[g.idx(gi, gj - 1)]) +
-                    (g.T[g.idx(gi + 1, gj)] - g.T[g.idx(gi - 1, gj)]));
-      t.texels[std::size_t(j + pad) * stride + (i + pad)] =
-          typename BasicHermiteTile<Real>::Texel(Real(g.h[k] - t.heightRef), Real(g.S[k]),
-                                                 Real(g.T[k]), Real(X));
-    }
   return t;
 }
 

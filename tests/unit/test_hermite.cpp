@@ -11,6 +11,7 @@
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/hermite.hpp"
 #include "regolith/terrain/hermite_tile.hpp"
+#include "regolith/terrain/noise_simd.hpp"
 #include "regolith/terrain/samplers.hpp"
 #include "test_fields.hpp"
 #include "tolerances.hpp"
@@ -386,4 +387,50 @@ TEST(Hermite, BadSettingsAreRefused) {
   s.pad = 0;
   EXPECT_THROW(bakeTile<float>(*g, TileKey::make(0, 0, 0, 0), s, 1.0), Error);
   EXPECT_THROW(TileKey::make(0, 29, 0, 0), Error);
+}
+
+// Every stored node (padding included) holds the function at the node's direction and its
+// derivatives per tile step, S = d (dU/ds) grad . w_U and T the same along V, with w_U, w_V from
+// the scalar faceJacobian: the bake computes the directions and the projection in SIMD lanes, a
+// row at a time, with the row's last partial vector through a stack copy. Checked on all six faces,
+// both projections and rows whose length is not a multiple of any vector width (N + 2 (pad + 1)
+// = 39 nodes). The field is evaluated in double through eval() on both sides, so the only
+// differences are the directions' and the projections' rounding.
+TEST(Hermite, StoredNodesAreTheFunctionAndItsScaledDerivatives) {
+  // Rounding of the direction (a few ulp) times the field's slope, against values and derivatives
+  // of order 1: 1e-12 leaves three orders of magnitude of room and catches any wrong term.
+  constexpr double kNodeTol = 1e-12;
+  const test::SineField f(1.0, 3.0);
+  struct Restore {
+    ~Restore() { simd::forceTarget(0); }
+  } restore;
+  for (const simd::Target& target : simd::supportedTargets()) {
+    simd::forceTarget(target.id);
+    for (Projection proj : {Projection::Gnomonic, Projection::EquiAngular})
+      for (int face = 0; face < 6; ++face) {
+        TileBakeSettings s;
+        s.N = 33;
+        s.pad = 2;
+        s.projection = proj;
+        s.threads = 1;
+        const TileKey key = TileKey::make(face, 3, 2, 5);
+        const HermiteTileD t = bakeTile<double>(f, key, s, 1.0);
+        const double d = 1.0 / (s.N - 1), dUds = std::ldexp(1.0, 1 - key.level);
+        double worst = 0, slope = 0;
+        for (int j = -s.pad; j < s.N + s.pad; ++j)
+          for (int i = -s.pad; i < s.N + s.pad; ++i) {
+            const FaceJacobian J = faceJacobian(proj, face, key.projectionCoord({i * d, j * d}));
+            const HeightSample e = f.eval(J.w);
+            const glm::dvec4 texel = t.at(i, j);
+            worst = std::max({worst, std::abs(texel.x + t.heightRef - e.value),
+                              std::abs(texel.y - d * dUds * glm::dot(e.grad, J.wU)),
+                              std::abs(texel.z - d * dUds * glm::dot(e.grad, J.wV))});
+            const glm::dvec3 gs = e.grad - glm::dot(e.grad, J.w) * J.w;
+            slope = std::max(slope, glm::length(gs));
+          }
+        EXPECT_LT(worst, kNodeTol) << target.name << " " << toString(proj) << " face " << face;
+        EXPECT_NEAR(t.maxSlopeRad, slope, kNodeTol * slope)
+            << target.name << " " << toString(proj) << " face " << face;
+      }
+  }
 }
