@@ -20,6 +20,9 @@ class ConstantNode final : public HeightNode {
  public:
   explicit ConstantNode(double v) : v_(v) { constantKind().param("height").check("constant", v); }
   HeightSample eval(const glm::dvec3&) const override { return {v_, glm::dvec3(0.0)}; }
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch&) const override {
+    std::fill(out, out + p.n, HeightSample{v_, glm::dvec3(0.0)});
+  }
   double maxAbsHeight() const override { return std::abs(v_); }
   double maxGradient() const override { return 0.0; }
   std::string describe() const override { return "constant " + fmt(v_) + "m"; }
@@ -51,16 +54,21 @@ class SumNode final : public HeightNode {
     }
     return h;
   }
+  // The children's results are read in place (shared ones are not copied). The first is added to
+  // zero as eval() does, so a -0 becomes +0 there too.
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    std::fill(out, out + p.n, HeightSample{});
-    HeightSample* tmp = s.take<HeightSample>(p.n);
-    for (const auto& c : c_) {
-      evalChild(*c, p, tmp, s);
-      for (std::size_t i = 0; i < p.n; ++i) {
-        out[i].value += tmp[i].value;
-        out[i].grad += tmp[i].grad;
+    for (std::size_t c = 0; c < c_.size(); ++c) {
+      const HeightSample* r = viewChild(*c_[c], p, s);
+      if (c == 0) {
+        for (std::size_t i = 0; i < p.n; ++i) out[i] = {0.0 + r[i].value, glm::dvec3(0.0) + r[i].grad};
+      } else {
+        for (std::size_t i = 0; i < p.n; ++i) {
+          out[i].value += r[i].value;
+          out[i].grad += r[i].grad;
+        }
       }
     }
+    if (c_.empty()) std::fill(out, out + p.n, HeightSample{});
   }
   double maxAbsHeight() const override {
     double s = 0;
@@ -84,15 +92,19 @@ class SumNode final : public HeightNode {
     return v;
   }
 
+  // A child that band limiting leaves as nothing (the constant 0) is dropped: the sum starts from
+  // +0 and its partial sums are never -0, so adding +0 changes no bit.
   NodePtr withoutDetailBelow(double texel, BandLimitMemo& memo) const override {
     bool changed = false;
     std::vector<NodePtr> v;
     for (const auto& n : c_) {
       NodePtr b = memo.limit(n, texel);
       changed = changed || b;
+      if (b && isZero(b)) continue;
       v.push_back(b ? b : n);
     }
-    return changed ? std::make_shared<SumNode>(std::move(v)) : nullptr;
+    if (!changed) return nullptr;
+    return v.empty() ? makeConstant(0.0) : std::make_shared<SumNode>(std::move(v));
   }
 
  private:
@@ -153,16 +165,19 @@ class MaskNode final : public HeightNode {
   }
   // The mask first; the masked layer only where its weight S is not 0 (elsewhere the result is
   // 0 whatever the layer's value, see combine()), on the compacted subset of the points.
+  // The mask's result is read in place, and its weight u computed once per point.
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    HeightSample* m = s.take<HeightSample>(p.n);
-    evalChild(*m_, p, m, s);
+    const HeightSample* m = viewChild(*m_, p, s);
+    double* u = s.take<double>(p.n);
     std::uint32_t* idx = s.take<std::uint32_t>(p.n);
     std::size_t k = 0;
-    for (std::size_t i = 0; i < p.n; ++i)
-      if (weighs(m[i])) idx[k++] = static_cast<std::uint32_t>(i);
+    for (std::size_t i = 0; i < p.n; ++i) {
+      u[i] = weight(m[i]);
+      if (u[i] > 0.0) idx[k++] = static_cast<std::uint32_t>(i);
+    }
     if (k == p.n) {
       evalChild(*c_, p, out, s);
-      for (std::size_t i = 0; i < p.n; ++i) out[i] = combine(out[i], m[i]);
+      for (std::size_t i = 0; i < p.n; ++i) out[i] = combine(out[i], m[i], u[i]);
       return;
     }
     std::fill(out, out + p.n, HeightSample{});
@@ -171,7 +186,7 @@ class MaskNode final : public HeightNode {
     for (std::size_t j = 0; j < k; ++j) xs[j] = p.x[idx[j]];
     HeightSample* c = s.take<HeightSample>(k);
     evalChild(*c_, newPoints(xs, k, s), c, s);
-    for (std::size_t j = 0; j < k; ++j) out[idx[j]] = combine(c[j], m[idx[j]]);
+    for (std::size_t j = 0; j < k; ++j) out[idx[j]] = combine(c[j], m[idx[j]], u[idx[j]]);
   }
   double maxAbsHeight() const override { return c_->maxAbsHeight(); }
   double maxGradient() const override {
@@ -200,11 +215,14 @@ class MaskNode final : public HeightNode {
 
  private:
   // Whether the mask's weight S is not 0 at m (u > 0; false for a NaN mask, like combine()).
-  bool weighs(const HeightSample& m) const { return (m.value - lo_) / (hi_ - lo_) > 0.0; }
-  // Where S = 0 the result is exactly +0 (value and gradient), whatever the masked layer's value:
-  // so the batch path may skip the layer there and stay bit-identical.
+  double weight(const HeightSample& m) const { return (m.value - lo_) / (hi_ - lo_); }
+  bool weighs(const HeightSample& m) const { return weight(m) > 0.0; }
   HeightSample combine(const HeightSample& c, const HeightSample& m) const {
-    const double u = (m.value - lo_) / (hi_ - lo_);
+    return combine(c, m, weight(m));
+  }
+  // Where S = 0 the result is exactly +0 (value and gradient), whatever the masked layer's value:
+  // so the batch path may skip the layer there and stay bit-identical. u = weight(m).
+  HeightSample combine(const HeightSample& c, const HeightSample& m, double u) const {
     if (!(u > 0.0)) return {};
     double S = 0, dS = 0;
     if (u >= 1.0) {

@@ -99,6 +99,19 @@ void HeightNode::evalChild(const HeightNode& c, const PointSet& p, HeightSample*
   s.memo_.push_back({&c, p.id, keep});
 }
 
+const HeightSample* HeightNode::viewChild(const HeightNode& c, const PointSet& p,
+                                          BatchScratch& s) {
+  const bool shared =
+      s.shared_ && std::find(s.shared_->begin(), s.shared_->end(), &c) != s.shared_->end();
+  if (shared)
+    for (const BatchScratch::Memo& m : s.memo_)
+      if (m.node == &c && m.set == p.id) return m.result;
+  HeightSample* out = s.take<HeightSample>(p.n);
+  c.evalPoints(p, out, s);
+  if (shared) s.memo_.push_back({&c, p.id, out});  // never written again: views are read-only
+  return out;
+}
+
 PointSet HeightNode::newPoints(const glm::dvec3* x, std::size_t n, BatchScratch& s) {
   return {x, n, ++s.sets_};
 }

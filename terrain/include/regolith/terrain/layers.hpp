@@ -121,6 +121,9 @@ class HeightNode {
   // Evaluates child c at p: once per point set when c is shared in the graph being evaluated.
   static void evalChild(const HeightNode& c, const PointSet& p, HeightSample* out,
                         BatchScratch& s);
+  // The same as a read-only view, valid until the top-level evalBatch() returns: a shared child's
+  // result is not copied (its first evaluation is kept in place), for callers that only read it.
+  static const HeightSample* viewChild(const HeightNode& c, const PointSet& p, BatchScratch& s);
   // A new point set (its points differ from the caller's: displaced, or a subset).
   static PointSet newPoints(const glm::dvec3* x, std::size_t n, BatchScratch& s);
   // Composite nodes call this once their children are set: records the nodes below this one that
