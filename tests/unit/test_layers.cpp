@@ -269,6 +269,40 @@ TEST(Layers, BandLimitKeepsSharedNodesShared) {
   EXPECT_EQ(top[0], mask[1]);           // and the cut layer is still one node
 }
 
+// A layer that band limiting leaves as nothing (its coarsest octave finer than the texel can hold)
+// is dropped from its sum, and the limited sum is bit for bit the sum that keeps it as a zero
+// (batch and eval alike), including at points where the kept layers sum to exactly zero.
+TEST(Layers, BandLimitDropsLayersLeftAsNothingFromSums) {
+  const LayerContext ctx{kR};
+  const NodePtr coarse = makeFbm(ctx, noise(NoiseBasis::Perlin, 6, 4e5, 1));
+  const NodePtr fine = makeFbm(ctx, noise(NoiseBasis::Simplex, 4, 50.0, 2));  // 50 m cells
+  const NodePtr g = makeSum({makeConstant(0.0), coarse, fine, makeScale(coarse, -1.0)});
+  const double texel = 2e-3;  // 2 km texels on a 1000 km body: nothing of `fine` fits
+  const NodePtr lim = bandLimit(g, texel);
+  ASSERT_NE(lim, g);
+  // The cut layer is dropped; the world's own constant stays (band limiting did not change it).
+  EXPECT_EQ(lim->children().size(), 3u);
+  const NodePtr kept = makeSum({makeConstant(0.0), bandLimit(coarse, texel), makeConstant(0.0),
+                                makeScale(bandLimit(coarse, texel), -1.0)});
+  std::mt19937_64 rng(45);
+  std::vector<glm::dvec3> xs(2000);
+  for (auto& x : xs) x = randomUnit(rng);
+  std::vector<HeightSample> a(xs.size()), b(xs.size());
+  lim->evalBatch(xs.data(), xs.size(), a.data());
+  kept->evalBatch(xs.data(), xs.size(), b.data());
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    ASSERT_EQ(std::signbit(a[i].value), std::signbit(b[i].value)) << i;
+    ASSERT_EQ(a[i].value, b[i].value) << i;
+    ASSERT_EQ(a[i].grad, b[i].grad) << i;
+    const HeightSample r = lim->eval(xs[i]), q = kept->eval(xs[i]);
+    ASSERT_EQ(std::signbit(r.value), std::signbit(q.value)) << i;
+    ASSERT_EQ(r.value, q.value) << i;
+    ASSERT_EQ(r.grad, q.grad) << i;
+  }
+  // Everything cut: the sum itself becomes nothing.
+  EXPECT_EQ(bandLimit(makeSum({fine, fine}), texel)->spec().kind, NodeSpec::Kind::Constant);
+}
+
 TEST(Layers, BoundsHoldOnSamples) {
   // maxAbsHeight bounds |H| (bounding shells); maxGradient bounds |dH/dx| (safe ray steps).
   std::mt19937_64 rng(44);
