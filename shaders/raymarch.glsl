@@ -16,8 +16,9 @@
 layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 
 layout(constant_id = 0) const int kMethod = 4;
-layout(constant_id = 1) const int kN = 65;
-layout(constant_id = 2) const int kPad = 2;
+// constant_id 1 and 2 are unused: the tiles' N and padding come from the frame's uniforms (below),
+// so one pipeline serves every N (Context shares equal pipelines; on lavapipe each compile is a
+// second or two of LLVM).
 layout(constant_id = 3) const int kProjection = 1;
 layout(constant_id = 4) const int kSea = 0;  // 1: the world has a sea (else its code is left out)
 // 1: streamed tiles with the level blend (setStreamer), 0: a fixed tile set, the deepest tile
@@ -50,6 +51,8 @@ const float kShadowRelax = 1.5;
 #include "gpu_types.h"
 
 layout(std140, binding = 0) uniform Frame { FrameParams frame; };
+#define kN int(frame.tileParams.x)
+#define kPad int(frame.tileParams.y)
 layout(binding = 1) uniform sampler2DArray atlas;
 layout(std430, binding = 2) readonly buffer Tiles { TileInfo tiles[]; };
 layout(std430, binding = 3) readonly buffer Pages { PageNode nodes[]; };

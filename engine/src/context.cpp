@@ -178,6 +178,11 @@ struct Context::Impl {
   mutable std::mutex msgMutex;
   std::vector<std::string> msgs;
 
+  // Compiled pipelines still in use, by their description (ComputePipeline shares them).
+  mutable std::mutex pipelineMutex;
+  std::vector<std::weak_ptr<const CompiledPipeline>> pipelines;
+  std::size_t compiled = 0, shared = 0;
+
   static VKAPI_ATTR VkBool32 VKAPI_CALL onMessage(
       VkDebugUtilsMessageSeverityFlagBitsEXT severity, VkDebugUtilsMessageTypeFlagsEXT,
       const VkDebugUtilsMessengerCallbackDataEXT* data, void* user) {
@@ -930,6 +935,107 @@ void uploadImageLayers(const Context& ctx, Image& img, const Buffer& staging,
 // ---------------------------------------------------------------------------------------------
 // ComputePipeline
 
+// The compiled part of a ComputePipeline, shared by equal descriptions; it keeps what it was made
+// from, so a description is compared in full, not by a hash.
+struct CompiledPipeline {
+  VkDevice device = VK_NULL_HANDLE;
+  VkShaderModule module = VK_NULL_HANDLE;
+  VkDescriptorSetLayout setLayout = VK_NULL_HANDLE;
+  VkPipelineLayout layout = VK_NULL_HANDLE;
+  VkPipeline pipeline = VK_NULL_HANDLE;
+  std::vector<uint32_t> spirv, specialization;
+  std::vector<VkDescriptorType> bindings;
+  uint32_t pushBytes = 0;
+  std::string entryPoint;
+
+  CompiledPipeline() = default;
+  CompiledPipeline(const CompiledPipeline&) = delete;
+  CompiledPipeline& operator=(const CompiledPipeline&) = delete;
+  ~CompiledPipeline() {
+    if (pipeline) vkDestroyPipeline(device, pipeline, nullptr);
+    if (layout) vkDestroyPipelineLayout(device, layout, nullptr);
+    if (setLayout) vkDestroyDescriptorSetLayout(device, setLayout, nullptr);
+    if (module) vkDestroyShaderModule(device, module, nullptr);
+  }
+  bool describes(const ComputePipelineDesc& d) const {
+    const char* e = d.entryPoint ? d.entryPoint : "main";
+    return d.words == spirv.size() && d.pushConstantBytes == pushBytes && entryPoint == e &&
+           d.bindings == bindings && d.specialization == specialization &&
+           std::equal(spirv.begin(), spirv.end(), d.spirv);
+  }
+};
+
+namespace {
+
+std::shared_ptr<const CompiledPipeline> compilePipeline(VkDevice device, const ComputePipelineDesc& desc) {
+  auto c = std::make_shared<CompiledPipeline>();
+  c->device = device;
+  c->spirv.assign(desc.spirv, desc.spirv + desc.words);
+  c->specialization = desc.specialization;
+  c->bindings = desc.bindings;
+  c->pushBytes = desc.pushConstantBytes;
+  c->entryPoint = desc.entryPoint ? desc.entryPoint : "main";
+
+  VkShaderModuleCreateInfo mi{VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO};
+  mi.codeSize = desc.words * sizeof(uint32_t);
+  mi.pCode = desc.spirv;
+  check(vkCreateShaderModule(device, &mi, nullptr, &c->module), "vkCreateShaderModule");
+
+  std::vector<VkDescriptorSetLayoutBinding> lb(desc.bindings.size());
+  for (std::size_t i = 0; i < desc.bindings.size(); ++i) {
+    lb[i].binding = static_cast<uint32_t>(i);
+    lb[i].descriptorType = desc.bindings[i];
+    lb[i].descriptorCount = 1;
+    lb[i].stageFlags = VK_SHADER_STAGE_COMPUTE_BIT;
+  }
+  VkDescriptorSetLayoutCreateInfo li{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
+  li.bindingCount = static_cast<uint32_t>(lb.size());
+  li.pBindings = lb.data();
+  check(vkCreateDescriptorSetLayout(device, &li, nullptr, &c->setLayout), "vkCreateDescriptorSetLayout");
+
+  VkPushConstantRange pr{VK_SHADER_STAGE_COMPUTE_BIT, 0, desc.pushConstantBytes};
+  VkPipelineLayoutCreateInfo pli{VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO};
+  pli.setLayoutCount = 1;
+  pli.pSetLayouts = &c->setLayout;
+  pli.pushConstantRangeCount = desc.pushConstantBytes ? 1u : 0u;
+  pli.pPushConstantRanges = desc.pushConstantBytes ? &pr : nullptr;
+  check(vkCreatePipelineLayout(device, &pli, nullptr, &c->layout), "vkCreatePipelineLayout");
+
+  std::vector<VkSpecializationMapEntry> entries(desc.specialization.size());
+  for (std::size_t i = 0; i < entries.size(); ++i) {
+    entries[i] = {static_cast<uint32_t>(i), static_cast<uint32_t>(i * sizeof(uint32_t)),
+                  sizeof(uint32_t)};
+  }
+  VkSpecializationInfo spec{};
+  spec.mapEntryCount = static_cast<uint32_t>(entries.size());
+  spec.pMapEntries = entries.data();
+  spec.dataSize = desc.specialization.size() * sizeof(uint32_t);
+  spec.pData = desc.specialization.data();
+
+  VkComputePipelineCreateInfo ci{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
+  ci.stage.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO;
+  ci.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
+  ci.stage.module = c->module;
+  ci.stage.pName = c->entryPoint.c_str();
+  ci.stage.pSpecializationInfo = entries.empty() ? nullptr : &spec;
+  ci.layout = c->layout;
+  check(vkCreateComputePipelines(device, VK_NULL_HANDLE, 1, &ci, nullptr, &c->pipeline),
+        "vkCreateComputePipelines");
+  return c;
+}
+
+}  // namespace
+
+std::size_t Context::pipelinesCompiled() const {
+  std::lock_guard<std::mutex> lock(impl_->pipelineMutex);
+  return impl_->compiled;
+}
+
+std::size_t Context::pipelinesShared() const {
+  std::lock_guard<std::mutex> lock(impl_->pipelineMutex);
+  return impl_->shared;
+}
+
 ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& desc)
     : device_(ctx.device()),
       bindings_(desc.bindings),
@@ -951,60 +1057,37 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
   for (int i = 0; i < 3; ++i) maxGroups_[i] = lim.maxComputeWorkGroupCount[i];
 
   try {
-    VkShaderModuleCreateInfo mi{VK_STRUCTURE_TYPE_SHADER_MODULE_CREATE_INFO};
-    mi.codeSize = desc.words * sizeof(uint32_t);
-    mi.pCode = desc.spirv;
-    check(vkCreateShaderModule(device_, &mi, nullptr, &module_), "vkCreateShaderModule");
+    {
+      // Held while compiling: two equal pipelines asked for at once compile once.
+      Context::Impl& ci = *ctx.impl_;
+      std::lock_guard<std::mutex> lock(ci.pipelineMutex);
+      std::erase_if(ci.pipelines, [](const auto& w) { return w.expired(); });
+      for (const auto& w : ci.pipelines)
+        if (auto c = w.lock(); c && c->describes(desc)) {
+          compiled_ = std::move(c);
+          ++ci.shared;
+          break;
+        }
+      if (!compiled_) {
+        compiled_ = compilePipeline(device_, desc);
+        ci.pipelines.push_back(compiled_);
+        ++ci.compiled;
+      }
+    }
+    setLayout_ = compiled_->setLayout;
+    layout_ = compiled_->layout;
+    pipeline_ = compiled_->pipeline;
 
-    std::vector<VkDescriptorSetLayoutBinding> lb(desc.bindings.size());
     std::vector<VkDescriptorPoolSize> sizes;
-    for (std::size_t i = 0; i < desc.bindings.size(); ++i) {
-      lb[i].binding = static_cast<uint32_t>(i);
-      lb[i].descriptorType = desc.bindings[i];
-      lb[i].descriptorCount = 1;
-      lb[i].stageFlags = VK_SHADER_STAGE_COMPUTE_BIT;
+    for (VkDescriptorType t : desc.bindings) {
       auto it = std::find_if(sizes.begin(), sizes.end(),
-                             [&](const VkDescriptorPoolSize& s) { return s.type == desc.bindings[i]; });
+                             [&](const VkDescriptorPoolSize& p) { return p.type == t; });
       if (it == sizes.end()) {
-        sizes.push_back({desc.bindings[i], 1});
+        sizes.push_back({t, 1});
       } else {
         ++it->descriptorCount;
       }
     }
-    VkDescriptorSetLayoutCreateInfo li{VK_STRUCTURE_TYPE_DESCRIPTOR_SET_LAYOUT_CREATE_INFO};
-    li.bindingCount = static_cast<uint32_t>(lb.size());
-    li.pBindings = lb.data();
-    check(vkCreateDescriptorSetLayout(device_, &li, nullptr, &setLayout_), "vkCreateDescriptorSetLayout");
-
-    VkPushConstantRange pr{VK_SHADER_STAGE_COMPUTE_BIT, 0, desc.pushConstantBytes};
-    VkPipelineLayoutCreateInfo pli{VK_STRUCTURE_TYPE_PIPELINE_LAYOUT_CREATE_INFO};
-    pli.setLayoutCount = 1;
-    pli.pSetLayouts = &setLayout_;
-    pli.pushConstantRangeCount = desc.pushConstantBytes ? 1u : 0u;
-    pli.pPushConstantRanges = desc.pushConstantBytes ? &pr : nullptr;
-    check(vkCreatePipelineLayout(device_, &pli, nullptr, &layout_), "vkCreatePipelineLayout");
-
-    std::vector<VkSpecializationMapEntry> entries(desc.specialization.size());
-    for (std::size_t i = 0; i < entries.size(); ++i) {
-      entries[i] = {static_cast<uint32_t>(i), static_cast<uint32_t>(i * sizeof(uint32_t)),
-                    sizeof(uint32_t)};
-    }
-    VkSpecializationInfo spec{};
-    spec.mapEntryCount = static_cast<uint32_t>(entries.size());
-    spec.pMapEntries = entries.data();
-    spec.dataSize = desc.specialization.size() * sizeof(uint32_t);
-    spec.pData = desc.specialization.data();
-
-    VkComputePipelineCreateInfo ci{VK_STRUCTURE_TYPE_COMPUTE_PIPELINE_CREATE_INFO};
-    ci.stage.sType = VK_STRUCTURE_TYPE_PIPELINE_SHADER_STAGE_CREATE_INFO;
-    ci.stage.stage = VK_SHADER_STAGE_COMPUTE_BIT;
-    ci.stage.module = module_;
-    ci.stage.pName = desc.entryPoint ? desc.entryPoint : "main";
-    ci.stage.pSpecializationInfo = entries.empty() ? nullptr : &spec;
-    ci.layout = layout_;
-    check(vkCreateComputePipelines(device_, VK_NULL_HANDLE, 1, &ci, nullptr, &pipeline_),
-          "vkCreateComputePipelines");
-
     if (!sizes.empty()) {
       VkDescriptorPoolCreateInfo dpi{VK_STRUCTURE_TYPE_DESCRIPTOR_POOL_CREATE_INFO};
       dpi.maxSets = 1;
@@ -1026,19 +1109,13 @@ ComputePipeline::ComputePipeline(const Context& ctx, const ComputePipelineDesc& 
 }
 
 void ComputePipeline::destroy() noexcept {
-  if (device_) {
-    if (pool_) vkDestroyDescriptorPool(device_, pool_, nullptr);  // frees set_
-    if (pipeline_) vkDestroyPipeline(device_, pipeline_, nullptr);
-    if (layout_) vkDestroyPipelineLayout(device_, layout_, nullptr);
-    if (setLayout_) vkDestroyDescriptorSetLayout(device_, setLayout_, nullptr);
-    if (module_) vkDestroyShaderModule(device_, module_, nullptr);
-  }
+  if (device_ && pool_) vkDestroyDescriptorPool(device_, pool_, nullptr);  // frees set_
   pool_ = VK_NULL_HANDLE;
   set_ = VK_NULL_HANDLE;
+  compiled_.reset();  // the last user of a compiled pipeline destroys it
   pipeline_ = VK_NULL_HANDLE;
   layout_ = VK_NULL_HANDLE;
   setLayout_ = VK_NULL_HANDLE;
-  module_ = VK_NULL_HANDLE;
 }
 
 ComputePipeline::~ComputePipeline() { destroy(); }
@@ -1049,7 +1126,7 @@ ComputePipeline& ComputePipeline::operator=(ComputePipeline&& o) noexcept {
   if (this != &o) {
     destroy();
     device_ = std::exchange(o.device_, VK_NULL_HANDLE);
-    module_ = std::exchange(o.module_, VK_NULL_HANDLE);
+    compiled_ = std::move(o.compiled_);
     setLayout_ = std::exchange(o.setLayout_, VK_NULL_HANDLE);
     layout_ = std::exchange(o.layout_, VK_NULL_HANDLE);
     pipeline_ = std::exchange(o.pipeline_, VK_NULL_HANDLE);

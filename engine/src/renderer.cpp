@@ -357,7 +357,9 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
   // Shadows march the tiles in fp32 (sunVisibility); the double march has none.
   const bool shadows = full && s.shadows && s.method != RenderMethod::Reference &&
                        s.precision == MarchPrecision::Float32;
-  d.specialization = {std::uint32_t(s.method), std::uint32_t(t.N), std::uint32_t(t.pad),
+  // Constant ids 1 and 2 (N, padding) are unused: the shader reads them from FrameParams.tileParams,
+  // so renderers of different N share their pipelines.
+  d.specialization = {std::uint32_t(s.method), 0u, 0u,
                       std::uint32_t(t.projection == terrain::Projection::Gnomonic ? 0 : 1),
                       std::uint32_t(body.desc().seaLevelMeters ? 1 : 0), 0u,
                       std::uint32_t(terrain::MarchRule::kRefineMax),

@@ -583,3 +583,39 @@ TEST(Render, AlongRayBoundFindsWhatTheLipschitzBoundFinds) {
   }
   EXPECT_EQ(ctx().messageCount(), 0u);
 }
+
+// Renderers whose pipelines are equal share the compiled pipeline (Context keeps no cache of its
+// own beyond the live ones): the tiles' N is a uniform, not a specialization constant, so a
+// renderer of another N compiles nothing. A renderer that shares renders what it renders alone,
+// in a context of its own, bit for bit.
+TEST(Render, RenderersOfAnotherNShareThePipelineAndRenderAsAlone) {
+  WorldDesc d17 = loadWorld(std::string(REGOLITH_SOURCE_DIR) + "/worlds/default.toml");
+  WorldDesc d33 = d17;
+  d17.tiles.N = 17;
+  d33.tiles.N = 33;
+  const Body b17(d17), b33(d33);
+  RenderSettings s;
+  s.look = Look::Plain;
+  s.width = 96;
+  s.height = 54;
+  const Camera cam = cameraFromGeodetic(b33, 10.0, 20.0, 2.0e5, 30.0, -50.0);
+  Context shared;
+  RenderImage a;
+  {
+    Renderer r17(shared, b17, s);
+    const std::size_t compiled = shared.pipelinesCompiled(), reused = shared.pipelinesShared();
+    EXPECT_GT(compiled, 0u);
+    Renderer r33(shared, b33, s);
+    EXPECT_EQ(shared.pipelinesCompiled(), compiled) << "the second renderer compiled nothing";
+    EXPECT_GT(shared.pipelinesShared(), reused);
+    r33.setTiles(tilesAroundCamera(b33, cam, s.height, 6, 200));
+    a = r33.render(cam);
+  }
+  Context alone;
+  Renderer r(alone, b33, s);
+  r.setTiles(tilesAroundCamera(b33, cam, s.height, 6, 200));
+  const RenderImage b = r.render(cam);
+  EXPECT_EQ(a.rgba, b.rgba);
+  EXPECT_EQ(shared.messageCount(), 0u);
+  EXPECT_EQ(alone.messageCount(), 0u);
+}

@@ -80,10 +80,20 @@ class Context {
   uint32_t findMemoryType(uint32_t typeBits, VkMemoryPropertyFlags required,
                           VkMemoryPropertyFlags preferred = 0) const;
 
+  // Compute pipelines compiled, and those served from the compiled ones still alive: a
+  // ComputePipeline whose SPIR-V, bindings, push-constant size, specialization constants and entry
+  // point equal those of a live one shares its compiled pipeline (lavapipe keeps no pipeline
+  // cache of its own, and compiling is where its LLVM JIT runs).
+  std::size_t pipelinesCompiled() const;
+  std::size_t pipelinesShared() const;
+
  private:
+  friend class ComputePipeline;
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+struct CompiledPipeline;  // a shader module, its layouts and the compiled pipeline (context.cpp)
 
 // Throws regolith::Error("<what> failed: VK_...") when r is not VK_SUCCESS.
 void check(VkResult r, const char* what);
@@ -175,7 +185,9 @@ struct ComputePipelineDesc {
 
 // RAII compute pipeline with its shader module, descriptor set layout, pipeline layout and a
 // descriptor pool holding one set. Creation compiles the pipeline (on lavapipe this is where the
-// LLVM JIT runs), so there is no separate warm-up call: construct pipelines before timing.
+// LLVM JIT runs), so there is no separate warm-up call: construct pipelines before timing. A
+// pipeline equal to a live one (Context::pipelinesShared) shares its compiled part and has a
+// descriptor set of its own.
 // Bindings are written immediately (no update-after-bind): bind before recording a dispatch, and
 // do not rebind while a command buffer using the set is pending. Every binding must be bound
 // before dispatch() records.
@@ -204,10 +216,10 @@ class ComputePipeline {
  private:
   void destroy() noexcept;
   VkDevice device_ = VK_NULL_HANDLE;
-  VkShaderModule module_ = VK_NULL_HANDLE;
-  VkDescriptorSetLayout setLayout_ = VK_NULL_HANDLE;
-  VkPipelineLayout layout_ = VK_NULL_HANDLE;
-  VkPipeline pipeline_ = VK_NULL_HANDLE;
+  std::shared_ptr<const CompiledPipeline> compiled_;  // owns the module, layouts and pipeline
+  VkDescriptorSetLayout setLayout_ = VK_NULL_HANDLE;  // compiled_'s, not owned
+  VkPipelineLayout layout_ = VK_NULL_HANDLE;          // compiled_'s, not owned
+  VkPipeline pipeline_ = VK_NULL_HANDLE;              // compiled_'s, not owned
   VkDescriptorPool pool_ = VK_NULL_HANDLE;
   VkDescriptorSet set_ = VK_NULL_HANDLE;
   std::vector<VkDescriptorType> bindings_;
