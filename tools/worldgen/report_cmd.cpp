@@ -607,7 +607,11 @@ int runReport(const ReportArgs& a) {
       return bakeMsOf[&b];
     };
     std::map<std::string, std::unique_ptr<Renderer>> renderers;
-    auto bodyFor = [&](const std::string& key, const WorldDesc& d) -> const Body& {
+    // One body per distinct tile set: variants whose tiles are the same (the fp64 march, the
+    // reference's tiles at the largest N) share the standard body, so its tiles bake once.
+    auto bodyFor = [&](const WorldDesc& d) -> const Body& {
+      const std::string key = "N " + std::to_string(d.tiles.N) + " twist " + toString(d.tiles.twist) +
+                              " band " + (d.bandLimit ? "on" : "off");
       auto& b = bodies[key];
       if (!b) b = std::make_unique<Body>(d);
       return *b;
@@ -652,7 +656,7 @@ int runReport(const ReportArgs& a) {
       // step bound come from the finest tiles of the run.
       WorldDesc dn = base;
       dn.tiles.N = *std::max_element(a.Ns.begin(), a.Ns.end());
-      const Body& bn = bodyFor("standard/" + std::to_string(dn.tiles.N), dn);
+      const Body& bn = bodyFor(dn);
       RenderSettings rs;
       rs.look = lookFromString(a.look);  // plain unless --look full: the report compares geometry, not looks
       rs.width = a.width;
@@ -784,7 +788,7 @@ int runReport(const ReportArgs& a) {
           dv.tiles.N = var.n;
           dv.tiles.twist = var.twist;
           if (var.name == "full-octaves") dv.bandLimit = false;
-          const Body& bv = bodyFor(var.name + "/" + std::to_string(var.n), dv);
+          const Body& bv = bodyFor(dv);
           // Production time of this variant's tiles (bakeMissing).
           const double bakeMs = bakeMissing(bv, keys);
           const std::vector<SurfacePoint>& fnPts = functionPoints(bv);
@@ -943,8 +947,10 @@ int runReport(const ReportArgs& a) {
     for (const auto& h : rows) {
       if (h.world != w || h.N != N || h.method != "hermite" || h.variant != "standard") continue;
       const Row *bl = partner(h, "bilinear"), *bc = partner(h, "bicubic");
+      // A view that sees no surface has no error to compare (0 / 0): it is left out of the
+      // medians, and the views column counts the views that enter them.
       if (bl) {
-        gBL.push_back(dB(bl->interp.hRms, h.interp.hRms));
+        if (const double g = dB(bl->interp.hRms, h.interp.hRms); std::isfinite(g)) gBL.push_back(g);
         losses += h.interp.hRms > bl->interp.hRms;
         if (h.total.hRms > bl->total.hRms) {
           ++totalLosses;
@@ -952,7 +958,8 @@ int runReport(const ReportArgs& a) {
                    << h.total.hRms << " m, bilinear " << bl->total.hRms << " m\n";
         }
       }
-      if (bc) gBC.push_back(dB(bc->interp.hRms, h.interp.hRms));
+      if (bc)
+        if (const double g = dB(bc->interp.hRms, h.interp.hRms); std::isfinite(g)) gBC.push_back(g);
       double best = INFINITY;
       for (const char* fd : {"bilinear", "bicubic", "fastbicubic"})
         if (const Row* o = partner(h, fd)) best = std::min(best, o->interp.nMean);
