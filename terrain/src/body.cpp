@@ -32,6 +32,10 @@ class SphereShape final : public BaseShape {
     if (g) *g = glm::dvec3(0.0);
     return r_;
   }
+  void radii(const glm::dvec3*, std::size_t n, double* r, glm::dvec3* g) const override {
+    std::fill(r, r + n, r_);
+    std::fill(g, g + n, glm::dvec3(0.0));
+  }
   double minRadius() const override { return r_; }
   double maxRadius() const override { return r_; }
   double maxSlope() const override { return 0.0; }
@@ -51,6 +55,10 @@ class EllipsoidShape final : public BaseShape {
     const double r0 = c_ / std::sqrt(1.0 - e2_ * (1.0 - w.z * w.z));
     if (g) *g = -kappa_ * w.z * r0 * r0 * r0 * (glm::dvec3(0, 0, 1) - w.z * w);
     return r0;
+  }
+  // radius() per point, inlined (the class is final): the same operations, the same bits.
+  void radii(const glm::dvec3* w, std::size_t n, double* r, glm::dvec3* g) const override {
+    for (std::size_t i = 0; i < n; ++i) r[i] = EllipsoidShape::radius(w[i], g + i);
   }
   double minRadius() const override { return c_; }
   double maxRadius() const override { return a_; }
@@ -99,11 +107,12 @@ class TileFunction final : public HeightNode {
       w[i] = std::abs(r2 - 1.0) <= 1e-15 ? p.x[i] : p.x[i] / std::sqrt(r2);
     }
     evalChild(*h_, newPoints(w, n, sc), out, sc);
+    double* r0 = sc.take<double>(n);
+    glm::dvec3* g = sc.take<glm::dvec3>(n);
+    s_.radii(w, n, r0, g);
     for (std::size_t i = 0; i < n; ++i) {
-      glm::dvec3 g;
-      const double r0 = s_.radius(w[i], &g);
-      out[i].value += r0 - rRef_;
-      out[i].grad += g;
+      out[i].value += r0[i] - rRef_;
+      out[i].grad += g[i];
     }
   }
   double maxAbsHeight() const override {

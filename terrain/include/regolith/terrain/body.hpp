@@ -38,6 +38,10 @@ class BaseShape {
   virtual ~BaseShape() = default;
   // r0 (metres) and grad_S r0 (metres per radian, tangent) at unit direction w.
   virtual double radius(const glm::dvec3& w, glm::dvec3* gradS) const = 0;
+  // The same at n directions (r and gradS: n each), for batches; the default calls radius().
+  virtual void radii(const glm::dvec3* w, std::size_t n, double* r, glm::dvec3* gradS) const {
+    for (std::size_t i = 0; i < n; ++i) r[i] = radius(w[i], gradS + i);
+  }
   virtual double minRadius() const = 0;
   virtual double maxRadius() const = 0;
   virtual double maxSlope() const = 0;  // bound of |grad_S r0| / r0
