@@ -57,6 +57,7 @@ class SumNode final : public HeightNode {
   // The children's results are read in place (shared ones are not copied). The first is added to
   // zero as eval() does, so a -0 becomes +0 there too.
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    if (c_.empty()) std::fill(out, out + p.n, HeightSample{});
     for (std::size_t c = 0; c < c_.size(); ++c) {
       const HeightSample* r = viewChild(*c_[c], p, s);
       if (c == 0) {
@@ -68,7 +69,6 @@ class SumNode final : public HeightNode {
         }
       }
     }
-    if (c_.empty()) std::fill(out, out + p.n, HeightSample{});
   }
   double maxAbsHeight() const override {
     double s = 0;
@@ -161,7 +161,8 @@ class MaskNode final : public HeightNode {
   }
   HeightSample eval(const glm::dvec3& x) const override {
     const HeightSample m = m_->eval(x);
-    return weighs(m) ? combine(c_->eval(x), m) : HeightSample{};
+    const double u = weight(m);
+    return u > 0.0 ? combine(c_->eval(x), m, u) : HeightSample{};
   }
   // The mask first; the masked layer only where its weight S is not 0 (elsewhere the result is
   // 0 whatever the layer's value, see combine()), on the compacted subset of the points.
@@ -214,12 +215,8 @@ class MaskNode final : public HeightNode {
   }
 
  private:
-  // Whether the mask's weight S is not 0 at m (u > 0; false for a NaN mask, like combine()).
+  // u = (m - low) / (high - low): the mask's weight S is not 0 where u > 0 (never for a NaN mask).
   double weight(const HeightSample& m) const { return (m.value - lo_) / (hi_ - lo_); }
-  bool weighs(const HeightSample& m) const { return weight(m) > 0.0; }
-  HeightSample combine(const HeightSample& c, const HeightSample& m) const {
-    return combine(c, m, weight(m));
-  }
   // Where S = 0 the result is exactly +0 (value and gradient), whatever the masked layer's value:
   // so the batch path may skip the layer there and stay bit-identical. u = weight(m).
   HeightSample combine(const HeightSample& c, const HeightSample& m, double u) const {

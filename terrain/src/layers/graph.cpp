@@ -80,35 +80,35 @@ void HeightNode::evalPoints(const PointSet& p, HeightSample* out, BatchScratch&)
   for (std::size_t i = 0; i < p.n; ++i) out[i] = eval(p.x[i]);
 }
 
+bool HeightNode::sharedIn(const HeightNode& c, const BatchScratch& s) {
+  return s.shared_ && std::find(s.shared_->begin(), s.shared_->end(), &c) != s.shared_->end();
+}
+
+const HeightSample* HeightNode::sharedResult(const HeightNode& c, const PointSet& p,
+                                             BatchScratch& s) {
+  for (const BatchScratch::Memo& m : s.memo_)
+    if (m.node == &c && m.set == p.id) return m.result;
+  HeightSample* out = s.take<HeightSample>(p.n);
+  c.evalPoints(p, out, s);
+  s.memo_.push_back({&c, p.id, out});  // never written again: callers copy it or only read it
+  return out;
+}
+
 void HeightNode::evalChild(const HeightNode& c, const PointSet& p, HeightSample* out,
                            BatchScratch& s) {
-  const bool shared =
-      s.shared_ && std::find(s.shared_->begin(), s.shared_->end(), &c) != s.shared_->end();
-  if (!shared) {
+  if (!sharedIn(c, s)) {
     c.evalPoints(p, out, s);
     return;
   }
-  for (const BatchScratch::Memo& m : s.memo_)
-    if (m.node == &c && m.set == p.id) {
-      std::copy(m.result, m.result + p.n, out);
-      return;
-    }
-  c.evalPoints(p, out, s);
-  HeightSample* keep = s.take<HeightSample>(p.n);
-  std::copy(out, out + p.n, keep);
-  s.memo_.push_back({&c, p.id, keep});
+  const HeightSample* r = sharedResult(c, p, s);
+  std::copy(r, r + p.n, out);
 }
 
 const HeightSample* HeightNode::viewChild(const HeightNode& c, const PointSet& p,
                                           BatchScratch& s) {
-  const bool shared =
-      s.shared_ && std::find(s.shared_->begin(), s.shared_->end(), &c) != s.shared_->end();
-  if (shared)
-    for (const BatchScratch::Memo& m : s.memo_)
-      if (m.node == &c && m.set == p.id) return m.result;
+  if (sharedIn(c, s)) return sharedResult(c, p, s);
   HeightSample* out = s.take<HeightSample>(p.n);
   c.evalPoints(p, out, s);
-  if (shared) s.memo_.push_back({&c, p.id, out});  // never written again: views are read-only
   return out;
 }
 

@@ -61,8 +61,8 @@ FaceJacobian faceJacobian(Projection p, int face, const glm::dvec2& UV);
 // The same from gnomonic plane coordinates (u, v) and c(u), c(v) already computed (the tile bake
 // computes them once per column and row instead of once per texel).
 FaceJacobian faceJacobianFromPlane(int face, double u, double v, double cu, double cv);
-// The same without the mixed derivative (wUV is left 0), for a face frame already looked up:
-// what the tile bake needs, inline (it runs once per node).
+// The same without the mixed derivative (wUV is left 0), for a face frame already looked up (the
+// tile bake runs these operations per SIMD lane, terrain/src/tile_simd.cpp).
 inline FaceJacobian faceTangentsFromPlane(const FaceFrame& f, double u, double v, double cu,
                                           double cv) {
   const glm::dvec3 P = f.major + u * f.s + v * f.t;

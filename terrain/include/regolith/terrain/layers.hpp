@@ -131,6 +131,10 @@ class HeightNode {
   void findShared();
 
  private:
+  // Whether c is reached along several paths of the running root's graph, and its result for
+  // the point set p, evaluated once and kept in the scratch (evalChild, viewChild).
+  static bool sharedIn(const HeightNode& c, const BatchScratch& s);
+  static const HeightSample* sharedResult(const HeightNode& c, const PointSet& p, BatchScratch& s);
   std::vector<const HeightNode*> shared_;
 };
 using NodePtr = std::shared_ptr<const HeightNode>;
