@@ -14,6 +14,7 @@
 
 #include "regolith/tools/images.hpp"
 
+#include <array>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -218,6 +219,44 @@ std::vector<View> viewsFor(const Body& b, const std::vector<std::string>& names)
   return v;
 }
 
+// A view's camera. On a sphere or an ellipsoid: geodetic, at the view's altitude above the surface
+// point below it, in that point's east-north-up frame. On a shape model (a mesh, far from its
+// reference sphere: a contact binary's neck or ends are tilted by tens of degrees), the frame is
+// the surface's own: up is the surface normal averaged over a patch about the view's altitude
+// across (so a boulder does not tilt the view), north the body axis projected onto the tangent
+// plane, and the camera stands above the surface point along that up, so a grazing view looks
+// along the ground instead of off into space.
+Camera viewCamera(const Body& b, const View& v) {
+  const double R = b.referenceRadius();
+  const SurfacePoint p0 = b.surfaceAtLatLon(v.lat, v.lon, Source::direct());
+  if (b.desc().shape.kind != ShapeKind::Mesh)
+    return cameraFromGeodetic(b, v.lat, v.lon, p0.geodeticHeightMeters + v.altFrac * R, v.heading, v.pitch);
+  const glm::dvec3 w = p0.direction;
+  const glm::dvec3 ax = std::abs(w.z) < 0.9 ? glm::dvec3(0, 0, 1) : glm::dvec3(1, 0, 0);
+  const glm::dvec3 t1 = glm::normalize(glm::cross(ax, w)), t2 = glm::cross(w, t1);
+  // The patch: two rings of 8 directions at angular radii 0.5 and 1 x the patch radius.
+  const double patch = std::clamp(std::max(v.altFrac, 0.02), 0.02, 0.3);
+  glm::dvec3 up = p0.normal;
+  for (int ring = 1; ring <= 2; ++ring)
+    for (int i = 0; i < 8; ++i) {
+      const double a = 2 * std::numbers::pi * i / 8, r = 0.5 * ring * patch;
+      const glm::dvec3 d = glm::normalize(w + r * (std::cos(a) * t1 + std::sin(a) * t2));
+      up += b.surfaceAt(d, Source::direct()).normal;
+    }
+  up = glm::normalize(up);
+  glm::dvec3 north = glm::dvec3(0, 0, 1) - up.z * up;
+  if (glm::length(north) < 1e-6) north = glm::dvec3(1, 0, 0) - up.x * up;
+  north = glm::normalize(north);
+  const glm::dvec3 east = glm::cross(north, up);
+  const double k = std::numbers::pi / 180.0, h = v.heading * k, pt = v.pitch * k;
+  const glm::dvec3 horiz = std::sin(h) * east + std::cos(h) * north;
+  Camera c;
+  c.position = p0.position + v.altFrac * R * up;
+  c.forward = glm::normalize(std::cos(pt) * horiz + std::sin(pt) * up);
+  c.up = glm::normalize(-std::sin(pt) * horiz + std::cos(pt) * up);
+  return c;
+}
+
 // The deepest tile of the set containing w.
 std::optional<TileKey> findKey(const std::set<std::uint64_t>& set, Projection pr,
                                const glm::dvec3& w, int maxLevel) {
@@ -326,6 +365,9 @@ std::vector<std::size_t> methodRows(const std::vector<Row>& rows, const std::str
 }
 
 double totalNormal(const Row& r) { return r.total.nMean; }
+double totalHeight(const Row& r) { return r.total.hRms; }
+double interpNormal(const Row& r) { return r.interp.nMean; }
+double interpHeight(const Row& r) { return r.interp.hRms; }
 
 void writePlots(const std::string& dir, const std::vector<Row>& rows) {
   // Data files for gnuplot, one per view (error against time, with the front) and PSNR against
@@ -333,47 +375,63 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
   std::set<std::string> views;
   for (const auto& r : rows) views.insert(r.world + "_" + r.view);
   std::ofstream gp(dir + "/plots.gp");
-  gp << "set terminal pngcairo size 900,560 noenhanced\nset grid\nset key outside right\n";
+  gp << "set terminal pngcairo size 1400,560 noenhanced\nset grid\nset key top left\n";
   for (const auto& v : views) {
     // The methods with standard rows in this view only: gnuplot does not count an empty data
     // block, so a method missing here would shift every later index.
     std::set<std::string> methods;
     for (const auto& r : rows)
       if (r.world + "_" + r.view == v && r.variant == "standard") methods.insert(r.method);
+    // Interpolation error (against the function the tiles hold): what the method itself costs.
+    // The total error is mostly truncation where band limiting drops detail, the same for every
+    // method, so its plot would show the band limit, not the methods.
     const std::string dat = dir + "/ert_" + v + ".dat";
     std::ofstream d(dat);
     for (const auto& m : methods) {
       d << "# " << m << "\n";
       for (const auto& r : rows)
         if (r.world + "_" + r.view == v && r.method == m && r.variant == "standard")
-          d << r.gpuMs << " " << r.total.nMean << " " << r.N << "\n";
+          d << r.gpuMs << " " << r.interp.nMean << " " << r.N << " " << r.interp.hRms << "\n";
       d << "\n\n";
     }
-    d << "# front\n";
-    for (std::size_t i : paretoFront(rows, methodRows(rows, v), totalNormal))
-      d << rows[i].gpuMs << " " << rows[i].total.nMean << "\n";
+    d << "# front: interpolation normal error\n";
+    for (std::size_t i : paretoFront(rows, methodRows(rows, v), interpNormal))
+      d << rows[i].gpuMs << " " << rows[i].interp.nMean << "\n";
+    d << "\n\n# front: interpolation height RMS\n";
+    for (std::size_t i : paretoFront(rows, methodRows(rows, v), interpHeight))
+      d << rows[i].gpuMs << " " << rows[i].interp.hRms << "\n";
     d << "\n\n";
     // A log axis needs a positive error: a view that sees no surface has none, and gnuplot would
     // stop the whole script at its plot ("all points y value undefined").
-    bool positive = false;
-    for (std::size_t i : methodRows(rows, v)) positive = positive || rows[i].total.nMean > 0;
-    gp << "set output '" << dir << "/error_vs_time_" << v << ".png'\n"
-       << "set title 'mean normal error against GPU time: " << v << " (labels: N; dashed: the front)"
-       << (positive ? "" : "; no surface in view") << "'\n"
-       << "set xlabel 'GPU ms per frame'\nset ylabel 'mean normal error [deg]'\n"
-       << (positive ? "set logscale y\n" : "") << "plot ";
-    int i = 0;
-    for (const auto& m : methods) {
-      if (m.rfind("reference", 0) == 0) {
-        ++i;
-        continue;
-      }
-      gp << (i ? ", " : "") << "'" << dat << "' index " << i << " using 1:2 with linespoints title '"
-         << m << "', '' index " << i << " using 1:2:3 with labels offset 0.8,0.6 notitle";
-      ++i;
+    bool positiveN = false, positiveH = false;
+    for (std::size_t i : methodRows(rows, v)) {
+      positiveN = positiveN || rows[i].interp.nMean > 0;
+      positiveH = positiveH || rows[i].interp.hRms > 0;
     }
-    gp << ", '' index " << i << " using 1:2 with steps dt 2 lc rgb 'black' title 'front'";
-    gp << "\nunset logscale y\n";
+    gp << "set output '" << dir << "/error_vs_time_" << v << ".png'\n"
+       << "set multiplot layout 1,2 title 'interpolation error against GPU time: " << v
+       << " (labels: N; dashed: the front)" << (positiveN ? "" : "; no surface in view") << "'\n"
+       << "set xlabel 'GPU ms per frame'\n";
+    auto panel = [&](const char* title, const char* ylabel, int col, int frontIndex, bool positive) {
+      gp << "set title '" << title << "'\nset ylabel '" << ylabel << "'\n" << (positive ? "set logscale y\n" : "unset logscale y\n")
+         << "plot ";
+      int i = 0;
+      for (const auto& m : methods) {
+        if (m.rfind("reference", 0) == 0) {
+          ++i;
+          continue;
+        }
+        gp << (i ? ", " : "") << "'" << dat << "' index " << i << " using 1:" << col
+           << " with linespoints title '" << m << "', '' index " << i << " using 1:" << col
+           << ":3 with labels offset 0.8,0.6 notitle";
+        ++i;
+      }
+      gp << ", '' index " << frontIndex << " using 1:2 with steps dt 2 lc rgb 'black' title 'front'\n";
+    };
+    const int nBlocks = int(methods.size());
+    panel("normal", "mean normal error, interpolation [deg]", 2, nBlocks, positiveN);
+    panel("height", "height RMS, interpolation [m]", 4, nBlocks + 1, positiveH);
+    gp << "unset multiplot\nunset logscale y\n";
     const std::string pd = dir + "/psnr_" + v + ".dat";
     std::ofstream p(pd);
     for (const auto& m : methods) {
@@ -386,7 +444,7 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
     gp << "set output '" << dir << "/psnr_vs_N_" << v << ".png'\n"
        << "set title 'image PSNR against N: " << v << "'\nset xlabel 'N (nodes per tile edge)'\n"
        << "set ylabel 'PSNR [dB]'\nset logscale x 2\nplot ";
-    i = 0;
+    int i = 0;
     for (const auto& m : methods) {
       if (m.rfind("reference", 0) == 0) {
         ++i;
@@ -628,9 +686,7 @@ int runReport(const ReportArgs& a) {
     total = a.worlds.size() * views.size() * a.Ns.size();
     for (const auto& v : views) {
       const double R = probe.referenceRadius();
-      // Altitude above the surface itself (for a shape model the reference sphere may lie inside).
-      const double h0 = probe.surfaceAtLatLon(v.lat, v.lon, Source::direct()).geodeticHeightMeters;
-      const Camera cam = cameraFromGeodetic(probe, v.lat, v.lon, h0 + v.altFrac * R, v.heading, v.pitch);
+      const Camera cam = viewCamera(probe, v);
       // One tile set per view (chosen with N = 33), so N alone changes the resolution.
       WorldDesc d33 = base;
       d33.tiles.N = 33;
@@ -652,57 +708,76 @@ int runReport(const ReportArgs& a) {
         convergence[wname] = convergenceStudy(probe, finest, kConvergenceNs, a.quick ? 400 : 2000);
         phase["convergence study"] += since(tc);
       }
-      // Reference render, once per view: the height graph does not depend on N. Its shell and
-      // step bound come from the finest tiles of the run.
-      WorldDesc dn = base;
-      dn.tiles.N = *std::max_element(a.Ns.begin(), a.Ns.end());
-      const Body& bn = bodyFor(dn);
+      // The reference image of one tile set: the GPU reference (direct evaluation per step) or the
+      // CPU cast, marching with that set's shell and safe-step bound, as the set's tile renders do
+      // (the hit or miss of a grazing ray depends on where the steps land, so an image compared
+      // with a tile render must take the same steps). `frames` more renders after the first, for
+      // the timing; the first is returned in `first` (the determinism check).
       RenderSettings rs;
       rs.look = lookFromString(a.look);  // plain unless --look full: the report compares geometry, not looks
       rs.width = a.width;
       rs.height = a.height;
       rs.aux = true;
       rs.method = RenderMethod::Reference;
-      RenderStats rst;
-      RenderImage refFirst, refImg;
-      std::vector<double> refMs;
-      auto tp = Clock::now();
-      if (!cpuRef) {
-        Renderer& ref = rendererFor("reference", bn, rs);
-        bakeMissing(bn, keys);
-        tp = Clock::now();
-        ref.setTiles(keys);
-        phase["tiles (bake + upload)"] += since(tp);
-        tp = Clock::now();
-        refFirst = ref.render(cam, &rst);
-        refImg = refFirst;
-        for (int f = 0; f < a.frames; ++f) {
-          refImg = ref.render(cam, &rst);
-          refMs.push_back(rst.gpuMs);
+      auto renderReference = [&](const Body& b, int frames, RenderStats& st, std::vector<double>& ms,
+                                 RenderImage* first) {
+        RenderImage img;
+        auto tp = Clock::now();
+        if (!cpuRef) {
+          Renderer& ref = rendererFor("reference/" + std::to_string(b.desc().tiles.N), b, rs);
+          bakeMissing(b, keys);
+          tp = Clock::now();
+          ref.setTiles(keys);
+          phase["tiles (bake + upload)"] += since(tp);
+          tp = Clock::now();
+          img = ref.render(cam, &st);
+          if (first) *first = img;
+          for (int f = 0; f < frames; ++f) {
+            img = ref.render(cam, &st);
+            ms.push_back(st.gpuMs);
+          }
+          if (frames == 0) ms.push_back(st.gpuMs);
+          phase["reference renders"] += since(tp);
+          return img;
         }
-        phase["reference renders"] += since(tp);
-      } else {
-        // The shell (for the height colouring) from a tile render of the same tiles.
+        // The shell (for the height colouring) and the step bound from a tile render of the set.
         RenderSettings hs = rs;
         hs.method = RenderMethod::Hermite;
         hs.aux = true;  // the same renderer serves the Hermite rows, which need hit or miss per pixel
-        Renderer& hr = rendererFor("standard/" + std::to_string(dn.tiles.N) + "/hermite", bn, hs);
-        bakeMissing(bn, keys);
+        Renderer& hr = rendererFor("standard/" + std::to_string(b.desc().tiles.N) + "/hermite", b, hs);
+        bakeMissing(b, keys);
         tp = Clock::now();
         hr.setTiles(keys);
         RenderStats hst;
         hr.render(cam, &hst);
         phase["tiles (bake + upload)"] += since(tp);
         tp = Clock::now();
-        refImg = cpuReference(bn, cam, a.width, a.height, hst.shellMax, hst.lambda);
-        rst.shellMax = hst.shellMax;
-        refFirst = refImg;  // cast once: the determinism check is the GPU reference's
-        refMs.push_back(1e3 * since(tp));  // CPU ms, all cores
+        img = cpuReference(b, cam, a.width, a.height, hst.shellMax, hst.lambda);
+        st.shellMax = hst.shellMax;
+        if (first) *first = img;  // cast once: the determinism check is the GPU reference's
+        ms.push_back(1e3 * since(tp));  // CPU ms, all cores
         double sum = 0;
-        for (auto n : refImg.steps) sum += n;
-        rst.stepsMean = sum / double(refImg.steps.size());
+        for (auto n : img.steps) sum += n;
+        st.stepsMean = sum / double(img.steps.size());
         phase["reference renders (CPU)"] += since(tp);
-      }
+        return img;
+      };
+      // The standard tile set of one N (the body its standard rows and its reference share).
+      auto standardDesc = [&](int N) {
+        WorldDesc d = base;
+        d.tiles.N = N;
+        d.tiles.twist = TwistMode::FiniteDifference;
+        return d;
+      };
+      // The reference at the largest N gives the visible points (its hit points) and the image
+      // of that N's rows; every other N gets its own reference image (below).
+      const int maxN = *std::max_element(a.Ns.begin(), a.Ns.end());
+      const Body& bn = bodyFor(standardDesc(maxN));
+      RenderStats rst;
+      RenderImage refFirst;
+      std::vector<double> refMs;
+      auto tp = Clock::now();
+      const RenderImage refImg = renderReference(bn, a.frames, rst, refMs, &refFirst);
       tp = Clock::now();
       std::sort(refMs.begin(), refMs.end());
       savePng(a.outDir + "/" + wname + "_" + v.name + "_reference.png", a.width, a.height, refImg.rgba);
@@ -777,9 +852,23 @@ int runReport(const ReportArgs& a) {
           variants.push_back({"equal-storage-2N", 2 * N - 1, TwistMode::FiniteDifference});
           variants.push_back({"fp64-march", N, TwistMode::FiniteDifference});
         }
+        // This N's reference image: the march of this N's standard tiles (their shell and step
+        // bound), which its standard, zero-twist and fp64 rows take too. Equal storage and
+        // full octaves march with their own tiles' bounds, so their flips also count the march's
+        // difference. One render (its time is the row's); the largest N's is the view's.
+        RenderImage refOfN;
+        const RenderImage* refN = &refImg;
         {
           Row r = refSelf;
           r.N = N;
+          if (N != maxN) {
+            RenderStats nst;
+            std::vector<double> nms;
+            refOfN = renderReference(bodyFor(standardDesc(N)), 0, nst, nms, nullptr);
+            refN = &refOfN;
+            r.gpuMs = nms.front();
+            r.stepsMean = nst.stepsMean;
+          }
           rows.push_back(r);
           writeRow(r);
         }
@@ -835,7 +924,7 @@ int runReport(const ReportArgs& a) {
                       a.width, a.height, img.rgba);
             if (var.name == "standard" && N == 10 && glyphWorlds.count(wname)) {
               fig1[wname + "/" + v.name + "/" + toString(m)] = img.rgba;
-              fig1[wname + "/" + v.name + "/reference"] = refImg.rgba;
+              fig1[wname + "/" + v.name + "/reference"] = refN->rgba;
             }
             // Errors at the visible points, from the same tiles: total (against the full graph),
             // interpolation (against what the tiles hold), and the shading of the reference's
@@ -863,14 +952,14 @@ int runReport(const ReportArgs& a) {
             }
             const double shadeMse = shadeSe / double(std::max<std::size_t>(shadeN, 1));
             std::vector<bool> agree;
-            const int flips = countFlips(refImg, img, &agree);
+            const int flips = countFlips(*refN, img, &agree);
             phase["sampled errors"] += since(tq);
             tq = Clock::now();
             const auto t0 = bv.tile(keys.front());
             const double cpuNs = cpuNsPerSample(*t0, SampleMethod(int(m)));
             phase["CPU sampling bench"] += since(tq);
             const double bytesTile = double(t0->bytes()) / (m == RenderMethod::Hermite ? 1.0 : 4.0);
-            Row row{wname, v.name, toString(m), var.name, var.n, psnr(img.rgba, refImg.rgba, agree),
+            Row row{wname, v.name, toString(m), var.name, var.n, psnr(img.rgba, refN->rgba, agree),
                     flips, shadeMse > 0 ? -10.0 * std::log10(shadeMse) : INFINITY,
                     total.done(), interp.done(), trunc, t[t.size() / 2],
                     cpuNs, texelReads(m),
@@ -1010,33 +1099,36 @@ int runReport(const ReportArgs& a) {
   md << b;
   // The error-against-time front per world: in how many views a Hermite row is on it.
   md << "\n## The error-against-time front\n\nPer view, the standard rows (every method and N) "
-        "that no other row beats in both GPU time and error; the plots draw it dashed. Counted "
-        "for the mean total normal error and for the total height RMS.\n\n"
-        "| world | views | Hermite on the normal-error front | on the height-error front | methods on the normal front |\n"
-        "|---|---|---|---|---|\n";
+        "that no other row beats in both GPU time and error; the plots draw the interpolation "
+        "fronts dashed. Counted for the interpolation error (what the method costs) and for the "
+        "total error (which band limiting's truncation dominates where it drops detail), each as "
+        "mean normal angle and height RMS: the views where a Hermite row is on the front.\n\n"
+        "| world | views | interpolation: normal | height | total: normal | height | methods on the interpolation normal front |\n"
+        "|---|---|---|---|---|---|---|\n";
   {
     std::map<std::string, std::set<std::string>> viewsOf;
     for (const auto& r : rows) viewsOf[r.world].insert(r.view);
+    const std::array<double (*)(const Row&), 4> errs = {interpNormal, interpHeight, totalNormal, totalHeight};
     for (const auto& [w, vs] : viewsOf) {
-      int onN = 0, onH = 0;
+      std::array<int, 4> on{};
       std::set<std::string> who;
       for (const auto& v : vs) {
         const auto idx = methodRows(rows, w + "_" + v);
-        bool hn = false, hh = false;
-        for (std::size_t i : paretoFront(rows, idx, totalNormal)) {
-          hn = hn || rows[i].method == "hermite";
-          who.insert(rows[i].method);
+        for (std::size_t e = 0; e < errs.size(); ++e) {
+          bool h = false;
+          for (std::size_t i : paretoFront(rows, idx, errs[e])) {
+            h = h || rows[i].method == "hermite";
+            if (e == 0) who.insert(rows[i].method);
+          }
+          on[e] += h;
         }
-        for (std::size_t i : paretoFront(rows, idx, [](const Row& r) { return r.total.hRms; }))
-          hh = hh || rows[i].method == "hermite";
-        onN += hn;
-        onH += hh;
       }
       std::string names;
       for (const auto& m : who) names += (names.empty() ? "" : ", ") + m;
       char bb[512];
-      std::snprintf(bb, sizeof bb, "| %s | %zu | %d of %zu | %d of %zu | %s |\n", w.c_str(), vs.size(), onN,
-                    vs.size(), onH, vs.size(), names.c_str());
+      std::snprintf(bb, sizeof bb, "| %s | %zu | %d of %zu | %d of %zu | %d of %zu | %d of %zu | %s |\n", w.c_str(),
+                    vs.size(), on[0], vs.size(), on[1], vs.size(), on[2], vs.size(), on[3], vs.size(),
+                    names.c_str());
       md << bb;
     }
   }
