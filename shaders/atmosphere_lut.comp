@@ -25,22 +25,22 @@ void main() {
   loadMedium();
   vec2 uv = (vec2(px) + 0.5) / vec2(size);
   vec3 v;
+  float alpha = 1.0;
   if (kPass == 0) {
+    // The transmittance, and the Mie density's integral on the same path in alpha (the delta-M
+    // scaled medium's sun transmittance, sunTransmittanceScaled).
     vec2 rmu = transmittanceRMu(uv);
     v = integrateTransmittance(rmu.x, rmu.y);
+    alpha = integrateMieDepth(rmu.x, rmu.y);
   } else {
     // Texel centres: x = mu_s from -1 to 1, y = the altitude from the ground to the top.
     float muS = 2.0 * atmoUnitFromTexel(uv.x, size.x) - 1.0;
     float r = gMedium.bottom + atmoUnitFromTexel(uv.y, size.y) * (gMedium.top - gMedium.bottom);
     if (kPass == 3) {
-      vec3 c0, c1, c2, c3, c4, c5;
-      integrateField(r, muS, c0, c1, c2, c3, c4, c5);
-      imageStore(lut, ivec3(px, 1), vec4(c1, 1.0));
-      imageStore(lut, ivec3(px, 2), vec4(c2, 1.0));
-      imageStore(lut, ivec3(px, 3), vec4(c3, 1.0));
-      imageStore(lut, ivec3(px, 4), vec4(c4, 1.0));
-      imageStore(lut, ivec3(px, 5), vec4(c5, 1.0));
-      v = c0;
+      vec3 c[kFieldLayers];
+      integrateField(r, muS, c);
+      for (int l = 1; l < kFieldLayers; ++l) imageStore(lut, ivec3(px, l), vec4(c[l], 1.0));
+      v = c[0];
     } else if (kPass == 1) {
       // Psi_ms is the isotropic field's mean radiance: c0 = Psi / Y00, the rest 0.
       v = integrateMultiScattering(r, muS) / 0.282095;
@@ -49,5 +49,5 @@ void main() {
       v = integrateSkyIrradiance(r, muS);
     }
   }
-  imageStore(lut, ivec3(px, 0), vec4(v, 1.0));
+  imageStore(lut, ivec3(px, 0), vec4(v, alpha));
 }

@@ -15,12 +15,15 @@ struct Medium {
   float ozoneCentre;
   float ozoneHalfWidth;
   vec3 groundAlbedo;
-  vec2 mieMoments;
+  vec4 mieScaled;
+  float mieTrunc;
+  float tmsSingle;
 };
 #define REGOLITH_MEDIUM_DECLARED 1
 Medium gMedium;
 
-vec2 mieLegendreMoments(float g);
+float mieTruncation(float g);
+vec4 mieScaledMoments(float g);
 void loadMedium() {
   gMedium.bottom = look.radii.x;
   gMedium.top = look.radii.y;
@@ -34,13 +37,18 @@ void loadMedium() {
   gMedium.ozoneCentre = look.mieExtinction.w;
   gMedium.ozoneHalfWidth = look.ozone.w;
   gMedium.groundAlbedo = look.groundAlbedo.xyz;
-  gMedium.mieMoments = mieLegendreMoments(gMedium.mieG);
+  gMedium.mieScaled = mieScaledMoments(gMedium.mieG);
+  gMedium.mieTrunc = mieTruncation(gMedium.mieG);
+  gMedium.tmsSingle = 1.0;
 }
 
 vec2 transmittanceUv(float r, float mu);
 vec2 multiScatteringUv(float r, float muS);
 vec3 transmittanceLut(float r, float mu) {
   return textureLod(transmittanceTex, vec3(transmittanceUv(r, mu), 0.0), 0.0).rgb;
+}
+float mieDepthLut(float r, float mu) {
+  return textureLod(transmittanceTex, vec3(transmittanceUv(r, mu), 0.0), 0.0).a;
 }
 vec3 multiScatteringLut(float r, float muS, int layer) {
   return textureLod(multiScatteringTex, vec3(multiScatteringUv(r, muS), float(layer)), 0.0).rgb;

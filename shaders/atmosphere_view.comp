@@ -34,7 +34,7 @@ void main() {
   vec3 dA = normalize(d * k);
   vec3 sA = normalize(frame.sun.xyz * k);
   float t0, t1;
-  vec3 L = vec3(0.0), T = vec3(1.0);
+  vec3 L = vec3(0.0), T = vec3(1.0), Ts = vec3(1.0);
   // Whether the column's ray ends on the ground sphere (alpha of the inscatter layers): a pixel
   // whose neighbourhood disagrees with its own ray integrates itself (shading.glsl).
   bool onGround;
@@ -50,7 +50,7 @@ void main() {
   float tA = 0.0;
   for (int s = 0; s < kViewSlices; ++s) {
     float tB = sliceEnd(s, tMax);
-    scatterSegment(x, dA, tA, tB, sA, phR, phM, kSliceSamples, L, T);
+    scatterSegment(x, dA, tA, tB, sA, phR, phM, kSliceSamples, L, T, Ts);
     tA = tB;
     imageStore(inscatter, ivec3(col, s), vec4(L, s == 1 ? grazes : ground));
     imageStore(transmittance, ivec3(col, s), vec4(T, tMax));

@@ -37,7 +37,7 @@ vec3 inScattered(vec2 at, vec3 cA, vec3 dA, float tEnd, vec3 sA, out vec3 T) {
   float grazingAround = textureLod(viewInscatter, vec3(uvc, 1.0), 0.0).a;
   if ((tEnd < 0.0 && grazingRay(cA, dA, t0, t1, onGround)) || grazingAround > 0.0 ||
       abs(around - ownGround) > 1e-3 || abs(lengthAround - (t1 - t0)) > 0.05 * (t1 - t0))
-    return integrateScattering(cA + dA * t0, dA, t - t0, sA, kViewSamples, T) * look.sun.xyz;
+    return integrateScattering(cA + dA * t0, dA, t - t0, sA, kViewSamples, false, T) * look.sun.xyz;
   float u = sqrt(clamp((t - t0) / max(t1 - t0, 1e-6), 0.0, 1.0));
   vec2 uv = uvc;
   float z = u * float(kViewSlices) - 1.0;  // layer k holds the end of slice k, at u = (k + 1) / K

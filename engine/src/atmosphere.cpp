@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include <glm/common.hpp>
 #include <glm/exponential.hpp>
@@ -30,25 +31,29 @@ using glm::sqrt;
 using glm::vec2;
 using glm::vec3;
 using glm::vec4;
+using glm::pow;
 
 struct Model {
   std::vector<vec4> trans, ms, irr;
   bool withMultiple = true;
 
-  static vec3 sample(const std::vector<vec4>& t, int W, int H, vec2 uv, int layer = 0) {
+  static vec4 sample4(const std::vector<vec4>& t, int W, int H, vec2 uv, int layer = 0) {
     const float x = uv.x * float(W) - 0.5f, y = uv.y * float(H) - 0.5f;
     const float fx = std::floor(x), fy = std::floor(y);
     const float ax = x - fx, ay = y - fy;
     auto at = [&](int i, int j) {
       i = std::clamp(i, 0, W - 1);
       j = std::clamp(j, 0, H - 1);
-      const vec4& v = t[(std::size_t(layer) * std::size_t(H) + std::size_t(j)) * std::size_t(W) + std::size_t(i)];
-      return vec3(v.x, v.y, v.z);
+      return t[(std::size_t(layer) * std::size_t(H) + std::size_t(j)) * std::size_t(W) + std::size_t(i)];
     };
     const int i = int(fx), j = int(fy);
     return (at(i, j) * (1 - ax) + at(i + 1, j) * ax) * (1 - ay) + (at(i, j + 1) * (1 - ax) + at(i + 1, j + 1) * ax) * ay;
   }
+  static vec3 sample(const std::vector<vec4>& t, int W, int H, vec2 uv, int layer = 0) {
+    return vec3(sample4(t, W, H, uv, layer));
+  }
   vec3 transmittanceLut(float r, float mu) { return sample(trans, kTransmittanceW, kTransmittanceH, transmittanceUv(r, mu)); }
+  float mieDepthLut(float r, float mu) { return sample4(trans, kTransmittanceW, kTransmittanceH, transmittanceUv(r, mu)).w; }
   vec3 multiScatteringLut(float r, float muS, int layer) {
     if (!withMultiple) return vec3(0.0f);
     return sample(ms, kMultiScatteringSize, kMultiScatteringSize, multiScatteringUv(r, muS), layer);
@@ -84,19 +89,25 @@ Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std
   g.ozoneHalfWidth = float(d.ozoneHalfWidthMeters);
   g.groundAlbedo = vec3(d.groundAlbedo);
   Model& m = *m_;
-  g.mieMoments = m.mieLegendreMoments(g.mieG);
+  g.mieScaled = m.mieScaledMoments(g.mieG);
+  g.mieTrunc = m.mieTruncation(g.mieG);
+  g.tmsSingle = 1.0f;
   // As atmosphere_lut.comp: each texel from its centre's coordinates.
   auto build = [&](int W, int H, std::vector<glm::vec4>& out, auto&& texel) {
     out.resize(std::size_t(W) * std::size_t(H));
     for (int y = 0; y < H; ++y)
       for (int x = 0; x < W; ++x) {
         const glm::vec2 uv((float(x) + 0.5f) / float(W), (float(y) + 0.5f) / float(H));
-        out[std::size_t(y) * std::size_t(W) + std::size_t(x)] = glm::vec4(texel(uv, W, H), 1.0f);
+        const auto v = texel(uv, W, H);
+        if constexpr (std::is_same_v<std::decay_t<decltype(v)>, glm::vec4>)
+          out[std::size_t(y) * std::size_t(W) + std::size_t(x)] = v;
+        else
+          out[std::size_t(y) * std::size_t(W) + std::size_t(x)] = glm::vec4(v, 1.0f);
       }
   };
   build(Model::kTransmittanceW, Model::kTransmittanceH, m.trans, [&](glm::vec2 uv, int, int) {
     const glm::vec2 rmu = m.transmittanceRMu(uv);
-    return m.integrateTransmittance(rmu.x, rmu.y);
+    return glm::vec4(m.integrateTransmittance(rmu.x, rmu.y), m.integrateMieDepth(rmu.x, rmu.y));
   });
   auto rMuS = [&](glm::vec2 uv, int W, int H) {
     const float muS = 2.0f * m.atmoUnitFromTexel(uv.x, W) - 1.0f;
@@ -118,8 +129,8 @@ Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std
     for (int y = 0; y < S; ++y)
       for (int x = 0; x < S; ++x) {
         const glm::vec2 p = rMuS(glm::vec2((float(x) + 0.5f) / float(S), (float(y) + 0.5f) / float(S)), S, S);
-        vec3 c[6];
-        m.integrateField(p.x, p.y, c[0], c[1], c[2], c[3], c[4], c[5]);
+        vec3 c[Model::kFieldLayers];
+        m.integrateField(p.x, p.y, c);
         for (int l = 0; l < Model::kFieldLayers; ++l) next[layer * std::size_t(l) + std::size_t(y) * S + std::size_t(x)] = glm::vec4(c[l], 1.0f);
       }
     m.ms = std::move(next);
@@ -146,9 +157,11 @@ glm::vec3 Atmosphere::transmittanceDirect(double r, double mu) const {
 glm::vec3 Atmosphere::scattering(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
                                  int samples, glm::vec3* T, bool multiple) const {
   m_->withMultiple = multiple;
+  m_->gMedium.tmsSingle = multiple ? 1.0f : 0.0f;
   glm::vec3 t;
-  const glm::vec3 L = m_->integrateScattering(glm::vec3(x), glm::vec3(v), float(tMax), glm::vec3(s), samples, t);
+  const glm::vec3 L = m_->integrateScattering(glm::vec3(x), glm::vec3(v), float(tMax), glm::vec3(s), samples, false, t);
   m_->withMultiple = true;
+  m_->gMedium.tmsSingle = 1.0f;
   if (T) *T = t;
   return L;
 }
@@ -156,9 +169,11 @@ glm::vec3 Atmosphere::scattering(const glm::dvec3& x, const glm::dvec3& v, doubl
 glm::vec3 Atmosphere::viewRay(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
                               glm::vec3* T, bool multiple) const {
   m_->withMultiple = multiple;
+  m_->gMedium.tmsSingle = multiple ? 1.0f : 0.0f;
   glm::vec3 t;
   const glm::vec3 L = m_->integrateViewRay(glm::vec3(x), glm::vec3(v), float(tMax), glm::vec3(s), t);
   m_->withMultiple = true;
+  m_->gMedium.tmsSingle = 1.0f;
   if (T) *T = t;
   return L;
 }

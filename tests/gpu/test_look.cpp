@@ -42,7 +42,7 @@ glm::dvec3 rowMean(const RenderImage& img, int y) {
 }  // namespace
 
 TEST(Look, GpuLutsEqualTheCpuTwin) {
-  // Every texel written (alpha 1), none non-finite, and each within 2e-3 relative (or 1e-3 of the
+  // Every texel written (alpha 1, or the transmittance LUT's depth), none non-finite, and each within 2e-3 relative (or 1e-3 of the
   // table's largest value) of the CPU build: the same code, so what is left is float rounding
   // and the device's exp/sqrt, whose errors the integrals accumulate over up to 256 steps. The
   // diffuse field's higher SH coefficients are differences of large terms and often near 0, so
@@ -66,16 +66,22 @@ TEST(Look, GpuLutsEqualTheCpuTwin) {
       std::size_t unwritten = 0, bad = 0;
       const int side = atmosphereLutSizes().multiScattering;
       const std::size_t layer = k == 1 ? std::size_t(side) * std::size_t(side) : c.size();
+      // The transmittance LUT's alpha is the Mie density's integral along the texel's path (the
+      // delta-M scaled sun), held like the colour, relative to its own largest value; an unwritten
+      // texel would read 0 there against a positive depth.
+      double topDepth = 0;
+      if (k == 0)
+        for (const auto& v : c) topDepth = std::max(topDepth, double(v.w));
       for (std::size_t i = 0; i < c.size(); ++i) {
-        unwritten += g[4 * i + 3] != 1.0f;
-        for (int ch = 0; ch < 3; ++ch) {
+        if (k != 0) unwritten += g[4 * i + 3] != 1.0f;
+        for (int ch = 0; ch < (k == 0 ? 4 : 3); ++ch) {
           const double a = g[4 * i + std::size_t(ch)], b = c[i][ch];
           if (!std::isfinite(a)) {
             ++bad;
             continue;
           }
           const double scale = std::abs(double(c[i % layer][ch]));
-          const double e = std::abs(a - b) / std::max(scale, 1e-3 * top);
+          const double e = std::abs(a - b) / std::max(scale, 1e-3 * (ch == 3 ? topDepth : top));
           worst = std::max(worst, e);
         }
       }

@@ -254,6 +254,26 @@ struct PathTracer {
     return (r * pR + m * pM) / (r + m);
   }
   double sunT(const glm::dvec3& p, const glm::dvec3& s, int k) const { return b.transmittanceToTop(p, s, 300)[k]; }
+  double hgPdf(double mu) const {
+    const double g = b.d.mieG;
+    return (1 - g * g) / (4 * kPi * std::pow(1 + g * g - 2 * g * mu, 1.5));
+  }
+  // A direction about v from Henyey-Greenstein (the inverse of its cumulative in mu).
+  glm::dvec3 hgDir(const glm::dvec3& v) {
+    const double g = b.d.mieG, u = U(rng), ph = 2 * kPi * U(rng);
+    double mu;
+    if (std::abs(g) < 1e-6) {
+      mu = 1 - 2 * u;
+    } else {
+      const double q = (1 - g * g) / (1 - g + 2 * g * u);
+      mu = (1 + g * g - q * q) / (2 * g);
+    }
+    mu = std::clamp(mu, -1.0, 1.0);
+    const glm::dvec3 a = std::abs(v.x) < 0.9 ? glm::dvec3(1, 0, 0) : glm::dvec3(0, 1, 0);
+    const glm::dvec3 e1 = glm::normalize(glm::cross(v, a)), e2 = glm::cross(v, e1);
+    const double st = std::sqrt(std::max(0.0, 1 - mu * mu));
+    return glm::normalize(e1 * (st * std::cos(ph)) + e2 * (st * std::sin(ph)) + v * mu);
+  }
   glm::dvec3 uniformDir() {
     const double z = 1 - 2 * U(rng), ph = 2 * kPi * U(rng), r = std::sqrt(std::max(0.0, 1 - z * z));
     return {r * std::cos(ph), r * std::sin(ph), z};
@@ -296,8 +316,15 @@ struct PathTracer {
         const double e = w * phaseMix(h, k, glm::dot(v, s)) * sunT(x, s, k);
         L += e;
         if (bounce == 0) L1 += e;
-        const glm::dvec3 nv = uniformDir();
-        w *= 4 * kPi * phaseMix(h, k, glm::dot(v, nv));
+        // The next direction from a mixture: uniform with Rayleigh's share of the scattering,
+        // Henyey-Greenstein (Mie's g) with Mie's; weighted by the phase over the mixture's pdf
+        // (bounded: Cornette-Shanks over Henyey-Greenstein is at most 3 / (2 + g^2)), so a
+        // forward-peaked dust phase does not rest on the few uniform directions near its peak.
+        const double r = sigR(h, k), m = sigM(h, k), pm = m / (r + m);
+        const glm::dvec3 nv = U(rng) < pm ? hgDir(v) : uniformDir();
+        const double mu = glm::dot(v, nv);
+        const double pdf = (1 - pm) / (4 * kPi) + pm * hgPdf(mu);
+        w *= phaseMix(h, k, mu) / pdf;
         v = nv;
       }
       if (bounce >= 3) {  // Russian roulette
@@ -312,12 +339,17 @@ struct PathTracer {
 
 }  // namespace
 
-TEST(Atmosphere, MultipleScatteringNearAMonteCarloReferenceAtALowSun) {
-  const AtmosphereDesc d = *atmospherePreset("earth");
-  Atmosphere atm(d, kEarthRadius);
-  Brute b(d, kEarthRadius);
+namespace {
+
+// The model's multiple scattering (and the sky seen, all orders) at a low sun against the path
+// tracer, for one preset, 2 m above its ground.
+void checkMultipleScatteringAtALowSun(const char* preset, double radius, double g = -2) {
+  AtmosphereDesc d = *atmospherePreset(preset);
+  if (g > -2) d.mieG = g;
+  Atmosphere atm(d, radius);
+  Brute b(d, radius);
   PathTracer pt(b);
-  const glm::dvec3 x(0, 0, kEarthRadius + 2.0);
+  const glm::dvec3 x(0, 0, radius + 2.0);
   const double sunEl = 5.0;  // a low sun
   const glm::dvec3 s = dirFrom(sunEl, 0);
   struct View { const char* what; double el, az; };
@@ -342,16 +374,28 @@ TEST(Atmosphere, MultipleScatteringNearAMonteCarloReferenceAtALowSun) {
       const double mMult = model[k] - modelSingle[k];
       const double err = (mMult - mean) / mean;
       const double total = mean + sum1 / kPaths, totalErr = (model[k] - total) / total;
-      std::printf("sun %.0f deg, %s, channel %d: multiple scattering model %.4e, Monte Carlo %.4e +- %.1f%%: "
+      std::printf("%s: sun %.0f deg, %s, channel %d: multiple scattering model %.4e, Monte Carlo %.4e +- %.1f%%: "
                   "%+.1f%%; total %+.1f%%\n",
-                  sunEl, vw.what, k, mMult, mean, 100 * se / mean, 100 * err, 100 * totalErr);
+                  preset, sunEl, vw.what, k, mMult, mean, 100 * se / mean, 100 * err, 100 * totalErr);
       // The diffuse field (SH l <= 2, iterated from Hillaire's isotropic start with the real
       // phases) against the full transport. The bar: the multiple part within 5 %, plus two
       // standard errors of the Monte Carlo (measured: -2.6 % to +2.5 %; Hillaire's isotropic
       // approximation alone was -5 % to -30 %, docs/atmosphere.md). The sky a user sees (all
       // orders) within 2 % (measured: within 1.1 %).
-      EXPECT_LT(std::abs(err), 0.05 + 2 * se / mean) << vw.what << " channel " << k;
-      EXPECT_LT(std::abs(totalErr), 0.02 + 2 * se / total) << vw.what << " channel " << k;
+      EXPECT_LT(std::abs(err), 0.05 + 2 * se / mean) << preset << " " << vw.what << " channel " << k;
+      EXPECT_LT(std::abs(totalErr), 0.02 + 2 * se / total) << preset << " " << vw.what << " channel " << k;
     }
   }
+}
+
+}  // namespace
+
+TEST(Atmosphere, MultipleScatteringNearAMonteCarloReferenceAtALowSun) {
+  checkMultipleScatteringAtALowSun("earth", kEarthRadius);
+}
+
+// Mars: dust (Mie, g = 0.65, single-scattering albedo 0.77 to 0.97) scatters most of the light, and
+// multiple scattering is a larger part of the sky than on the Earth.
+TEST(Atmosphere, MarsMultipleScatteringNearAMonteCarloReferenceAtALowSun) {
+  checkMultipleScatteringAtALowSun("mars", 3389500.0, std::getenv("MIEG") ? std::atof(std::getenv("MIEG")) : -2);
 }
