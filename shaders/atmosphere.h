@@ -17,6 +17,8 @@
 //   float mieDepthLut(float r, float mu);        // the Mie density's integral along the same path (m)
 //   vec3 multiScatteringLut(float r, float muS, int layer);  // the field's SH coefficient `layer`
 //   Medium gMedium;                               // the atmosphere (below), already filled in
+//   int kAtmoFieldBands;                          // 2 or 4: the field's SH bands view rays read (a
+//                                                 // specialization constant on the GPU)
 // In C++ the file is included inside a class (engine/src/atmosphere.cpp), so those are members and
 // the functions below are member functions; literals carry an f suffix (GLSL accepts it) so that
 // glm's overloads resolve, and out-parameters go through ATMO_OUT.
@@ -351,8 +353,12 @@ vec3 diffuseInscatter(vec3 p, float rp, float muS, vec3 v, vec3 s, vec3 sR, vec3
   vec3 b2 = multiScatteringLut(rp, muS, 3) * Y[3] + multiScatteringLut(rp, muS, 4) * Y[4] +
             multiScatteringLut(rp, muS, 5) * Y[5];
   vec3 b3 = vec3(0.0f), b4 = vec3(0.0f);
-  for (int l = 6; l < 10; ++l) b3 += multiScatteringLut(rp, muS, l) * Y[l];
-  for (int l = 10; l < 15; ++l) b4 += multiScatteringLut(rp, muS, l) * Y[l];
+  // Bands 3 and 4 reach the view through Mie's moments alone; a world whose medium does not need
+  // them leaves their 9 reads out (AtmosphereDesc::diffuseOrder).
+  if (kAtmoFieldBands > 2) {
+    for (int l = 6; l < 10; ++l) b3 += multiScatteringLut(rp, muS, l) * Y[l];
+    for (int l = 10; l < 15; ++l) b4 += multiScatteringLut(rp, muS, l) * Y[l];
+  }
   vec3 jR = max(b0 + 0.1f * b2, vec3(0.0f));
   vec4 k = gMedium.mieScaled;
   vec3 jM = max(b0 + k.x * b1 + k.y * b2 + k.z * b3 + k.w * b4, vec3(0.0f));

@@ -14,6 +14,7 @@ layout(binding = 2) uniform sampler2DArray multiScatteringTex;
 layout(rgba32f, binding = 3) writeonly uniform image2DArray lut;
 
 #include "atmosphere_medium.glsl"
+const int kAtmoFieldBands = 4;  // the LUTs are built from the whole field
 #include "atmosphere.h"
 
 void main() {

@@ -18,6 +18,8 @@ layout(rgba32f, binding = 4) writeonly uniform image2DArray inscatter;
 layout(rgba32f, binding = 5) writeonly uniform image2DArray transmittance;
 
 #include "atmosphere_medium.glsl"
+// The diffuse field's SH bands that view rays read: 2 or 4 (AtmosphereDesc::diffuseOrder).
+layout(constant_id = 0) const int kAtmoFieldBands = 4;
 #include "atmosphere.h"
 
 void main() {

@@ -46,6 +46,8 @@ layout(constant_id = 15) const int kAccumulate = 0;
 // The material rules' distinct noise wavelengths (look.noiseWavelengths), each evaluated once per
 // pixel: 0 none, 1-4 slots, 5 more than 4 (each rule evaluates its own).
 layout(constant_id = 16) const int kMaterialNoises = 0;
+// The diffuse field's SH bands that view rays read: 2 or 4 (AtmosphereDesc::diffuseOrder).
+layout(constant_id = 17) const int kDiffuseOrder = 4;
 const float kShadowRelax = 1.5;
 
 #include "gpu_types.h"

@@ -7,6 +7,7 @@
 #define REGOLITH_SHADING_GLSL
 
 #include "atmosphere_medium.glsl"
+#define kAtmoFieldBands kDiffuseOrder
 #include "atmosphere.h"
 
 // The atmosphere frame: the body frame with z scaled by look.radii.z (a / c), which turns the

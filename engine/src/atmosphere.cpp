@@ -36,6 +36,7 @@ using glm::pow;
 struct Model {
   std::vector<vec4> trans, ms, irr;
   bool withMultiple = true;
+  int kAtmoFieldBands = 4;  // the field's bands that view queries read (the LUTs are built from all 4)
 
   static vec4 sample4(const std::vector<vec4>& t, int W, int H, vec2 uv, int layer = 0) {
     const float x = uv.x * float(W) - 0.5f, y = uv.y * float(H) - 0.5f;
@@ -139,6 +140,7 @@ Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std
     const glm::vec2 p = rMuS(uv, W, H);
     return m.integrateSkyIrradiance(p.x, p.y);
   });
+  m.kAtmoFieldBands = d.diffuseOrder;
 }
 
 Atmosphere::~Atmosphere() = default;

@@ -77,6 +77,7 @@ LookResources::LookResources(const Context& ctx, const terrain::WorldDesc& w, do
   materials_ = full ? int(std::min<std::size_t>(w.look.materials.size(), REGOLITH_MAX_MATERIALS)) : 0;
   materialNoises_ = full ? noiseSlots(w.look, nullptr) : 0;
   atmosphere_ = full && w.look.atmosphere.has_value();
+  if (atmosphere_) diffuseOrder_ = w.look.atmosphere->diffuseOrder;
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};
   si.magFilter = si.minFilter = VK_FILTER_LINEAR;
   si.addressModeU = si.addressModeV = si.addressModeW = VK_SAMPLER_ADDRESS_MODE_CLAMP_TO_EDGE;
@@ -167,6 +168,7 @@ void LookResources::makeView(int width, int height, const Buffer& frame) {
   ComputePipelineDesc d;
   d.spirv = atmosphere_view_comp_spv;
   d.words = sizeof(atmosphere_view_comp_spv) / sizeof(std::uint32_t);
+  d.specialization = {std::uint32_t(diffuseOrder_)};
   d.bindings = {VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER, VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER,
                 VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER, VK_DESCRIPTOR_TYPE_COMBINED_IMAGE_SAMPLER,
                 VK_DESCRIPTOR_TYPE_STORAGE_IMAGE, VK_DESCRIPTOR_TYPE_STORAGE_IMAGE};

@@ -29,6 +29,8 @@ class LookResources {
   const Image& viewTransmittance() const { return view_[1]; }
   VkSampler sampler() const { return sampler_; }
   bool atmosphere() const { return atmosphere_; }
+  // The diffuse field's SH bands that view rays read (AtmosphereDesc::diffuseOrder; 4 without air).
+  int diffuseOrder() const { return diffuseOrder_; }
   int materials() const { return materials_; }
   // The material rules' distinct noise wavelengths, each evaluated once per pixel (0: no rule has
   // noise; kNoisePerRule: more than the look buffer's 4 slots, each rule evaluates its own).
@@ -47,6 +49,7 @@ class LookResources {
   std::uint32_t viewGroups_[2] = {0, 0};
   VkSampler sampler_ = VK_NULL_HANDLE;
   bool atmosphere_ = false;
+  int diffuseOrder_ = 4;
   int materials_ = 0;
   int materialNoises_ = 0;
   double lutMs_ = 0;

@@ -367,7 +367,8 @@ Renderer::Renderer(const Context& ctx, const terrain::Body& body, const RenderSe
                       full ? 1u : 0u, impl_->look->atmosphere() ? 1u : 0u, shadows ? 1u : 0u,
                       std::uint32_t(impl_->look->materials()), std::uint32_t(s.shadowSteps), 0u,
                       std::bit_cast<std::uint32_t>(float(kEdgeContrast)), s.accumulate ? 1u : 0u,
-                      std::uint32_t(impl_->look->materialNoises())};
+                      std::uint32_t(impl_->look->materialNoises()),
+                      std::uint32_t(impl_->look->diffuseOrder())};
   impl_->antialias = full && s.antialias;
   impl_->makePipelines(ctx);
   VkSamplerCreateInfo si{VK_STRUCTURE_TYPE_SAMPLER_CREATE_INFO};

@@ -22,6 +22,9 @@ std::optional<AtmosphereDesc> atmospherePreset(const std::string& name) {
     d.ozoneCentreMeters = 25e3;
     d.ozoneHalfWidthMeters = 15e3;
     d.groundAlbedo = glm::dvec3(0.3);
+    // Its aerosols scatter a tenth of what the air does: reading the field's bands 3 and 4 moves
+    // the Monte Carlo comparison by 0.4 % at most (docs/atmosphere.md), for 9 more LUT reads.
+    d.diffuseOrder = 2;
     return d;
   }
   if (name == "mars") {

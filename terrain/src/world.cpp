@@ -375,9 +375,11 @@ void readLook(Table& top, WorldDesc& w, std::set<std::string>& features) {
     d.ozoneCentreMeters = a->number("ozone_centre", 0, d.thicknessMeters, d.ozoneCentreMeters, false, false, " m");
     d.ozoneHalfWidthMeters = a->number("ozone_half_width", 0, d.thicknessMeters, d.ozoneHalfWidthMeters, false, false, " m");
     d.groundAlbedo = a->rgb("ground_albedo", 0, 1).value_or(d.groundAlbedo);
+    d.diffuseOrder = int(a->integer("diffuse_order", 2, 4, d.diffuseOrder));
+    if (d.diffuseOrder == 3) a->fail(*a->get("diffuse_order"), "atmosphere.diffuse_order must be 2 or 4, got 3");
     a->finish({"preset", "thickness", "rayleigh_scattering", "rayleigh_scale_height", "mie_scattering",
                "mie_absorption", "mie_scale_height", "mie_g", "ozone_absorption", "ozone_centre",
-               "ozone_half_width", "ground_albedo"});
+               "ozone_half_width", "ground_albedo", "diffuse_order"});
     w.look.atmosphere = d;
     features.insert("atmosphere");
   }

@@ -139,6 +139,7 @@ ozone_absorption = [6e-7, 1.8e-6, 8e-8]
 ozone_centre = 200.0
 ozone_half_width = 100.0
 ground_albedo = [0.3, 0.3, 0.25]
+diffuse_order = 4
 [[materials]]
 name = "snow"
 albedo = 0.9
@@ -181,6 +182,7 @@ shore_width = 1.0
   EXPECT_EQ(w.look.atmosphere->ozoneAbsorption.y, 1.8e-6);
   EXPECT_EQ(w.look.atmosphere->groundAlbedo.z, 0.25);
   EXPECT_EQ(w.look.atmosphere->mieG, 0.7);
+  EXPECT_EQ(w.look.atmosphere->diffuseOrder, 4);  // the Earth preset's 2, overridden
   ASSERT_EQ(w.look.materials.size(), 1u);
   EXPECT_EQ(w.look.materials[0].name, "snow");
   EXPECT_EQ(w.look.materials[0].heightHi, 100.0);

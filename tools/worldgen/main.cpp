@@ -96,10 +96,10 @@ void printInfo(const WorldDesc& w, const Body& b, double buildMs) {
       if (L.atmosphere) {
         const auto& a = *L.atmosphere;
         std::printf("look: atmosphere %s (%.0f km; Rayleigh %.3g/%.3g/%.3g 1/m, H %.0f m; Mie %.3g 1/m, H %.0f m, g %.2f; "
-                    "ozone %s): LUTs built at load, shaded as specialization constants",
+                    "ozone %s; diffuse field read to SH band %d): LUTs built at load, shaded as specialization constants",
                     a.preset.empty() ? "custom" : a.preset.c_str(), a.thicknessMeters / 1e3, a.rayleighScattering.x,
                     a.rayleighScattering.y, a.rayleighScattering.z, a.rayleighScaleHeight, a.mieScattering.y,
-                    a.mieScaleHeight, a.mieG, a.ozoneHalfWidthMeters > 0 ? "yes" : "none");
+                    a.mieScaleHeight, a.mieG, a.ozoneHalfWidthMeters > 0 ? "yes" : "none", a.diffuseOrder);
       } else {
         std::printf("look: no atmosphere (no atmosphere code is compiled: a specialization constant)");
       }

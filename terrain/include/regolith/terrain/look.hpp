@@ -28,6 +28,10 @@ struct AtmosphereDesc {
   double ozoneCentreMeters = 25e3;          // altitude of the peak
   double ozoneHalfWidthMeters = 15e3;       // 0: no ozone
   glm::dvec3 groundAlbedo{0.3};             // the ground's mean albedo, for multiple scattering
+  // The diffuse field's SH bands that view rays read, 2 or 4 (the field always holds 4): 2 leaves
+  // out bands whose light a medium with little forward-peaked scattering does not need (the
+  // Earth preset: docs/atmosphere.md), for 6 LUT reads per air sample instead of 15.
+  int diffuseOrder = 4;
 };
 // The literature presets (values and sources in docs/worlds.md); nullopt for an unknown name.
 std::optional<AtmosphereDesc> atmospherePreset(const std::string& name);
