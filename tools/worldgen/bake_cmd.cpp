@@ -222,13 +222,13 @@ std::size_t testKillAfter(int rank) {
 
 void progressLine(std::FILE* f, bool tty, std::size_t done, std::size_t total, double secs, bool final,
                   const std::string& extra) {
-  const double rate = secs > 0 ? done / secs : 0.0;
-  const double eta = rate > 0 ? (total - done) / rate : 0.0;
-  const double pct = total ? 100.0 * done / total : 100.0;
+  const double rate = secs > 0 ? double(done) / secs : 0.0;
+  const double eta = rate > 0 ? double(total - done) / rate : 0.0;
+  const double pct = total ? 100.0 * double(done) / double(total) : 100.0;
   const int e = static_cast<int>(eta + 0.5);
   if (tty) {
     constexpr int W = 30;
-    const int fill = total ? static_cast<int>(W * double(done) / total) : W;
+    const int fill = total ? static_cast<int>(W * double(done) / double(total)) : W;
     std::string b(fill, '#');
     b.resize(W, '.');
     std::fprintf(f, "\r[%s] %zu/%zu %5.1f%% %8.1f tiles/s ETA %d:%02d:%02d%s%s", b.c_str(), done,
@@ -365,10 +365,10 @@ int runBake(const Body& body, const BakeArgs& a) {
   const std::size_t stored = store.count();
   std::printf("bake: baked %zu tiles in %.2f s on %d threads: %.1f tiles/s (baking %.2f s, waiting for "
               "commits %.2f s)\n",
-              done, secs, st.threads, secs > 0 ? done / secs : 0.0, st.bakeSecs, st.waitSecs);
+              done, secs, st.threads, secs > 0 ? double(done) / secs : 0.0, st.bakeSecs, st.waitSecs);
   std::printf("bake: store %s: %zu tiles, %llu bytes, %.0f bytes per tile (raw %zu bytes per tile)\n",
               a.output.c_str(), stored, static_cast<unsigned long long>(fileBytes),
-              stored ? double(fileBytes) / stored : 0.0,
+              stored ? double(fileBytes) / double(stored) : 0.0,
               TileStore::encode(body.bakeTile(TileKey{})).size());
   std::printf("bake: total %.2f s (compaction %.2f s)\n", secondsSince(t0), vacuumSecs);
   return 0;
@@ -493,7 +493,7 @@ int runVerify(const Body* body, const VerifyArgs& a) {
     }
     std::printf("bench: %zu tiles: read %.3f ms/tile (SQLite + zstd + checksum), produce %.3f ms/tile "
                 "(bakeTile, 1 thread); speed-up %.1fx; identical to a fresh bake: %zu/%zu\n",
-                n, 1e3 * readS / n, 1e3 * bakeS / n, readS > 0 ? bakeS / readS : 0.0, same, n);
+                n, 1e3 * readS / double(n), 1e3 * bakeS / double(n), readS > 0 ? bakeS / readS : 0.0, same, n);
     if (same != n) rc = 1;
   }
   return rc;
