@@ -369,6 +369,22 @@ double totalHeight(const Row& r) { return r.total.hRms; }
 double interpNormal(const Row& r) { return r.interp.nMean; }
 double interpHeight(const Row& r) { return r.interp.hRms; }
 
+// The plot command's clauses, one per method's data block (block i of the data file; the
+// reference's blocks are counted but not drawn), joined by ", ".
+void plotMethods(const std::set<std::string>& methods,
+                 const std::function<void(int, const std::string&)>& clause, std::ostream& gp) {
+  int i = 0;
+  bool first = true;
+  for (const auto& m : methods) {
+    if (m.rfind("reference", 0) != 0) {
+      if (!first) gp << ", ";
+      clause(i, m);
+      first = false;
+    }
+    ++i;
+  }
+}
+
 void writePlots(const std::string& dir, const std::vector<Row>& rows) {
   // Data files for gnuplot, one per view (error against time, with the front) and PSNR against
   // N per method.
@@ -415,17 +431,10 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
     auto panel = [&](const char* title, const char* ylabel, int col, int frontIndex, bool positive) {
       gp << "set title '" << title << "'\nset ylabel '" << ylabel << "'\n" << (positive ? "set logscale y\n" : "unset logscale y\n")
          << "plot ";
-      int i = 0;
-      for (const auto& m : methods) {
-        if (m.rfind("reference", 0) == 0) {
-          ++i;
-          continue;
-        }
-        gp << (i ? ", " : "") << "'" << dat << "' index " << i << " using 1:" << col
-           << " with linespoints title '" << m << "', '' index " << i << " using 1:" << col
-           << ":3 with labels offset 0.8,0.6 notitle";
-        ++i;
-      }
+      plotMethods(methods, [&](int i, const std::string& m) {
+        gp << "'" << dat << "' index " << i << " using 1:" << col << " with linespoints title '" << m
+           << "', '' index " << i << " using 1:" << col << ":3 with labels offset 0.8,0.6 notitle";
+      }, gp);
       gp << ", '' index " << frontIndex << " using 1:2 with steps dt 2 lc rgb 'black' title 'front'\n";
     };
     const int nBlocks = int(methods.size());
@@ -444,15 +453,9 @@ void writePlots(const std::string& dir, const std::vector<Row>& rows) {
     gp << "set output '" << dir << "/psnr_vs_N_" << v << ".png'\n"
        << "set title 'image PSNR against N: " << v << "'\nset xlabel 'N (nodes per tile edge)'\n"
        << "set ylabel 'PSNR [dB]'\nset logscale x 2\nplot ";
-    int i = 0;
-    for (const auto& m : methods) {
-      if (m.rfind("reference", 0) == 0) {
-        ++i;
-        continue;
-      }
-      gp << (i ? ", " : "") << "'" << pd << "' index " << i << " using 1:2 with linespoints title '" << m << "'";
-      ++i;
-    }
+    plotMethods(methods, [&](int i, const std::string& m) {
+      gp << "'" << pd << "' index " << i << " using 1:2 with linespoints title '" << m << "'";
+    }, gp);
     gp << "\nunset logscale x\n";
   }
   gp.close();
@@ -776,9 +779,8 @@ int runReport(const ReportArgs& a) {
       RenderStats rst;
       RenderImage refFirst;
       std::vector<double> refMs;
-      auto tp = Clock::now();
       const RenderImage refImg = renderReference(bn, a.frames, rst, refMs, &refFirst);
-      tp = Clock::now();
+      auto tp = Clock::now();
       std::sort(refMs.begin(), refMs.end());
       savePng(a.outDir + "/" + wname + "_" + v.name + "_reference.png", a.width, a.height, refImg.rgba);
       // Visible surface points and the reference surface there (direct evaluation), the tile
@@ -929,7 +931,7 @@ int runReport(const ReportArgs& a) {
             // Errors at the visible points, from the same tiles: total (against the full graph),
             // interpolation (against what the tiles hold), and the shading of the reference's
             // hit points with this method's normal.
-            ErrAcc total, interp;
+            ErrAcc totalAcc, interp;
             double shadeSe = 0;
             std::size_t shadeN = 0;
             for (std::size_t i = 0; i < dirs.size(); ++i) {
@@ -939,7 +941,7 @@ int runReport(const ReportArgs& a) {
               const glm::dvec2 st2 = k->tileCoord(projectOntoFace(dv.tiles.projection, k->face, dirs[i]));
               const SurfaceSample smp = sampleSurface(*tile, SampleMethod(int(m)), st2, bv.referenceRadius());
               const double rS = bv.referenceRadius() + smp.height;
-              total.add(rS - refPts[i].radiusMeters,
+              totalAcc.add(rS - refPts[i].radiusMeters,
                         angleBetween(smp.normal, refPts[i].normal) * 180.0 / std::numbers::pi);
               interp.add(rS - fnPts[i].radiusMeters,
                          angleBetween(smp.normal, fnPts[i].normal) * 180.0 / std::numbers::pi);
@@ -961,7 +963,7 @@ int runReport(const ReportArgs& a) {
             const double bytesTile = double(t0->bytes()) / (m == RenderMethod::Hermite ? 1.0 : 4.0);
             Row row{wname, v.name, toString(m), var.name, var.n, psnr(img.rgba, refN->rgba, agree),
                     flips, shadeMse > 0 ? -10.0 * std::log10(shadeMse) : INFINITY,
-                    total.done(), interp.done(), trunc, t[t.size() / 2],
+                    totalAcc.done(), interp.done(), trunc, t[t.size() / 2],
                     cpuNs, texelReads(m),
                     bytesTile * double(keys.size()) / 6.0, st.stepsMean, bakeMs};
             rows.push_back(row);
