@@ -13,12 +13,15 @@
 // keeps the exact phase and extinction (docs/atmosphere.md).
 //
 // Both languages compile this file: the includer provides
-//   vec3 transmittanceLut(float r, float mu);    // T from radius r (m), view cosine mu, to the top
-//   float mieDepthLut(float r, float mu);        // the Mie density's integral along the same path (m)
+//   vec4 transmittanceLut(float r, float mu);    // T from radius r (m), view cosine mu, to the top,
+//                                                 // and in w the Mie density's integral on that path (m)
 //   vec3 multiScatteringLut(float r, float muS, int layer);  // the field's SH coefficient `layer`
 //   Medium gMedium;                               // the atmosphere (below), already filled in
 //   int kAtmoFieldBands;                          // 2 or 4: the field's SH bands view rays read (a
 //                                                 // specialization constant on the GPU)
+//   bool kAtmoTmsSingle;                          // view rays' single scattering with the TMS
+//                                                 // correction (the GPU: always); false: the real
+//                                                 // medium's alone (the CPU twin's multiple = false)
 // In C++ the file is included inside a class (engine/src/atmosphere.cpp), so those are members and
 // the functions below are member functions; literals carry an f suffix (GLSL accepts it) so that
 // glm's overloads resolve, and out-parameters go through ATMO_OUT.
@@ -85,7 +88,6 @@ struct Medium {
   vec3 groundAlbedo;
   vec4 mieScaled;          // k1' .. k4' of the delta-M scaled Mie phase (mieScaledMoments)
   float mieTrunc;          // the delta-M truncation f = k5 (mieTruncation)
-  float tmsSingle;         // 1: view rays' single scattering with the TMS correction; 0: the real medium's
 };
 #endif
 
@@ -225,43 +227,32 @@ vec2 transmittanceRMu(vec2 uv) {
   return vec2(r, clamp(mu, -1.0f, 1.0f));
 }
 
-// The transmittance to the top from (r, mu), by the midpoint rule (a LUT texel).
-vec3 integrateTransmittance(float r, float mu) {
+// The transmittance to the top from (r, mu), by the midpoint rule, and in w the Mie density's
+// integral D_M on the same path (a LUT texel).
+vec4 integrateTransmittance(float r, float mu) {
   float d = distanceToTop(r, mu);
   float dt = d / float(kTransmittanceSteps);
   vec3 depth = vec3(0.0f);
+  float mieDepth = 0.0f;
   for (int i = 0; i < kTransmittanceSteps; ++i) {
     float t = (float(i) + 0.5f) * dt;
     // (r - t)^2 at mu = -1 cancels in float: never below 0.
     float ri = sqrt(max(r * r + t * t + 2.0f * r * mu * t, 0.0f));
     depth += atmoExtinction(ri - gMedium.bottom) * dt;
+    mieDepth += atmoMieDensity(ri - gMedium.bottom) * dt;
   }
-  return exp(-depth);
-}
-
-// The Mie density's integral from (r, mu) to the top, by the same midpoint rule (the LUT's alpha).
-float integrateMieDepth(float r, float mu) {
-  float d = distanceToTop(r, mu);
-  float dt = d / float(kTransmittanceSteps);
-  float depth = 0.0f;
-  for (int i = 0; i < kTransmittanceSteps; ++i) {
-    float t = (float(i) + 0.5f) * dt;
-    float ri = sqrt(max(r * r + t * t + 2.0f * r * mu * t, 0.0f));
-    depth += atmoMieDensity(ri - gMedium.bottom) * dt;
-  }
-  return depth;
+  return vec4(exp(-depth), mieDepth);
 }
 
 // The sun's transmittance at (r, mu_s): 0 where the planet is in the way.
 vec3 sunTransmittance(float r, float muS) {
-  return rayHitsGround(r, muS) ? vec3(0.0f) : transmittanceLut(r, muS);
+  return rayHitsGround(r, muS) ? vec3(0.0f) : vec3(transmittanceLut(r, muS));
 }
 // The same in the delta-M scaled medium: the forward peak's share f of Mie scattering stays in
-// the beam, T' = T exp(f sigma_M D_M).
+// the beam, T' = T exp(f sigma_M D_M) (one LUT read: D_M is its w).
 vec3 sunTransmittanceScaled(float r, float muS) {
-  return rayHitsGround(r, muS)
-             ? vec3(0.0f)
-             : transmittanceLut(r, muS) * exp(gMedium.mieTrunc * gMedium.mieScattering * mieDepthLut(r, muS));
+  vec4 t = transmittanceLut(r, muS);
+  return rayHitsGround(r, muS) ? vec3(0.0f) : vec3(t) * exp(gMedium.mieTrunc * gMedium.mieScattering * t.w);
 }
 
 // The multiple-scattering LUT's coordinates: mu_s in [-1, 1] across, altitude up.
@@ -394,7 +385,7 @@ void scatterSample(vec3 x, vec3 v, float t, float dt, vec3 s, float phR, float p
     vec3 D = diffuseInscatter(p, rp, muS, v, s, sR, sMs);
     if (field) {
       L += Ts * (sunTransmittanceScaled(rp, muS) * (sR * phR + sMs * phM) + D) * segmentWeight(extS, dt);
-    } else if (gMedium.tmsSingle > 0.5f) {
+    } else if (kAtmoTmsSingle) {
       // The TMS correction (Nakajima and Tanaka 1988): the single scattering with the exact phase
       // (sigma p = sigma' p / (1 - f)) but the scaled medium's attenuation, so that the paths
       // through the forward peak that the scaled medium counts as unscattered stay in.

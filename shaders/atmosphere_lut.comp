@@ -31,8 +31,9 @@ void main() {
     // The transmittance, and the Mie density's integral on the same path in alpha (the delta-M
     // scaled medium's sun transmittance, sunTransmittanceScaled).
     vec2 rmu = transmittanceRMu(uv);
-    v = integrateTransmittance(rmu.x, rmu.y);
-    alpha = integrateMieDepth(rmu.x, rmu.y);
+    vec4 t = integrateTransmittance(rmu.x, rmu.y);
+    v = t.rgb;
+    alpha = t.a;
   } else {
     // Texel centres: x = mu_s from -1 to 1, y = the altitude from the ground to the top.
     float muS = 2.0 * atmoUnitFromTexel(uv.x, size.x) - 1.0;

@@ -17,7 +17,6 @@ struct Medium {
   vec3 groundAlbedo;
   vec4 mieScaled;
   float mieTrunc;
-  float tmsSingle;
 };
 #define REGOLITH_MEDIUM_DECLARED 1
 Medium gMedium;
@@ -39,17 +38,15 @@ void loadMedium() {
   gMedium.groundAlbedo = look.groundAlbedo.xyz;
   gMedium.mieScaled = mieScaledMoments(gMedium.mieG);
   gMedium.mieTrunc = mieTruncation(gMedium.mieG);
-  gMedium.tmsSingle = 1.0;
 }
 
 vec2 transmittanceUv(float r, float mu);
 vec2 multiScatteringUv(float r, float muS);
-vec3 transmittanceLut(float r, float mu) {
-  return textureLod(transmittanceTex, vec3(transmittanceUv(r, mu), 0.0), 0.0).rgb;
+vec4 transmittanceLut(float r, float mu) {
+  return textureLod(transmittanceTex, vec3(transmittanceUv(r, mu), 0.0), 0.0);
 }
-float mieDepthLut(float r, float mu) {
-  return textureLod(transmittanceTex, vec3(transmittanceUv(r, mu), 0.0), 0.0).a;
-}
+// View rays take the single scattering with the TMS correction (shaders/atmosphere.h).
+const bool kAtmoTmsSingle = true;
 vec3 multiScatteringLut(float r, float muS, int layer) {
   return textureLod(multiScatteringTex, vec3(multiScatteringUv(r, muS), float(layer)), 0.0).rgb;
 }

@@ -36,7 +36,8 @@ using glm::pow;
 struct Model {
   std::vector<vec4> trans, ms, irr;
   bool withMultiple = true;
-  int kAtmoFieldBands = 4;  // the field's bands that view queries read (the LUTs are built from all 4)
+  int kAtmoFieldBands = 4;     // the field's bands that view queries read (the LUTs are built from all 4)
+  bool kAtmoTmsSingle = true;  // false while scattering() or viewRay() takes the single scattering alone
 
   static vec4 sample4(const std::vector<vec4>& t, int W, int H, vec2 uv, int layer = 0) {
     const float x = uv.x * float(W) - 0.5f, y = uv.y * float(H) - 0.5f;
@@ -53,8 +54,7 @@ struct Model {
   static vec3 sample(const std::vector<vec4>& t, int W, int H, vec2 uv, int layer = 0) {
     return vec3(sample4(t, W, H, uv, layer));
   }
-  vec3 transmittanceLut(float r, float mu) { return sample(trans, kTransmittanceW, kTransmittanceH, transmittanceUv(r, mu)); }
-  float mieDepthLut(float r, float mu) { return sample4(trans, kTransmittanceW, kTransmittanceH, transmittanceUv(r, mu)).w; }
+  vec4 transmittanceLut(float r, float mu) { return sample4(trans, kTransmittanceW, kTransmittanceH, transmittanceUv(r, mu)); }
   vec3 multiScatteringLut(float r, float muS, int layer) {
     if (!withMultiple) return vec3(0.0f);
     return sample(ms, kMultiScatteringSize, kMultiScatteringSize, multiScatteringUv(r, muS), layer);
@@ -92,7 +92,6 @@ Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std
   Model& m = *m_;
   g.mieScaled = m.mieScaledMoments(g.mieG);
   g.mieTrunc = m.mieTruncation(g.mieG);
-  g.tmsSingle = 1.0f;
   // As atmosphere_lut.comp: each texel from its centre's coordinates.
   auto build = [&](int W, int H, std::vector<glm::vec4>& out, auto&& texel) {
     out.resize(std::size_t(W) * std::size_t(H));
@@ -108,7 +107,7 @@ Atmosphere::Atmosphere(const terrain::AtmosphereDesc& d, double bottom) : m_(std
   };
   build(Model::kTransmittanceW, Model::kTransmittanceH, m.trans, [&](glm::vec2 uv, int, int) {
     const glm::vec2 rmu = m.transmittanceRMu(uv);
-    return glm::vec4(m.integrateTransmittance(rmu.x, rmu.y), m.integrateMieDepth(rmu.x, rmu.y));
+    return m.integrateTransmittance(rmu.x, rmu.y);
   });
   auto rMuS = [&](glm::vec2 uv, int W, int H) {
     const float muS = 2.0f * m.atmoUnitFromTexel(uv.x, W) - 1.0f;
@@ -151,19 +150,19 @@ const std::vector<glm::vec4>& Atmosphere::transmittanceTable() const { return m_
 const std::vector<glm::vec4>& Atmosphere::multiScatteringTable() const { return m_->ms; }
 const std::vector<glm::vec4>& Atmosphere::irradianceTable() const { return m_->irr; }
 
-glm::vec3 Atmosphere::transmittance(double r, double mu) const { return m_->transmittanceLut(float(r), float(mu)); }
+glm::vec3 Atmosphere::transmittance(double r, double mu) const { return glm::vec3(m_->transmittanceLut(float(r), float(mu))); }
 glm::vec3 Atmosphere::transmittanceDirect(double r, double mu) const {
-  return m_->integrateTransmittance(float(r), float(mu));
+  return glm::vec3(m_->integrateTransmittance(float(r), float(mu)));
 }
 
 glm::vec3 Atmosphere::scattering(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
                                  int samples, glm::vec3* T, bool multiple) const {
   m_->withMultiple = multiple;
-  m_->gMedium.tmsSingle = multiple ? 1.0f : 0.0f;
+  m_->kAtmoTmsSingle = multiple;
   glm::vec3 t;
   const glm::vec3 L = m_->integrateScattering(glm::vec3(x), glm::vec3(v), float(tMax), glm::vec3(s), samples, false, t);
   m_->withMultiple = true;
-  m_->gMedium.tmsSingle = 1.0f;
+  m_->kAtmoTmsSingle = true;
   if (T) *T = t;
   return L;
 }
@@ -171,11 +170,11 @@ glm::vec3 Atmosphere::scattering(const glm::dvec3& x, const glm::dvec3& v, doubl
 glm::vec3 Atmosphere::viewRay(const glm::dvec3& x, const glm::dvec3& v, double tMax, const glm::dvec3& s,
                               glm::vec3* T, bool multiple) const {
   m_->withMultiple = multiple;
-  m_->gMedium.tmsSingle = multiple ? 1.0f : 0.0f;
+  m_->kAtmoTmsSingle = multiple;
   glm::vec3 t;
   const glm::vec3 L = m_->integrateViewRay(glm::vec3(x), glm::vec3(v), float(tMax), glm::vec3(s), t);
   m_->withMultiple = true;
-  m_->gMedium.tmsSingle = 1.0f;
+  m_->kAtmoTmsSingle = true;
   if (T) *T = t;
   return L;
 }
