@@ -56,9 +56,16 @@ class EllipsoidShape final : public BaseShape {
     if (g) *g = -kappa_ * w.z * r0 * r0 * r0 * (glm::dvec3(0, 0, 1) - w.z * w);
     return r0;
   }
-  // radius() per point, inlined (the class is final): the same operations, the same bits.
-  void radii(const glm::dvec3* w, std::size_t n, double* r, glm::dvec3* g) const override {
-    for (std::size_t i = 0; i < n; ++i) r[i] = EllipsoidShape::radius(w[i], g + i);
+  // radius() per point: the same operations, the same bits, in a loop the compiler vectorises
+  // (the constants in locals, no aliasing with the outputs, no branch).
+  void radii(const glm::dvec3* w, std::size_t n, double* __restrict r, glm::dvec3* __restrict g) const override {
+    const double c = c_, e2 = e2_, kappa = kappa_;
+    for (std::size_t i = 0; i < n; ++i) {
+      const glm::dvec3 wi = w[i];
+      const double r0 = c / std::sqrt(1.0 - e2 * (1.0 - wi.z * wi.z));
+      r[i] = r0;
+      g[i] = -kappa * wi.z * r0 * r0 * r0 * (glm::dvec3(0, 0, 1) - wi.z * wi);
+    }
   }
   double minRadius() const override { return c_; }
   double maxRadius() const override { return a_; }
@@ -99,14 +106,23 @@ class TileFunction final : public HeightNode {
   }
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& sc) const override {
     const std::size_t n = p.n;
-    glm::dvec3* w = sc.take<glm::dvec3>(n);
     // The bake's points are unit vectors already (to an ulp): normalising them again would only
-    // move them by an ulp, so only points off the sphere by more than that are divided.
-    for (std::size_t i = 0; i < n; ++i) {
-      const double r2 = glm::dot(p.x[i], p.x[i]);
-      w[i] = std::abs(r2 - 1.0) <= 1e-15 ? p.x[i] : p.x[i] / std::sqrt(r2);
+    // move them by an ulp, so only points off the sphere by more than that are divided. When none
+    // is, the height graph sees the caller's own point set (no copy).
+    bool unit = true;
+    for (std::size_t i = 0; i < n; ++i) unit = unit && std::abs(glm::dot(p.x[i], p.x[i]) - 1.0) <= 1e-15;
+    const glm::dvec3* w = p.x;
+    if (unit) {
+      evalChild(*h_, p, out, sc);
+    } else {
+      glm::dvec3* wn = sc.take<glm::dvec3>(n);
+      for (std::size_t i = 0; i < n; ++i) {
+        const double r2 = glm::dot(p.x[i], p.x[i]);
+        wn[i] = std::abs(r2 - 1.0) <= 1e-15 ? p.x[i] : p.x[i] / std::sqrt(r2);
+      }
+      evalChild(*h_, newPoints(wn, n, sc), out, sc);
+      w = wn;
     }
-    evalChild(*h_, newPoints(w, n, sc), out, sc);
     double* r0 = sc.take<double>(n);
     glm::dvec3* g = sc.take<glm::dvec3>(n);
     s_.radii(w, n, r0, g);

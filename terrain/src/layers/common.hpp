@@ -123,24 +123,19 @@ inline std::string noiseDesc(const NoiseParams& p) {
          "m seed=" + std::to_string(p.seed);
 }
 
-// A batch of points in SoA form for the SIMD kernels, in the batch's scratch.
+// A batch of points in SoA form for the SIMD kernels: the point set's coordinates (converted
+// once per set, HeightNode::soaPoints) and the kernel's float results, in the batch's scratch.
 struct Soa {
-  double *x, *y, *z;
+  const double *x, *y, *z;
   float *v, *gx, *gy, *gz;
-  Soa(const PointSet& p, BatchScratch& s)
-      : x(s.take<double>(p.n)),
-        y(s.take<double>(p.n)),
-        z(s.take<double>(p.n)),
-        v(s.take<float>(p.n)),
-        gx(s.take<float>(p.n)),
-        gy(s.take<float>(p.n)),
-        gz(s.take<float>(p.n)) {
-    for (std::size_t i = 0; i < p.n; ++i) {
-      x[i] = p.x[i].x;
-      y[i] = p.x[i].y;
-      z[i] = p.x[i].z;
-    }
-  }
+  Soa(const double* xyz, std::size_t n, BatchScratch& s)
+      : x(xyz),
+        y(xyz + n),
+        z(xyz + 2 * n),
+        v(s.take<float>(n)),
+        gx(s.take<float>(n)),
+        gy(s.take<float>(n)),
+        gz(s.take<float>(n)) {}
   void fbm(const FbmSpec& s, std::size_t n) { simd::fbmBatch(s, x, y, z, n, v, gx, gy, gz); }
   void eroded(const FbmSpec& s, double erosion, std::size_t n) {
     simd::erodedBatch(s, erosion, x, y, z, n, v, gx, gy, gz);
@@ -153,6 +148,18 @@ struct Soa {
   // out = a (value, gradient).
   void scaled(double a, std::size_t n, HeightSample* out) const {
     for (std::size_t i = 0; i < n; ++i) out[i] = {a * v[i], a * grad(i)};
+  }
+  // acc += a (value, gradient), or acc = +0 + a (value, gradient) when `first`: what a sum does
+  // with scaled()'s result, without that result's array.
+  void addScaled(double a, std::size_t n, HeightSample* acc, bool first) const {
+    if (first) {
+      for (std::size_t i = 0; i < n; ++i) acc[i] = {0.0 + a * v[i], glm::dvec3(0.0) + a * grad(i)};
+      return;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      acc[i].value += a * v[i];
+      acc[i].grad += a * grad(i);
+    }
   }
 };
 
@@ -172,12 +179,32 @@ inline void forOctaves(const FbmSpec& s, const glm::dvec3& x, F&& f) {
 // What the fractal kinds share (fbm, billow, ridged, eroded, terrace): their parameters P
 // (NoiseParams, or a struct holding one as .noise), the validated octave spec, the amplitude, and
 // the band limit (octaves whose cells span fewer than the kind's margin in texels are left out, the
-// last kept one faded in).
+// last kept one faded in). A kind whose batch result is its kernel's times the amplitude has a
+// run(Soa&, n) that fills the kernel's arrays; its evalPoints and addPoints come from here.
 template <class Derived, class P>
 class FractalNode : public HeightNode {
  public:
   FractalNode(const LayerContext& ctx, const P& p, const char* kind, double margin)
       : p_(p), s_(validateNoise(ctx, noise(p_), kind)), kind_(kind), margin_(margin) {}
+  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
+    if constexpr (kScaledKernel) {
+      Soa b(soaPoints(p, s), p.n, s);
+      static_cast<const Derived&>(*this).run(b, p.n);
+      b.scaled(amp(), p.n, out);
+    } else {
+      HeightNode::evalPoints(p, out, s);  // a kind without run() defines its own
+    }
+  }
+  bool addPoints(const PointSet& p, HeightSample* acc, bool first, BatchScratch& s) const override {
+    if constexpr (kScaledKernel) {
+      Soa b(soaPoints(p, s), p.n, s);
+      static_cast<const Derived&>(*this).run(b, p.n);
+      b.addScaled(amp(), p.n, acc, first);
+      return true;
+    } else {
+      return false;
+    }
+  }
   NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
     const OctaveCut cut = cutSpec(s_, texel, margin_);
     if (unchanged(s_, cut)) return nullptr;
@@ -208,6 +235,7 @@ class FractalNode : public HeightNode {
     n.amplitude = amp();
     return n;
   }
+  static constexpr bool kScaledKernel = requires(const Derived& d, Soa& b) { d.run(b, std::size_t{0}); };
   P p_;
   FbmSpec s_;
   const char* kind_;

@@ -59,6 +59,7 @@ class SumNode final : public HeightNode {
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
     if (c_.empty()) std::fill(out, out + p.n, HeightSample{});
     for (std::size_t c = 0; c < c_.size(); ++c) {
+      if (!sharedIn(*c_[c], s) && addChild(*c_[c], p, out, c == 0, s)) continue;
       const HeightSample* r = viewChild(*c_[c], p, s);
       if (c == 0) {
         for (std::size_t i = 0; i < p.n; ++i) out[i] = {0.0 + r[i].value, glm::dvec3(0.0) + r[i].grad};
@@ -166,28 +167,20 @@ class MaskNode final : public HeightNode {
   }
   // The mask first; the masked layer only where its weight S is not 0 (elsewhere the result is
   // 0 whatever the layer's value, see combine()), on the compacted subset of the points.
-  // The mask's result is read in place, and its weight u computed once per point.
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    const HeightSample* m = viewChild(*m_, p, s);
-    double* u = s.take<double>(p.n);
-    std::uint32_t* idx = s.take<std::uint32_t>(p.n);
-    std::size_t k = 0;
-    for (std::size_t i = 0; i < p.n; ++i) {
-      u[i] = weight(m[i]);
-      if (u[i] > 0.0) idx[k++] = static_cast<std::uint32_t>(i);
-    }
-    if (k == p.n) {
-      evalChild(*c_, p, out, s);
-      for (std::size_t i = 0; i < p.n; ++i) out[i] = combine(out[i], m[i], u[i]);
-      return;
-    }
     std::fill(out, out + p.n, HeightSample{});
-    if (k == 0) return;
-    glm::dvec3* xs = s.take<glm::dvec3>(k);
-    for (std::size_t j = 0; j < k; ++j) xs[j] = p.x[idx[j]];
-    HeightSample* c = s.take<HeightSample>(k);
-    evalChild(*c_, newPoints(xs, k, s), c, s);
-    for (std::size_t j = 0; j < k; ++j) out[idx[j]] = combine(c[j], m[idx[j]], u[idx[j]]);
+    masked(p, s, [out](std::size_t i, const HeightSample& r) { out[i] = r; });
+  }
+  // In a sum, after its first child: the masked points' results are added to acc in place, and
+  // the others are left alone, which is what adding the +0 they hold did (a sum's partial sums
+  // are never -0, see SumNode).
+  bool addPoints(const PointSet& p, HeightSample* acc, bool first, BatchScratch& s) const override {
+    if (first) return false;
+    masked(p, s, [acc](std::size_t i, const HeightSample& r) {
+      acc[i].value += r.value;
+      acc[i].grad += r.grad;
+    });
+    return true;
   }
   double maxAbsHeight() const override { return c_->maxAbsHeight(); }
   double maxGradient() const override {
@@ -216,23 +209,51 @@ class MaskNode final : public HeightNode {
 
  private:
   // u = (m - low) / (high - low): the mask's weight S is not 0 where u > 0 (never for a NaN mask).
-  double weight(const HeightSample& m) const { return (m.value - lo_) / (hi_ - lo_); }
+  double weight(const HeightSample& m) const { return (m.value - lo_) * invSpan_; }
   // Where S = 0 the result is exactly +0 (value and gradient), whatever the masked layer's value:
   // so the batch path may skip the layer there and stay bit-identical. u = weight(m).
   HeightSample combine(const HeightSample& c, const HeightSample& m, double u) const {
     if (!(u > 0.0)) return {};
-    double S = 0, dS = 0;
-    if (u >= 1.0) {
-      S = 1.0;
-    } else if (u > 0.0) {
-      S = smoothStep7(u);  // C3, like the crater profile
-      const double v = u * (1.0 - u);
-      dS = 140.0 * v * v * v / (hi_ - lo_);
-    }
+    return combinePositive(c, m, u);
+  }
+  // combine() for u > 0, without branches (a tile's weights cross 1 along the mask's edge, where
+  // a branch per point mispredicts): S = 1 and S' = 0 from u = 1 on.
+  HeightSample combinePositive(const HeightSample& c, const HeightSample& m, double u) const {
+    const double v = u * (1.0 - u);
+    const bool full = u >= 1.0;
+    const double S = full ? 1.0 : smoothStep7(u);  // C3, like the crater profile
+    const double dS = full ? 0.0 : dScale_ * (v * v * v);
     return {c.value * S, S * c.grad + (c.value * dS) * m.grad};
+  }
+  // The batch: the mask's result read in place, the weights, the points where they are > 0
+  // (branch-free compaction), the masked layer there, and put(i, result) for each of them.
+  template <class Put>
+  void masked(const PointSet& p, BatchScratch& s, Put&& put) const {
+    const HeightSample* m = viewChild(*m_, p, s);
+    double* u = s.take<double>(p.n);
+    std::uint32_t* idx = s.take<std::uint32_t>(p.n);
+    const double lo = lo_, inv = invSpan_;
+    for (std::size_t i = 0; i < p.n; ++i) u[i] = (m[i].value - lo) * inv;
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < p.n; ++i) {
+      idx[k] = static_cast<std::uint32_t>(i);
+      k += u[i] > 0.0 ? 1 : 0;
+    }
+    if (k == 0) return;
+    HeightSample* c = s.take<HeightSample>(k);
+    if (k == p.n) {
+      evalChild(*c_, p, c, s);
+    } else {
+      glm::dvec3* xs = s.take<glm::dvec3>(k);
+      for (std::size_t j = 0; j < k; ++j) xs[j] = p.x[idx[j]];
+      evalChild(*c_, newPoints(xs, k, s), c, s);
+    }
+    for (std::size_t j = 0; j < k; ++j) put(idx[j], combinePositive(c[j], m[idx[j]], u[idx[j]]));
   }
   NodePtr c_, m_;
   double lo_, hi_;
+  double invSpan_ = 1.0 / (hi_ - lo_);    // 1 / (high - low)
+  double dScale_ = 140.0 * invSpan_;      // S7'(u) = 140 (u (1 - u))^3, per metre of the mask
 };
 
 }  // namespace

@@ -28,11 +28,7 @@ class FbmNode final : public FractalNode<FbmNode, NoiseParams> {
     const NoiseSample n = fbmScalar(s_, x);
     return {p_.amplitudeMeters * n.value, p_.amplitudeMeters * n.grad};
   }
-  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    Soa b(p, s);
-    b.fbm(s_, p.n);
-    b.scaled(p_.amplitudeMeters, p.n, out);
-  }
+  void run(Soa& b, std::size_t n) const { b.fbm(s_, n); }
   double maxAbsHeight() const override { return p_.amplitudeMeters * kNoiseBound * gainSum(s_); }
   double maxGradient() const override {
     return p_.amplitudeMeters * gradBound(s_.basis) * slopeSum(s_);
@@ -62,11 +58,7 @@ class BillowNode final : public FractalNode<BillowNode, NoiseParams> {
     h.grad *= p_.amplitudeMeters;
     return h;
   }
-  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    Soa b(p, s);
-    b.billow(s_, p.n);
-    b.scaled(p_.amplitudeMeters, p.n, out);
-  }
+  void run(Soa& b, std::size_t n) const { b.billow(s_, n); }
   double maxAbsHeight() const override { return p_.amplitudeMeters * 1.2 * gainSum(s_); }
   double maxGradient() const override {
     return 2.0 * p_.amplitudeMeters * gradBound(s_.basis) * slopeSum(s_);
@@ -115,11 +107,7 @@ class RidgedNode final : public FractalNode<RidgedNode, RidgedParams> {
     h.grad *= p_.noise.amplitudeMeters;
     return h;
   }
-  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    Soa b(p, s);
-    b.ridged(s_, p_.offset, p_.ridgeGain, p.n);
-    b.scaled(p_.noise.amplitudeMeters, p.n, out);
-  }
+  void run(Soa& b, std::size_t n) const { b.ridged(s_, p_.offset, p_.ridgeGain, n); }
   double maxAbsHeight() const override {
     const double m = p_.offset + kNoiseBound;
     return p_.noise.amplitudeMeters * m * m * gainSum(s_);
@@ -158,11 +146,7 @@ class ErodedNode final : public FractalNode<ErodedNode, ErodedParams> {
       : FractalNode(ctx, p, "eroded", kBandMargin.eroded) {
     erodedKind().param("erosion").check("eroded", p.erosion);
   }
-  void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    Soa b(p, s);
-    b.eroded(s_, p_.erosion, p.n);
-    b.scaled(p_.noise.amplitudeMeters, p.n, out);
-  }
+  void run(Soa& b, std::size_t n) const { b.eroded(s_, p_.erosion, n); }
   HeightSample eval(const glm::dvec3& x) const override {
     // D accumulates the raw octave gradients (w.r.t. each octave's q); K = dD/dx.
     glm::dvec3 D{0.0};

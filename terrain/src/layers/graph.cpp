@@ -54,6 +54,7 @@ void BatchScratch::reset() {
   for (Block& b : blocks_) b.used = b.start;  // kept, emptied
   block_ = 0;
   memo_.clear();
+  coords_.clear();
   shared_ = nullptr;
   running_ = false;
 }
@@ -110,6 +111,23 @@ const HeightSample* HeightNode::viewChild(const HeightNode& c, const PointSet& p
   HeightSample* out = s.take<HeightSample>(p.n);
   c.evalPoints(p, out, s);
   return out;
+}
+
+const double* HeightNode::soaPoints(const PointSet& p, BatchScratch& s) {
+  for (const BatchScratch::Coords& c : s.coords_)
+    if (c.set == p.id) return c.xyz;
+  double* xyz = s.take<double>(3 * p.n);
+  for (std::size_t i = 0; i < p.n; ++i) {
+    xyz[i] = p.x[i].x;
+    xyz[p.n + i] = p.x[i].y;
+    xyz[2 * p.n + i] = p.x[i].z;
+  }
+  s.coords_.push_back({p.id, xyz});
+  return xyz;
+}
+
+bool HeightNode::addPoints(const PointSet&, HeightSample*, bool, BatchScratch&) const {
+  return false;
 }
 
 PointSet HeightNode::newPoints(const glm::dvec3* x, std::size_t n, BatchScratch& s) {

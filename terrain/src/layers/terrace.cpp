@@ -34,7 +34,7 @@ class TerraceNode final : public FractalNode<TerraceNode, TerraceParams> {
   }
   HeightSample eval(const glm::dvec3& x) const override { return step(fbmScalar(s_, x)); }
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    Soa b(p, s);
+    Soa b(soaPoints(p, s), p.n, s);
     b.fbm(s_, p.n);
     for (std::size_t i = 0; i < p.n; ++i) out[i] = step({b.v[i], b.grad(i)});
   }

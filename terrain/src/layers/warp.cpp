@@ -35,7 +35,8 @@ class WarpNode final : public HeightNode {
     return h;
   }
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
-    Soa b[3] = {Soa(p, s), Soa(p, s), Soa(p, s)};
+    const double* xyz = soaPoints(p, s);
+    Soa b[3] = {Soa(xyz, p.n, s), Soa(xyz, p.n, s), Soa(xyz, p.n, s)};
     for (int c = 0; c < 3; ++c) b[c].fbm(s_[c], p.n);
     glm::dvec3* q = s.take<glm::dvec3>(p.n);
     for (std::size_t i = 0; i < p.n; ++i)

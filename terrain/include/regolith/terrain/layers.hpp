@@ -67,6 +67,11 @@ class BatchScratch {
     const HeightSample* result;
   };
   std::vector<Memo> memo_;
+  struct Coords {
+    std::uint64_t set;
+    const double* xyz;  // x[n], then y[n], then z[n]
+  };
+  std::vector<Coords> coords_;
   const std::vector<const HeightNode*>* shared_ = nullptr;  // the running root's shared nodes
   std::uint64_t sets_ = 0;                                  // point sets handed out
   bool running_ = false;
@@ -126,14 +131,27 @@ class HeightNode {
   static const HeightSample* viewChild(const HeightNode& c, const PointSet& p, BatchScratch& s);
   // A new point set (its points differ from the caller's: displaced, or a subset).
   static PointSet newPoints(const glm::dvec3* x, std::size_t n, BatchScratch& s);
+  // Whether c is reached along several paths of the running root's graph.
+  static bool sharedIn(const HeightNode& c, const BatchScratch& s);
+  // The points of p as three arrays (x[n], then y[n], then z[n]) for the SIMD kernels: converted
+  // once per point set, however many nodes read them.
+  static const double* soaPoints(const PointSet& p, BatchScratch& s);
+  // Adds this node's result at p to acc (or sets acc to +0 plus it when `first`), the same
+  // operations as evaluating it and adding that: a sum reads a child this way, without the
+  // child's own result array. Returns false for nodes that do not implement it (the default).
+  virtual bool addPoints(const PointSet& p, HeightSample* acc, bool first, BatchScratch& s) const;
+  // c.addPoints() for a node (a sum) calling it on its child c, which must not be shared.
+  static bool addChild(const HeightNode& c, const PointSet& p, HeightSample* acc, bool first,
+                       BatchScratch& s) {
+    return c.addPoints(p, acc, first, s);
+  }
   // Composite nodes call this once their children are set: records the nodes below this one that
   // are reached along more than one path.
   void findShared();
 
  private:
-  // Whether c is reached along several paths of the running root's graph, and its result for
-  // the point set p, evaluated once and kept in the scratch (evalChild, viewChild).
-  static bool sharedIn(const HeightNode& c, const BatchScratch& s);
+  // A shared node's result for the point set p, evaluated once and kept in the scratch
+  // (evalChild, viewChild).
   static const HeightSample* sharedResult(const HeightNode& c, const PointSet& p, BatchScratch& s);
   std::vector<const HeightNode*> shared_;
 };
