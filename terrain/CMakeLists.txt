@@ -16,12 +16,15 @@ add_library(regolith_terrain ${REGOLITH_LIBRARY_TYPE}
   ${REGOLITH_LAYER_SOURCES}
   src/hermite_tile.cpp
   src/tile_simd.cpp
+  src/graph_simd.cpp
   src/samplers.cpp
   src/streaming.cpp
   src/tile_store.cpp
   src/sh.cpp
 )
 add_library(regolith::terrain ALIAS regolith_terrain)
+# The glue's SIMD lanes must give the scalar code's bits (graph_simd.cpp): no FMA contraction.
+set_source_files_properties(src/graph_simd.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 set_target_properties(regolith_terrain PROPERTIES EXPORT_NAME terrain OUTPUT_NAME regolith_terrain
   POSITION_INDEPENDENT_CODE ON)
 target_include_directories(regolith_terrain

@@ -11,6 +11,7 @@
 #include "regolith/terrain/error.hpp"
 #include "regolith/terrain/layer_kinds.hpp"
 #include "regolith/terrain/layers.hpp"
+#include "regolith/terrain/noise_simd.hpp"
 #include "regolith/terrain/world.hpp"
 #include "tolerances.hpp"
 
@@ -247,6 +248,71 @@ TEST(Layers, BatchEvaluatesSharedNodesOnceAndSkipsMaskedOutPoints) {
       const HeightSample r = g->eval(xs[i]);
       ASSERT_EQ(out[i].value, r.value) << i;
       ASSERT_EQ(out[i].grad, r.grad) << i;
+    }
+  }
+}
+
+// The glue's SIMD lanes (the mask's blend, a noise node's result times its amplitude, added into
+// a sum) give the scalar code's bits on every compiled target: a mask as the root (its own
+// result), with every weight above 0 (no compaction) and inside a sum after its first child; and
+// fBm layers alone and summed, against their kernels' own output scaled in double.
+TEST(Layers, GlueLanesGiveTheScalarBitsOnEveryTarget) {
+  struct Restore {
+    ~Restore() { simd::forceTarget(0); }
+  } restore;
+  auto base = std::make_shared<CountingNode>(-50.0);  // weights below 0, in (0, 1) and above 1
+  auto high = std::make_shared<CountingNode>(400.0);  // every weight above 0
+  auto layer = std::make_shared<CountingNode>(10.0);
+  const NodePtr masks[] = {makeMask(layer, base, 0.0, 150.0), makeMask(layer, high, 0.0, 500.0),
+                           makeSum({base, makeMask(layer, base, 0.0, 150.0)})};
+  const LayerContext ctx{kR};
+  const NodePtr f1 = makeFbm(ctx, noise(NoiseBasis::Perlin, 5, 2.0e5, 3));
+  const NodePtr f2 = makeFbm(ctx, noise(NoiseBasis::Simplex, 4, 7.0e4, 4));
+  const NodePtr sum = makeSum({f1, f2});
+  std::mt19937_64 rng(46);
+  const std::size_t n = 1001;  // no multiple of any vector width
+  std::vector<glm::dvec3> xs(n);
+  for (auto& x : xs) x = randomUnit(rng);
+  std::vector<double> px(n), py(n), pz(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    px[i] = xs[i].x;
+    py[i] = xs[i].y;
+    pz[i] = xs[i].z;
+  }
+  std::vector<HeightSample> out(n);
+  for (const simd::Target& t : simd::supportedTargets()) {
+    simd::forceTarget(t.id);
+    SCOPED_TRACE("target " + t.name);
+    for (const NodePtr& g : masks) {
+      g->evalBatch(xs.data(), n, out.data());
+      for (std::size_t i = 0; i < n; ++i) {
+        const HeightSample r = g->eval(xs[i]);
+        ASSERT_EQ(out[i].value, r.value) << i;
+        ASSERT_EQ(out[i].grad, r.grad) << i;
+      }
+    }
+    // The kernels' float results, scaled and summed in double here.
+    std::vector<float> v[2], gx[2], gy[2], gz[2];
+    const NodePtr fs[2] = {f1, f2};
+    for (int k = 0; k < 2; ++k) {
+      v[k].resize(n), gx[k].resize(n), gy[k].resize(n), gz[k].resize(n);
+      simd::fbmBatch(fs[k]->spec().fbm[0], px.data(), py.data(), pz.data(), n, v[k].data(),
+                     gx[k].data(), gy[k].data(), gz[k].data());
+    }
+    auto term = [&](int k, std::size_t i) {
+      const double a = fs[k]->spec().amplitude;
+      return HeightSample{a * v[k][i], a * glm::dvec3(gx[k][i], gy[k][i], gz[k][i])};
+    };
+    f1->evalBatch(xs.data(), n, out.data());
+    for (std::size_t i = 0; i < n; ++i) {
+      ASSERT_EQ(out[i].value, term(0, i).value) << i;
+      ASSERT_EQ(out[i].grad, term(0, i).grad) << i;
+    }
+    sum->evalBatch(xs.data(), n, out.data());
+    for (std::size_t i = 0; i < n; ++i) {
+      const HeightSample a = term(0, i), b = term(1, i);
+      ASSERT_EQ(out[i].value, (0.0 + a.value) + b.value) << i;
+      ASSERT_EQ(out[i].grad, (glm::dvec3(0.0) + a.grad) + b.grad) << i;
     }
   }
 }

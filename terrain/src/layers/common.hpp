@@ -15,6 +15,7 @@
 #include "regolith/terrain/layer_kinds.hpp"
 #include "regolith/terrain/layers.hpp"
 #include "regolith/terrain/noise_simd.hpp"
+#include "graph_simd.hpp"
 
 namespace regolith::terrain::layer_detail {
 
@@ -145,21 +146,16 @@ struct Soa {
     simd::ridgedBatch(s, kCrestEps, offset, ridgeGain, x, y, z, n, v, gx, gy, gz);
   }
   glm::dvec3 grad(std::size_t i) const { return {gx[i], gy[i], gz[i]}; }
-  // out = a (value, gradient).
+  // out = a (value, gradient), in SIMD lanes (graph_simd.hpp: the scalar operations, the bits of
+  // out[i] = {a * v[i], a * grad(i)}).
   void scaled(double a, std::size_t n, HeightSample* out) const {
-    for (std::size_t i = 0; i < n; ++i) out[i] = {a * v[i], a * grad(i)};
+    simd::scaledSamples(v, gx, gy, gz, n, a, simd::ScaleMode::Set, out);
   }
   // acc += a (value, gradient), or acc = +0 + a (value, gradient) when `first`: what a sum does
   // with scaled()'s result, without that result's array.
   void addScaled(double a, std::size_t n, HeightSample* acc, bool first) const {
-    if (first) {
-      for (std::size_t i = 0; i < n; ++i) acc[i] = {0.0 + a * v[i], glm::dvec3(0.0) + a * grad(i)};
-      return;
-    }
-    for (std::size_t i = 0; i < n; ++i) {
-      acc[i].value += a * v[i];
-      acc[i].grad += a * grad(i);
-    }
+    simd::scaledSamples(v, gx, gy, gz, n, a, first ? simd::ScaleMode::FirstOfSum : simd::ScaleMode::Add,
+                        acc);
   }
 };
 

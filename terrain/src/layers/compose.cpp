@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "common.hpp"
+#include "graph_simd.hpp"
 #include "regolith/terrain/layer_kinds.hpp"
 #include "regolith/terrain/layers.hpp"
 
@@ -243,12 +244,21 @@ class MaskNode final : public HeightNode {
     HeightSample* c = s.take<HeightSample>(k);
     if (k == p.n) {
       evalChild(*c_, p, c, s);
-    } else {
-      glm::dvec3* xs = s.take<glm::dvec3>(k);
-      for (std::size_t j = 0; j < k; ++j) xs[j] = p.x[idx[j]];
-      evalChild(*c_, newPoints(xs, k, s), c, s);
+      simd::maskBlend(c, m, u, k, dScale_, c);  // combinePositive() in SIMD lanes, the same bits
+      for (std::size_t i = 0; i < k; ++i) put(i, c[i]);
+      return;
     }
-    for (std::size_t j = 0; j < k; ++j) put(idx[j], combinePositive(c[j], m[idx[j]], u[idx[j]]));
+    glm::dvec3* xs = s.take<glm::dvec3>(k);
+    HeightSample* mk = s.take<HeightSample>(k);
+    double* uk = s.take<double>(k);
+    for (std::size_t j = 0; j < k; ++j) {
+      xs[j] = p.x[idx[j]];
+      mk[j] = m[idx[j]];
+      uk[j] = u[idx[j]];
+    }
+    evalChild(*c_, newPoints(xs, k, s), c, s);
+    simd::maskBlend(c, mk, uk, k, dScale_, c);
+    for (std::size_t j = 0; j < k; ++j) put(idx[j], c[j]);
   }
   NodePtr c_, m_;
   double lo_, hi_;
