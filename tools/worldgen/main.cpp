@@ -296,6 +296,12 @@ int main(int argc, char** argv) {
   report->add_option("--size", repSize, "WxH (default 192x108; quick 160x90)");
   report->add_option("--look", rep.look, "plain (default: fixed shading, so methods compare geometry) or full")
       ->check(CLI::IsMember({"full", "plain"}));
+  report->add_option("--hit-fraction", rep.hitFraction,
+                     "every march (references and methods) stops where the gap is below this fraction of a pixel footprint (default 0.25)")
+      ->check(CLI::Range(0.01, 1.0));
+  report->add_option("--max-steps", rep.maxSteps,
+                     "step cap of every march (references and methods; default 2048, the renderer's own is 256)")
+      ->check(CLI::Range(16, 4096));
 #endif
 
   auto* mk = app.add_subcommand("make-shape", "write the bilobed asteroid mesh that worlds/bilobe.toml uses");

@@ -116,7 +116,8 @@ glm::dvec3 shadeTerrain(const glm::dvec3& n, const glm::dvec3& position, double 
 // Display value of a linear colour channel (the images' gamma), before 8-bit quantisation.
 double display(double c) { return std::pow(std::clamp(c, 0.0, 1.0), 1.0 / 2.2); }
 
-RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double shellMax, double lambda) {
+RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double shellMax, double lambda,
+                         double hitFraction, int maxSteps) {
   const auto& wd = b.desc();
   const glm::dvec3 L = glm::normalize(wd.sunDirection);
   const double ambient = 0.08, R = b.referenceRadius();
@@ -130,12 +131,12 @@ RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double 
       dirs[std::size_t(y) * W + x] = glm::normalize(fw + nx * tanY * aspect * right - ny * tanY * up);
     }
   std::vector<std::optional<RayHit>> hits(dirs.size());
-  // The raymarcher's stopping rule and step cap (RenderSettings defaults), so the reference and
-  // the methods agree on what is ground and what is sky.
+  // The raymarcher's stopping rule and step cap (the report's, which its methods march with too),
+  // so the reference and the methods agree on what is ground and what is sky.
   const RenderSettings gpu;
   MarchRule rule;
-  rule.footprint = gpu.hitFraction * 2.0 * tanY / H;
-  rule.maxSteps = gpu.maxSteps;
+  rule.footprint = hitFraction * 2.0 * tanY / H;
+  rule.maxSteps = maxSteps;
   rule.relaxation = gpu.relaxation;
   rule.slope = std::sqrt(std::max(lambda * lambda - 1.0, 0.0));  // the renderer's bound for these tiles
   rule.withSea = true;
@@ -720,6 +721,8 @@ int runReport(const ReportArgs& a) {
       rs.look = lookFromString(a.look);  // plain unless --look full: the report compares geometry, not looks
       rs.width = a.width;
       rs.height = a.height;
+      rs.hitFraction = a.hitFraction;
+      rs.maxSteps = a.maxSteps;
       rs.aux = true;
       rs.method = RenderMethod::Reference;
       auto renderReference = [&](const Body& b, int frames, RenderStats& st, std::vector<double>& ms,
@@ -755,7 +758,7 @@ int runReport(const ReportArgs& a) {
         hr.render(cam, &hst);
         phase["tiles (bake + upload)"] += since(tp);
         tp = Clock::now();
-        img = cpuReference(b, cam, a.width, a.height, hst.shellMax, hst.lambda);
+        img = cpuReference(b, cam, a.width, a.height, hst.shellMax, hst.lambda, a.hitFraction, a.maxSteps);
         st.shellMax = hst.shellMax;
         if (first) *first = img;  // cast once: the determinism check is the GPU reference's
         ms.push_back(1e3 * since(tp));  // CPU ms, all cores

@@ -16,6 +16,14 @@ struct ReportArgs {
   int frames = 2;
   int maxTiles = 250;
   std::string look = "plain";  // plain (fixed shading: geometry and normals) or full
+  // Where every march of the report (the references' and the methods') stops: a gap below this
+  // fraction of a pixel's footprint (RenderSettings::hitFraction).
+  double hitFraction = 0.25;
+  // The step cap of every march of the report. A ray that reaches it is a miss, and where that
+  // happens depends on the surface marched: near a silhouette, the reference and a method then
+  // disagree on hit or miss for a reason that is not interpolation. The renderer's default (256)
+  // is a frame-time budget; the report's is high enough that no ray of its views reaches it.
+  int maxSteps = 2048;
 };
 
 // `worldgen report`: error against run time for every method, side by side. Returns exit code.
