@@ -109,8 +109,9 @@ class TileFunction final : public HeightNode {
     // The bake's points are unit vectors already (to an ulp): normalising them again would only
     // move them by an ulp, so only points off the sphere by more than that are divided. When none
     // is, the height graph sees the caller's own point set (no copy).
+    const auto onSphere = [](double r2) { return std::abs(r2 - 1.0) <= 1e-15; };
     bool unit = true;
-    for (std::size_t i = 0; i < n; ++i) unit = unit && std::abs(glm::dot(p.x[i], p.x[i]) - 1.0) <= 1e-15;
+    for (std::size_t i = 0; i < n; ++i) unit = unit && onSphere(glm::dot(p.x[i], p.x[i]));
     const glm::dvec3* w = p.x;
     if (unit) {
       evalChild(*h_, p, out, sc);
@@ -118,7 +119,7 @@ class TileFunction final : public HeightNode {
       glm::dvec3* wn = sc.take<glm::dvec3>(n);
       for (std::size_t i = 0; i < n; ++i) {
         const double r2 = glm::dot(p.x[i], p.x[i]);
-        wn[i] = std::abs(r2 - 1.0) <= 1e-15 ? p.x[i] : p.x[i] / std::sqrt(r2);
+        wn[i] = onSphere(r2) ? p.x[i] : p.x[i] / std::sqrt(r2);
       }
       evalChild(*h_, newPoints(wn, n, sc), out, sc);
       w = wn;

@@ -116,8 +116,11 @@ glm::dvec3 shadeTerrain(const glm::dvec3& n, const glm::dvec3& position, double 
 // Display value of a linear colour channel (the images' gamma), before 8-bit quantisation.
 double display(double c) { return std::pow(std::clamp(c, 0.0, 1.0), 1.0 / 2.2); }
 
-RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double shellMax, double lambda,
-                         double hitFraction, int maxSteps) {
+// The reference cast on the CPU, marching as `march` (the methods' settings: size, stopping
+// tolerance, step cap, over-relaxation) does with the tiles' bounds shellMax and lambda.
+RenderImage cpuReference(const Body& b, const Camera& cam, const RenderSettings& march, double shellMax,
+                         double lambda) {
+  const int W = march.width, H = march.height;
   const auto& wd = b.desc();
   const glm::dvec3 L = glm::normalize(wd.sunDirection);
   const double ambient = 0.08, R = b.referenceRadius();
@@ -131,13 +134,12 @@ RenderImage cpuReference(const Body& b, const Camera& cam, int W, int H, double 
       dirs[std::size_t(y) * W + x] = glm::normalize(fw + nx * tanY * aspect * right - ny * tanY * up);
     }
   std::vector<std::optional<RayHit>> hits(dirs.size());
-  // The raymarcher's stopping rule and step cap (the report's, which its methods march with too),
-  // so the reference and the methods agree on what is ground and what is sky.
-  const RenderSettings gpu;
+  // The methods' stopping rule and step cap, so the reference and the methods agree on what is
+  // ground and what is sky.
   MarchRule rule;
-  rule.footprint = hitFraction * 2.0 * tanY / H;
-  rule.maxSteps = maxSteps;
-  rule.relaxation = gpu.relaxation;
+  rule.footprint = march.hitFraction * 2.0 * tanY / H;
+  rule.maxSteps = march.maxSteps;
+  rule.relaxation = march.relaxation;
   rule.slope = std::sqrt(std::max(lambda * lambda - 1.0, 0.0));  // the renderer's bound for these tiles
   rule.withSea = true;
   b.raycastBatch(origins.data(), dirs.data(), dirs.size(), Source::direct(), hits.data(), rule);
@@ -758,7 +760,7 @@ int runReport(const ReportArgs& a) {
         hr.render(cam, &hst);
         phase["tiles (bake + upload)"] += since(tp);
         tp = Clock::now();
-        img = cpuReference(b, cam, a.width, a.height, hst.shellMax, hst.lambda, a.hitFraction, a.maxSteps);
+        img = cpuReference(b, cam, rs, hst.shellMax, hst.lambda);
         st.shellMax = hst.shellMax;
         if (first) *first = img;  // cast once: the determinism check is the GPU reference's
         ms.push_back(1e3 * since(tp));  // CPU ms, all cores

@@ -22,7 +22,8 @@ struct ReportArgs {
   // The step cap of every march of the report. A ray that reaches it is a miss, and where that
   // happens depends on the surface marched: near a silhouette, the reference and a method then
   // disagree on hit or miss for a reason that is not interpolation. The renderer's default (256)
-  // is a frame-time budget; the report's is high enough that no ray of its views reaches it.
+  // is a frame-time budget; at 8 times that, a few rays that graze the glyph's silhouette still
+  // reach the cap, but its flips fall from about 90 pixels to 0-9 (docs/report/README.md).
   int maxSteps = 2048;
 };
 

@@ -60,7 +60,7 @@ class SumNode final : public HeightNode {
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch& s) const override {
     if (c_.empty()) std::fill(out, out + p.n, HeightSample{});
     for (std::size_t c = 0; c < c_.size(); ++c) {
-      if (!sharedIn(*c_[c], s) && addChild(*c_[c], p, out, c == 0, s)) continue;
+      if (addChild(*c_[c], p, out, c == 0, s)) continue;
       const HeightSample* r = viewChild(*c_[c], p, s);
       if (c == 0) {
         for (std::size_t i = 0; i < p.n; ++i) out[i] = {0.0 + r[i].value, glm::dvec3(0.0) + r[i].grad};
@@ -210,7 +210,8 @@ class MaskNode final : public HeightNode {
 
  private:
   // u = (m - low) / (high - low): the mask's weight S is not 0 where u > 0 (never for a NaN mask).
-  double weight(const HeightSample& m) const { return (m.value - lo_) * invSpan_; }
+  double weight(const HeightSample& m) const { return weightOf(m.value, lo_, invSpan_); }
+  static double weightOf(double m, double lo, double invSpan) { return (m - lo) * invSpan; }
   // Where S = 0 the result is exactly +0 (value and gradient), whatever the masked layer's value:
   // so the batch path may skip the layer there and stay bit-identical. u = weight(m).
   HeightSample combine(const HeightSample& c, const HeightSample& m, double u) const {
@@ -234,7 +235,7 @@ class MaskNode final : public HeightNode {
     double* u = s.take<double>(p.n);
     std::uint32_t* idx = s.take<std::uint32_t>(p.n);
     const double lo = lo_, inv = invSpan_;
-    for (std::size_t i = 0; i < p.n; ++i) u[i] = (m[i].value - lo) * inv;
+    for (std::size_t i = 0; i < p.n; ++i) u[i] = weightOf(m[i].value, lo, inv);  // locals: no reloads
     std::size_t k = 0;
     for (std::size_t i = 0; i < p.n; ++i) {
       idx[k] = static_cast<std::uint32_t>(i);

@@ -140,10 +140,11 @@ class HeightNode {
   // operations as evaluating it and adding that: a sum reads a child this way, without the
   // child's own result array. Returns false for nodes that do not implement it (the default).
   virtual bool addPoints(const PointSet& p, HeightSample* acc, bool first, BatchScratch& s) const;
-  // c.addPoints() for a node (a sum) calling it on its child c, which must not be shared.
+  // c.addPoints() for a node (a sum) on its child c; false, doing nothing, when c is shared in
+  // the graph (its result is kept for its other parents: read it with viewChild()).
   static bool addChild(const HeightNode& c, const PointSet& p, HeightSample* acc, bool first,
                        BatchScratch& s) {
-    return c.addPoints(p, acc, first, s);
+    return !sharedIn(c, s) && c.addPoints(p, acc, first, s);
   }
   // Composite nodes call this once their children are set: records the nodes below this one that
   // are reached along more than one path.
