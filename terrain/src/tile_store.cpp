@@ -134,7 +134,7 @@ std::string worldCanonicalText(const Body& body) {
   os << "regolith world hash v1\n";
   // What a tile holds depends on the band-limit rule as well as on the world: a store baked under
   // another rule is refused by its hash.
-  os << "band limit rule 2 (per-kind margins, last octave faded in)\n";
+  os << "band limit rule 3 (per-kind margins, last octave faded in, the mean of what is left out kept)\n";
   os << "shape " << toString(w.shape.kind) << " radius " << showD(w.shape.radiusMeters) << " a "
      << showD(w.shape.equatorialMeters) << " f " << showD(w.shape.flattening) << "\n";
   if (w.shape.kind == ShapeKind::Sh) {

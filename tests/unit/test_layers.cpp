@@ -196,8 +196,13 @@ TEST(Layers, CraterBatchIsEvalBitForBit) {
   cp.seed = 21;
   const NodePtr full = makeCraters(ctx, cp);
   BandLimitMemo memo;
-  const NodePtr faded = full->withoutDetailBelow(3e-4, memo);
-  ASSERT_TRUE(faded && faded->spec().lastClassFade < 1.0) << "the cut fades its last class in";
+  // The limited field: the kept classes (the last faded in) plus the mean of the others.
+  const NodePtr limited = full->withoutDetailBelow(3e-4, memo);
+  ASSERT_TRUE(limited && limited->spec().kind == NodeSpec::Kind::Sum);
+  const HeightNode* kept = limited->children()[0];
+  ASSERT_TRUE(kept->spec().kind == NodeSpec::Kind::Craters && kept->spec().lastClassFade < 1.0)
+      << "the cut fades its last class in";
+  const NodePtr faded = std::shared_ptr<const HeightNode>(limited, kept);
   CraterParams one = cp;
   one.classes = 1;
   std::mt19937_64 rng(4);
@@ -367,6 +372,63 @@ TEST(Layers, BandLimitDropsLayersLeftAsNothingFromSums) {
   }
   // Everything cut: the sum itself becomes nothing.
   EXPECT_EQ(bandLimit(makeSum({fine, fine}), texel)->spec().kind, NodeSpec::Kind::Constant);
+}
+
+// Band limiting keeps the mean of what it leaves out (docs/math.md 12): a billow, a ridged and a
+// crater layer cut at a texel that drops most of their octaves or classes differ from the full
+// layer by a mean of 0 over the sphere, within 4 standard errors of 20,000 random points, and the
+// kept part alone (the limited node's first child, without the constant) would not: its mean
+// difference is more than 10 standard errors from 0. An fBm layer (mean 0 by its gradient set)
+// gets no constant.
+TEST(Layers, BandLimitKeepsTheMeanOfWhatItLeavesOut) {
+  const LayerContext ctx{kR};
+  RidgedParams rp;
+  rp.noise = noise(NoiseBasis::Perlin, 8, 2e4, 3);
+  CraterParams cp;
+  cp.maxRadiusMeters = 1e4;
+  cp.classes = 8;
+  cp.density = 0.6;
+  cp.seed = 5;
+  struct Cut {
+    const char* name;
+    NodePtr full;
+    double texel;
+  };
+  // Texels of 1.5e-3 (1.5 km on the 1000 km body) keep 2-3 of the noise layers' octaves and
+  // 2 of the crater classes (diameters 20 km down to 156 m).
+  const std::vector<Cut> cuts = {
+      {"billow", makeBillow(ctx, noise(NoiseBasis::Perlin, 8, 2e4, 2)), 1.5e-3},
+      {"billow simplex", makeBillow(ctx, noise(NoiseBasis::Simplex, 8, 2e4, 4)), 1.5e-3},
+      {"ridged", makeRidged(ctx, rp), 1.5e-3},
+      {"craters", makeCraters(ctx, cp), 1.5e-3},
+  };
+  std::mt19937_64 rng(46);
+  std::vector<glm::dvec3> xs(20000);
+  for (auto& x : xs) x = randomUnit(rng);
+  for (const Cut& c : cuts) {
+    const NodePtr lim = bandLimit(c.full, c.texel);
+    ASSERT_EQ(lim->spec().kind, NodeSpec::Kind::Sum) << c.name << ": the kept octaves and a constant";
+    const auto parts = lim->children();
+    ASSERT_EQ(parts.size(), 2u) << c.name;
+    ASSERT_EQ(parts[1]->spec().kind, NodeSpec::Kind::Constant) << c.name;
+    double sum = 0, sq = 0, sumKept = 0, sqKept = 0;
+    for (const glm::dvec3& x : xs) {
+      const double f = c.full->eval(x).value, d = lim->eval(x).value - f, dk = parts[0]->eval(x).value - f;
+      sum += d;
+      sq += d * d;
+      sumKept += dk;
+      sqKept += dk * dk;
+    }
+    const double n = static_cast<double>(xs.size());
+    const double mean = sum / n, se = std::sqrt((sq / n - mean * mean) / n);
+    const double meanKept = sumKept / n, seKept = std::sqrt((sqKept / n - meanKept * meanKept) / n);
+    std::printf("%s: constant %.4g m; mean difference %.4g +- %.2g m with it, %.4g +- %.2g m without\n", c.name,
+                parts[1]->eval(xs[0]).value, mean, se, meanKept, seKept);
+    EXPECT_LT(std::abs(mean), 4.0 * se) << c.name;
+    EXPECT_GT(std::abs(meanKept), 10.0 * seKept) << c.name;
+  }
+  const NodePtr fbm = makeFbm(ctx, noise(NoiseBasis::Perlin, 8, 2e4, 1));
+  EXPECT_EQ(bandLimit(fbm, 1.5e-3)->spec().kind, NodeSpec::Kind::Fbm) << "fBm: no constant";
 }
 
 TEST(Layers, BoundsHoldOnSamples) {

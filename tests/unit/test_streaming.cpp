@@ -123,7 +123,11 @@ TEST(BandLimit, KeepsTheOctavesItsTexelsHoldAndFadesTheLastIn) {
   EXPECT_NE(bandLimit(sum, 1.0 / 100.0).get(), sum.get());
   EXPECT_EQ(bandLimit(sum, 1e-9).get(), sum.get());
   EXPECT_EQ(bandLimit(craters, 0.02 / kBandMargin.craters * 1.01)->spec().kind, NodeSpec::Kind::Constant);
-  EXPECT_EQ(bandLimit(craters, 0.02 / kBandMargin.craters * 0.99)->spec().craters.classes, 1);
+  // The kept class, plus the mean of the classes left out (docs/math.md 12).
+  const NodePtr one = bandLimit(craters, 0.02 / kBandMargin.craters * 0.99);
+  ASSERT_EQ(one->spec().kind, NodeSpec::Kind::Sum);
+  EXPECT_EQ(one->children()[0]->spec().craters.classes, 1);
+  EXPECT_EQ(one->children()[1]->spec().kind, NodeSpec::Kind::Constant);
 }
 
 TEST(BandLimit, EachLevelDropsWhatItsTexelsCannotHold) {

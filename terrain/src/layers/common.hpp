@@ -4,6 +4,7 @@
 // SIMD kernels. See layers.hpp for the contracts and docs/math.md sections 8, 10, 11.
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -172,6 +173,49 @@ inline void forOctaves(const FbmSpec& s, const glm::dvec3& x, F&& f) {
   }
 }
 
+// The mean of what band limiting leaves out (docs/math.md 12). A tile that drops an octave keeps
+// that octave's expected value, so the tile function is the low-pass of the full one: with the
+// constant, the truncation error has mean 0 and its mean square is the smallest any constant
+// gives. A kind whose octaves have mean 0 (fBm: the gradient set sums to 0; eroded fBm and
+// terrace, taken as 0) keeps none.
+//
+// Noise values of basis b at `count` pseudo-random lattice points (a splitmix64 sequence from
+// `seed`, in [0, 2^16)^3: many cells, so the values are independent draws of the noise's value
+// distribution). The same every run and on every machine.
+inline std::vector<double> noiseValueSamples(NoiseBasis b, std::uint32_t seed, int count) {
+  std::uint64_t z = 0x9E3779B97F4A7C15ull * (std::uint64_t(seed) + 1);
+  auto next = [&z] {
+    std::uint64_t r = (z += 0x9E3779B97F4A7C15ull);
+    r = (r ^ (r >> 30)) * 0xBF58476D1CE4E5B9ull;
+    r = (r ^ (r >> 27)) * 0x94D049BB133111EBull;
+    r ^= r >> 31;
+    return double(r >> 11) * (65536.0 / 9007199254740992.0);  // [0, 2^16)
+  };
+  std::vector<double> v(static_cast<std::size_t>(count));
+  for (double& n : v) {
+    const glm::dvec3 q{next(), next(), next()};
+    n = noiseGrad(b, seed, q).value;
+  }
+  return v;
+}
+// Samples per estimate: the standard error of a mean is below 1 % of the noise's own spread.
+constexpr int kMeanSamples = 1 << 14;
+
+// The mean of a spec's content from its octaves' means m[i] (weights gain^i included, unit
+// amplitude): the kept octaves, the last one times its fade.
+inline double contentMean(const std::vector<double>& m, int octaves, double fade) {
+  double sum = 0;
+  for (int i = 0; i < octaves && i < static_cast<int>(m.size()); ++i)
+    sum += (i == octaves - 1 ? fade : 1.0) * m[static_cast<std::size_t>(i)];
+  return sum;
+}
+// `kept` (null: nothing kept) plus the constant `mean` of what was left out.
+inline NodePtr withMean(NodePtr kept, double mean) {
+  if (mean == 0.0) return kept ? kept : makeConstant(0.0);
+  if (!kept) return makeConstant(mean);
+  return makeSum({std::move(kept), makeConstant(mean)});
+}
+
 // What the fractal kinds share (fbm, billow, ridged, eroded, terrace): their parameters P
 // (NoiseParams, or a struct holding one as .noise), the validated octave spec, the amplitude, and
 // the band limit (octaves whose cells span fewer than the kind's margin in texels are left out, the
@@ -204,13 +248,17 @@ class FractalNode : public HeightNode {
   NodePtr withoutDetailBelow(double texel, BandLimitMemo&) const override {
     const OctaveCut cut = cutSpec(s_, texel, margin_);
     if (unchanged(s_, cut)) return nullptr;
-    if (cut.octaves == 0) return makeConstant(0.0);
+    const double left =
+        amp() * (contentMean(octaveMean_, s_.octaves, s_.fade) - contentMean(octaveMean_, cut.octaves, cut.fade));
+    if (cut.octaves == 0) return withMean(nullptr, left);
     auto c = std::make_shared<Derived>(static_cast<const Derived&>(*this));
     noise(c->p_).octaves = cut.octaves;
     c->s_.octaves = cut.octaves;
     c->s_.fade = cut.fade;
-    return c;
+    return withMean(std::move(c), left);
   }
+  // Octave i's mean at unit amplitude, its weight gain^i included (empty: every octave's is 0).
+  const std::vector<double>& octaveMeans() const { return octaveMean_; }
 
  protected:
   // The noise parameters inside P (P itself, or its .noise).
@@ -236,6 +284,7 @@ class FractalNode : public HeightNode {
   FbmSpec s_;
   const char* kind_;
   double margin_;
+  std::vector<double> octaveMean_;  // set by a kind whose octaves' mean is not 0
 };
 
 }  // namespace regolith::terrain::layer_detail

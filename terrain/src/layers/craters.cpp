@@ -38,6 +38,7 @@ class CraterNode final : public HeightNode {
         R_ / (2.0 * p.ejectaReach * p.maxRadiusMeters / std::pow(2.0, p.classes - 1));
     if (!(2.0 * finest + 64.0 <= kMaxLatticeCoordinate))
       throw Error("craters.classes: the smallest craters are too small for this radius");
+    for (int j = 0; j < p_.classes; ++j) classMean_.push_back(classMean(j));
   }
 
   HeightSample eval(const glm::dvec3& x) const override {
@@ -98,12 +99,47 @@ class CraterNode final : public HeightNode {
     const OctaveCut cut =
         cutOctaves(R_ / (2.0 * p_.maxRadiusMeters), 2.0, p_.classes, texel, kBandMargin.craters);
     if (cut.octaves >= p_.classes && cut.fade >= 1.0) return nullptr;
-    if (cut.octaves == 0) return makeConstant(0.0);
+    // What is left out keeps its mean (common.hpp withMean; docs/math.md 12).
+    const double left =
+        contentMean(classMean_, p_.classes, fade_) - contentMean(classMean_, cut.octaves, cut.fade);
+    if (cut.octaves == 0) return withMean(nullptr, left);
     auto c = std::make_shared<CraterNode>(*this);
     c->p_.classes = cut.octaves;
     c->fade_ = cut.fade;
-    return c;
+    return withMean(std::move(c), left);
   }
+
+  // The mean height class j adds (docs/math.md 12). A cell holds a crater with probability
+  // `density`, its centre uniform in the cell, so at any point the expected sum over craters is
+  // density * integral over R^3 of h(|v| / rho) dv = density * 4 pi rho^3 2 r G, where
+  // G = integral_0^qe g(q) q^2 dq of the profile in units of the diameter 2 r (g = rim - (rim +
+  // depth) (1 - q^2)^4 in the bowl, rim (1 - S7(t)) on the ejecta), averaged over the radius law.
+  double classMean(int j) const {
+    const ClassConsts c = classConsts(j);
+    const double qe = p_.ejectaReach, rim = p_.rimRatio, depth = p_.depthRatio;
+    // Composite Simpson on [a, b] with n (even) intervals.
+    auto simpson = [](auto f, double a, double b, int n) {
+      const double h = (b - a) / n;
+      double s = f(a) + f(b);
+      for (int i = 1; i < n; ++i) s += (i % 2 ? 4.0 : 2.0) * f(a + i * h);
+      return s * h / 3.0;
+    };
+    // integral_0^1 (1 - q^2)^4 q^2 dq = 1/3 - 4/5 + 6/7 - 4/9 + 1/11 = 128/3465.
+    const double bowl = rim / 3.0 - (rim + depth) * (128.0 / 3465.0);
+    const double ejecta =
+        rim * simpson([&](double q) { return (1.0 - smoothStep7((q - 1.0) / (qe - 1.0))) * q * q; }, 1.0, qe, 256);
+    const double G = bowl + ejecta;
+    // E over u in [0, 1) of 2 r rho^3, r = rmin (1 - u (1 - lo))^(-1/b) (craterAt's inverse CDF).
+    const double e = simpson(
+        [&](double u) {
+          const double r = c.rmin * std::pow(1.0 - u * (1.0 - c.lo), -1.0 / p_.powerLawSlope);
+          const double rho = c.k * 2.0 * std::sin(r / (2.0 * R_));
+          return 2.0 * r * rho * rho * rho;
+        },
+        0.0, 1.0, 256);
+    return p_.density * 4.0 * 3.14159265358979323846 * G * e;
+  }
+  const std::vector<double>& classMeans() const { return classMean_; }
 
  private:
   static double unit(std::uint32_t h) { return (h >> 8) * (1.0 / 16777216.0); }
@@ -249,6 +285,7 @@ class CraterNode final : public HeightNode {
   CraterParams p_;
   double R_;
   double fade_ = 1.0;  // weight of the last class
+  std::vector<double> classMean_;  // classMean(j) for every class of the full field
 };
 
 }  // namespace

@@ -47,7 +47,15 @@ class FbmNode final : public FractalNode<FbmNode, NoiseParams> {
 class BillowNode final : public FractalNode<BillowNode, NoiseParams> {
  public:
   BillowNode(const LayerContext& ctx, const NoiseParams& p)
-      : FractalNode(ctx, p, "billow", kBandMargin.billow) {}
+      : FractalNode(ctx, p, "billow", kBandMargin.billow) {
+    // Every octave is 2 |N| - 1 of an independent noise: one mean, times gain^i.
+    const std::vector<double> n = noiseValueSamples(s_.basis, s_.seed, kMeanSamples);
+    double mu = 0;
+    for (double v : n) mu += 2.0 * smoothAbs(v) - 1.0;
+    mu /= static_cast<double>(n.size());
+    double w = 1;
+    for (int i = 0; i < s_.octaves; ++i, w *= s_.gain) octaveMean_.push_back(w * mu);
+  }
   HeightSample eval(const glm::dvec3& x) const override {
     HeightSample h;
     forOctaves(s_, x, [&](int, double w, const NoiseSample& n) {
@@ -80,6 +88,27 @@ class RidgedNode final : public FractalNode<RidgedNode, RidgedParams> {
       : FractalNode(ctx, p, "ridged", kBandMargin.ridged) {
     ridgedKind().param("offset_ridge").check("ridged", p.offset);
     ridgedKind().param("ridge_gain").check("ridged", p.ridgeGain);
+    // Octave i's s_i = (offset - |N_i|)^2 w_i depends on the octaves before it through w_i: the
+    // means come from running eval's recurrence on independent draws, sample j of octave i being
+    // the noise sample (j a_i + i) mod count (a_i odd, so each octave sees every sample once).
+    const std::vector<double> n = noiseValueSamples(s_.basis, s_.seed, kMeanSamples);
+    const std::size_t count = n.size();
+    std::vector<double> sum(static_cast<std::size_t>(s_.octaves), 0.0);
+    for (std::size_t j = 0; j < count; ++j) {
+      double weight = 1.0;
+      for (int i = 0; i < s_.octaves; ++i) {
+        const std::size_t a = 2 * static_cast<std::size_t>(i) * 40503u + 1;
+        const double v = n[(j * a + static_cast<std::size_t>(i)) & (count - 1)];
+        const double r = p_.offset - smoothAbs(v);
+        const double si = r * r * weight;
+        sum[static_cast<std::size_t>(i)] += si;
+        const double wn = si * p_.ridgeGain;
+        weight = wn >= 1.0 ? 1.0 : wn * (2.0 - wn);
+      }
+    }
+    double w = 1;
+    for (int i = 0; i < s_.octaves; ++i, w *= s_.gain)
+      octaveMean_.push_back(w * sum[static_cast<std::size_t>(i)] / static_cast<double>(count));
   }
   HeightSample eval(const glm::dvec3& x) const override {
     double weight = 1.0;
