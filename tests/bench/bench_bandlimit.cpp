@@ -2,8 +2,9 @@
 //
 // For each layer kind, one octave (one crater class) whose lattice cell (crater diameter) spans
 // c texels of a Hermite tile: the error of keeping it in the tile (the tile against direct
-// evaluation of that octave) and the error of leaving it out (the octave's own RMS height and
-// RMS slope angle). An octave belongs in a tile once keeping it clearly costs less than dropping
+// evaluation of that octave) and the error of leaving it out (the RMS of the octave's height about
+// the mean that band limiting keeps when it drops the octave, docs/math.md 12, and its RMS slope
+// angle). An octave belongs in a tile once keeping it clearly costs less than dropping
 // it: the margin of a kind (kBandMargin in layers.hpp) is the smallest tabulated c where Hermite's
 // height and slope ratios are both at most 1/sqrt(2) (keeping halves the squared error of
 // dropping, 3 dB). Bilinear is shown beside Hermite for scale.
@@ -48,6 +49,8 @@ Errors measure(const NodePtr& layer, SampleMethod m, int points) {
   d.tiles.N = kN;
   d.bandLimit = false;  // the tile holds the octave whatever its size
   const Body b(d);
+  // What a tile holds in the octave's place when it leaves it out: the constant mean (0 for fBm).
+  const double left = bandLimit(layer, 1.0)->eval(glm::dvec3(1, 0, 0)).value;
   // Tiles near a face centre and near a face corner (texels differ by ~6 % in size).
   const std::uint32_t n = 1u << kLevel;
   const TileKey keys[4] = {TileKey::make(0, kLevel, n / 2, n / 2), TileKey::make(2, kLevel, n / 2 - 1, n / 2),
@@ -66,7 +69,7 @@ Errors measure(const NodePtr& layer, SampleMethod m, int points) {
       kh += e * e;
       const double en = angle(s.normal, ref.normal);
       kn += en * en;
-      const double h = ref.radiusMeters - kRadius;
+      const double h = ref.radiusMeters - kRadius - left;
       dh += h * h;
       const double a = angle(ref.normal, s.direction);
       dn += a * a;
