@@ -429,6 +429,13 @@ TEST(Layers, BandLimitKeepsTheMeanOfWhatItLeavesOut) {
   }
   const NodePtr fbm = makeFbm(ctx, noise(NoiseBasis::Perlin, 8, 2e4, 1));
   EXPECT_EQ(bandLimit(fbm, 1.5e-3)->spec().kind, NodeSpec::Kind::Fbm) << "fBm: no constant";
+  // A computed mean is not held to the range a world file's constant is (|height| <= 1e7 m).
+  NoiseParams big = noise(NoiseBasis::Perlin, 8, 2e4, 2);
+  big.amplitudeMeters = 1e9;
+  NodePtr bigLim;
+  EXPECT_NO_THROW(bigLim = bandLimit(makeBillow(ctx, big), 1.5e-3));
+  ASSERT_TRUE(bigLim);
+  EXPECT_LT(bigLim->children().at(1)->eval(xs[0]).value, -1e7);
 }
 
 TEST(Layers, BoundsHoldOnSamples) {

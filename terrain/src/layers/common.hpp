@@ -209,11 +209,13 @@ inline double contentMean(const std::vector<double>& m, int octaves, double fade
     sum += (i == octaves - 1 ? fade : 1.0) * m[static_cast<std::size_t>(i)];
   return sum;
 }
+// A constant node for a computed value (compose.cpp): finite, without the world key's range.
+NodePtr makeComputedConstant(double h);
 // `kept` (null: nothing kept) plus the constant `mean` of what was left out.
 inline NodePtr withMean(NodePtr kept, double mean) {
   if (mean == 0.0) return kept ? kept : makeConstant(0.0);
-  if (!kept) return makeConstant(mean);
-  return makeSum({std::move(kept), makeConstant(mean)});
+  if (!kept) return makeComputedConstant(mean);
+  return makeSum({std::move(kept), makeComputedConstant(mean)});
 }
 
 // What the fractal kinds share (fbm, billow, ridged, eroded, terrace): their parameters P

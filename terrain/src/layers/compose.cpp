@@ -20,6 +20,10 @@ using namespace layer_detail;
 class ConstantNode final : public HeightNode {
  public:
   explicit ConstantNode(double v) : v_(v) { constantKind().param("height").check("constant", v); }
+  // A constant that band limiting computes (withMean), not one a world file gives: finite, but
+  // not held to the world key's range, which is about what a file may write.
+  struct Computed {};
+  ConstantNode(double v, Computed) : v_(v) { requireFinite("the mean of what band limiting leaves out", v); }
   HeightSample eval(const glm::dvec3&) const override { return {v_, glm::dvec3(0.0)}; }
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch&) const override {
     std::fill(out, out + p.n, HeightSample{v_, glm::dvec3(0.0)});
@@ -272,6 +276,11 @@ class MaskNode final : public HeightNode {
 NodePtr makeConstant(double h) {
   return std::make_shared<ConstantNode>(h);
 }
+namespace layer_detail {
+NodePtr makeComputedConstant(double h) {
+  return std::make_shared<ConstantNode>(h, ConstantNode::Computed{});
+}
+}  // namespace layer_detail
 NodePtr makeSum(std::vector<NodePtr> c) {
   return std::make_shared<SumNode>(std::move(c));
 }
