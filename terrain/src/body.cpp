@@ -23,6 +23,26 @@ namespace regolith::terrain {
 
 namespace {
 
+// A bound of |full - lim| (Body::detailBound): the difference of the two graphs' height bounds
+// (the layers' bounds add over octaves and classes, so it bounds what was left out), where the
+// band limit's own constants (the means of what each layer left out, NodeSpec::leftOutMean) are
+// counted twice: lim's bound holds |c| once, and what is left out is the dropped part minus c,
+// up to its bound plus |c|. +10 %.
+double detailBoundOf(const HeightNode& full, const HeightNode& lim) {
+  // Every path to a constant counts (a layer summed twice adds its constant twice); a world's
+  // graph has a few dozen paths.
+  double means = 0;
+  std::vector<const HeightNode*> todo{&lim};
+  while (!todo.empty()) {
+    const HeightNode* n = todo.back();
+    todo.pop_back();
+    const NodeSpec sp = n->spec();
+    if (sp.kind == NodeSpec::Kind::Constant && sp.leftOutMean) means += std::abs(sp.constant);
+    for (const HeightNode* c : n->children()) todo.push_back(c);
+  }
+  return 1.1 * (std::max(full.maxAbsHeight() - lim.maxAbsHeight(), 0.0) + 2.0 * means);
+}
+
 constexpr double kDeg = std::numbers::pi / 180.0;
 
 class SphereShape final : public BaseShape {
@@ -245,7 +265,7 @@ Body::Body(WorldDesc desc, BodyOptions opt) : desc_(std::move(desc)), opt_(opt) 
     const NodePtr lim = desc_.bandLimit ? bandLimit(desc_.height, levelTexel(L)) : desc_.height;
     levelFn_[L] = lim == desc_.height ? tileFn_ : std::make_shared<TileFunction>(*shape_, lim, rRef_);
     levelHeight_[L] = lim;
-    detail_[L] = lim == desc_.height ? 0.0 : 1.1 * std::max(desc_.height->maxAbsHeight() - lim->maxAbsHeight(), 0.0);
+    detail_[L] = lim == desc_.height ? 0.0 : detailBoundOf(*desc_.height, *lim);
   }
   impl_ = std::make_unique<Impl>(geoA, geoF);
   queryLevel_ = opt.queryLevel >= 0 ? opt.queryLevel : std::min(desc_.maxLevel, 12);

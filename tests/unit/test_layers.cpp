@@ -214,7 +214,7 @@ TEST(Layers, CraterBatchIsEvalBitForBit) {
     for (int i = 0; i < 71; ++i) patch.push_back(glm::normalize(c + (0.02 * (i - 35) / 35) * e1 + (0.02 * (j - 35) / 35) * e2));
   for (int i = 0; i < 6000; ++i) scattered.push_back(glm::normalize(glm::dvec3(u(rng), u(rng), u(rng))));
   int nonzero = 0;
-  for (const NodePtr& node : {full, faded, makeCraters(ctx, one)})
+  for (const NodePtr& node : {full, faded, limited, makeCraters(ctx, one)})
     for (const auto* pts : {&patch, &scattered}) {
       std::vector<HeightSample> out(pts->size());
       node->evalBatch(pts->data(), pts->size(), out.data());
@@ -374,8 +374,9 @@ TEST(Layers, BandLimitDropsLayersLeftAsNothingFromSums) {
   EXPECT_EQ(bandLimit(makeSum({fine, fine}), texel)->spec().kind, NodeSpec::Kind::Constant);
 }
 
-// Band limiting keeps the mean of what it leaves out (docs/math.md 12): a billow, a ridged and a
-// crater layer cut at a texel that drops most of their octaves or classes differ from the full
+// Band limiting keeps the mean of what it leaves out (docs/math.md 12): billow, ridged and crater
+// layers (one field of fresh craters, one of deep bowls whose mean is below 0) cut at a texel
+// that drops most of their octaves or classes differ from the full
 // layer by a mean of 0 over the sphere, within 4 standard errors of 20,000 random points, and the
 // kept part alone (the limited node's first child, without the constant) would not: its mean
 // difference is more than 10 standard errors from 0. An fBm layer (mean 0 by its gradient set)
@@ -389,18 +390,25 @@ TEST(Layers, BandLimitKeepsTheMeanOfWhatItLeavesOut) {
   cp.classes = 8;
   cp.density = 0.6;
   cp.seed = 5;
+  CraterParams deep = cp;
+  deep.depthRatio = 0.5;
+  deep.rimRatio = 0.01;
+  deep.ejectaReach = 1.5;
+  deep.seed = 6;
   struct Cut {
     const char* name;
     NodePtr full;
     double texel;
   };
-  // Texels of 1.5e-3 (1.5 km on the 1000 km body) keep 2-3 of the noise layers' octaves and
-  // 2 of the crater classes (diameters 20 km down to 156 m).
+  // Texels of 1.5e-3 (1.5 km on the 1000 km body) keep 3 of the noise layers' octaves and 3 of
+  // the crater classes (diameters 20 km down to 156 m), the last one faded in.
   const std::vector<Cut> cuts = {
       {"billow", makeBillow(ctx, noise(NoiseBasis::Perlin, 8, 2e4, 2)), 1.5e-3},
       {"billow simplex", makeBillow(ctx, noise(NoiseBasis::Simplex, 8, 2e4, 4)), 1.5e-3},
       {"ridged", makeRidged(ctx, rp), 1.5e-3},
       {"craters", makeCraters(ctx, cp), 1.5e-3},
+      // Deep bowls, low rims, short ejecta: the bowl's term of the mean decides its sign.
+      {"deep craters", makeCraters(ctx, deep), 1.5e-3},
   };
   std::mt19937_64 rng(46);
   std::vector<glm::dvec3> xs(20000);

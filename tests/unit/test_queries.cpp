@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <string>
 
@@ -57,6 +58,30 @@ TEST_P(CellQuery, CellIsTheTileBitForBit) {
 }
 
 INSTANTIATE_TEST_SUITE_P(ShippedWorlds, CellQuery, ::testing::Values("default", "earth", "mars", "moon", "rubble"));
+
+// Body::detailBound(L) bounds what band limiting leaves out at level L (the streamer widens tile
+// radius ranges by it): the full tile function minus the level's, at 4,000 random directions per
+// level. What is left out is the dropped detail minus the mean a tile keeps in its place, so the
+// bound counts that mean on both sides.
+class DetailBound : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(DetailBound, BoundsWhatBandLimitingLeavesOut) {
+  const Body body(loadWorld(kWorlds + "/" + GetParam() + ".toml"));
+  std::mt19937_64 rng(12);
+  std::normal_distribution<double> nd;
+  for (const int level : {2, 6, 10, 14}) {
+    double worst = 0;
+    for (int i = 0; i < 4000; ++i) {
+      const glm::dvec3 w = glm::normalize(glm::dvec3(nd(rng), nd(rng), nd(rng)));
+      worst = std::max(worst, std::abs(body.tileFunction().eval(w).value - body.tileFunction(level).eval(w).value));
+    }
+    std::printf("%s level %d: largest |full - limited| %.4g m, bound %.4g m\n", GetParam(), level, worst,
+                body.detailBound(level));
+    EXPECT_LE(worst, body.detailBound(level)) << GetParam() << " level " << level;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(ShippedWorlds, DetailBound, ::testing::Values("default", "earth", "mars", "moon", "rubble"));
 
 TEST(Queries, SingleQueriesBakeNoTiles) {
   const Body body(loadWorld(kWorlds + "/earth.toml"));

@@ -179,9 +179,10 @@ inline void forOctaves(const FbmSpec& s, const glm::dvec3& x, F&& f) {
 // gives. A kind whose octaves have mean 0 (fBm: the gradient set sums to 0; eroded fBm and
 // terrace, taken as 0) keeps none.
 //
-// Noise values of basis b at `count` pseudo-random lattice points (a splitmix64 sequence from
-// `seed`, in [0, 2^16)^3: many cells, so the values are independent draws of the noise's value
-// distribution). The same every run and on every machine.
+// Noise values of basis b at `count` pseudo-random points in lattice coordinates (a splitmix64
+// sequence from `seed`, in [0, 2^16)^3, not at integer points, where Perlin noise is 0: many
+// cells, so the values are independent draws of the noise's value distribution). The same every
+// run and on every machine.
 inline std::vector<double> noiseValueSamples(NoiseBasis b, std::uint32_t seed, int count) {
   std::uint64_t z = 0x9E3779B97F4A7C15ull * (std::uint64_t(seed) + 1);
   auto next = [&z] {

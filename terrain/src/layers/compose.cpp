@@ -23,7 +23,9 @@ class ConstantNode final : public HeightNode {
   // A constant that band limiting computes (withMean), not one a world file gives: finite, but
   // not held to the world key's range, which is about what a file may write.
   struct Computed {};
-  ConstantNode(double v, Computed) : v_(v) { requireFinite("the mean of what band limiting leaves out", v); }
+  ConstantNode(double v, Computed) : v_(v), computed_(true) {
+    requireFinite("the mean of what band limiting leaves out", v);
+  }
   HeightSample eval(const glm::dvec3&) const override { return {v_, glm::dvec3(0.0)}; }
   void evalPoints(const PointSet& p, HeightSample* out, BatchScratch&) const override {
     std::fill(out, out + p.n, HeightSample{v_, glm::dvec3(0.0)});
@@ -36,11 +38,13 @@ class ConstantNode final : public HeightNode {
     n.kind = NodeSpec::Kind::Constant;
     n.layer = &constantKind();
     n.constant = v_;
+    n.leftOutMean = computed_;
     return n;
   }
 
  private:
   double v_;
+  bool computed_ = false;
 };
 
 class SumNode final : public HeightNode {

@@ -276,6 +276,7 @@ struct NodeSpec {
   CraterParams craters;
   double radius = 0;       // LayerContext radius (Craters)
   double constant = 0;     // Constant value; Affine: offset
+  bool leftOutMean = false;  // Constant: band limiting's mean of what it left out (not a world's)
   double scale = 1;        // Affine
   double low = 0, high = 1;  // Mask
   double lastClassFade = 1;  // Craters: weight of the last class (band limiting)
