@@ -1,7 +1,8 @@
 #pragma once
 // Private helpers shared by the layer kinds (terrain/src/layers/*.cpp): noise bounds, the smooth
 // absolute value and septic step, band-limit cuts, noise validation and the SoA batch for the
-// SIMD kernels. See layers.hpp for the contracts and docs/math.md sections 8, 10, 11.
+// SIMD kernels, the means of what band limiting leaves out. See layers.hpp for the contracts and
+// docs/math.md sections 8, 10, 11, 12.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -260,8 +261,6 @@ class FractalNode : public HeightNode {
     c->s_.fade = cut.fade;
     return withMean(std::move(c), left);
   }
-  // Octave i's mean at unit amplitude, its weight gain^i included (empty: every octave's is 0).
-  const std::vector<double>& octaveMeans() const { return octaveMean_; }
 
  protected:
   // The noise parameters inside P (P itself, or its .noise).
@@ -287,7 +286,9 @@ class FractalNode : public HeightNode {
   FbmSpec s_;
   const char* kind_;
   double margin_;
-  std::vector<double> octaveMean_;  // set by a kind whose octaves' mean is not 0
+  // Octave i's mean at unit amplitude, its weight gain^i included; set by a kind whose octaves'
+  // mean is not 0 (empty: every octave's is 0).
+  std::vector<double> octaveMean_;
 };
 
 }  // namespace regolith::terrain::layer_detail

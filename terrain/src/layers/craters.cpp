@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -137,9 +138,8 @@ class CraterNode final : public HeightNode {
           return 2.0 * r * rho * rho * rho;
         },
         0.0, 1.0, 256);
-    return p_.density * 4.0 * 3.14159265358979323846 * G * e;
+    return p_.density * 4.0 * std::numbers::pi * G * e;
   }
-  const std::vector<double>& classMeans() const { return classMean_; }
 
  private:
   static double unit(std::uint32_t h) { return (h >> 8) * (1.0 / 16777216.0); }

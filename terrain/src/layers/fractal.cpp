@@ -102,8 +102,7 @@ class RidgedNode final : public FractalNode<RidgedNode, RidgedParams> {
         const double r = p_.offset - smoothAbs(v);
         const double si = r * r * weight;
         sum[static_cast<std::size_t>(i)] += si;
-        const double wn = si * p_.ridgeGain;
-        weight = wn >= 1.0 ? 1.0 : wn * (2.0 - wn);
+        weight = nextWeight(si * p_.ridgeGain);
       }
     }
     double w = 1;
@@ -124,19 +123,17 @@ class RidgedNode final : public FractalNode<RidgedNode, RidgedParams> {
       // Next octave's weight: a C1 saturation wn (2 - wn) up to 1 instead of a hard clamp
       // (wn >= 0 always, since s >= 0 and ridgeGain >= 0).
       const double wn = s * p_.ridgeGain;
-      if (wn >= 1.0) {
-        weight = 1.0;
-        gweight = glm::dvec3(0.0);
-      } else {
-        weight = wn * (2.0 - wn);
-        gweight = (2.0 - 2.0 * wn) * p_.ridgeGain * gs;
-      }
+      weight = nextWeight(wn);
+      gweight = wn >= 1.0 ? glm::dvec3(0.0) : (2.0 - 2.0 * wn) * p_.ridgeGain * gs;
     });
     h.value *= p_.noise.amplitudeMeters;
     h.grad *= p_.noise.amplitudeMeters;
     return h;
   }
   void run(Soa& b, std::size_t n) const { b.ridged(s_, p_.offset, p_.ridgeGain, n); }
+  // The next octave's weight from wn = s_i ridgeGain: a C1 saturation wn (2 - wn) up to 1 (the
+  // SIMD kernel and the GLSL twin write the same).
+  static double nextWeight(double wn) { return wn >= 1.0 ? 1.0 : wn * (2.0 - wn); }
   double maxAbsHeight() const override {
     const double m = p_.offset + kNoiseBound;
     return p_.noise.amplitudeMeters * m * m * gainSum(s_);
